@@ -1,0 +1,5 @@
+import sys
+
+from simvo.cli import main
+
+sys.exit(main())

@@ -1,0 +1,56 @@
+"""The ``simvo`` command line: a thin argparse layer over library functions.
+
+Any :class:`~simvo.errors.SimvoError` is printed as one line (``simvo: error: ...``) with exit
+code 2; other exceptions are bugs and keep their traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from simvo import __version__
+from simvo.commands import COMMAND_MODULES
+from simvo.errors import SimvoError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="simvo",
+        description="Synthetic drone flights, deep monocular VO models, evaluation and closed-loop tests.",
+    )
+    parser.add_argument("--version", action="version", version=f"simvo {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(f"simvo.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"simvo.commands.{name}":
+                continue
+            raise
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
+                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_run", None) is None:
+        parser.print_help()
+        return 0
+    try:
+        return int(args._run(args) or 0)
+    except SimvoError as exc:
+        print(f"simvo: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("simvo: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,21 @@
+"""Subcommands of the ``simvo`` CLI, one module each.
+
+Each module defines ``NAME`` (the subcommand), ``HELP`` (one line), ``add_arguments(parser)``
+and ``run(args) -> int``. Command modules import heavy libraries (torch, mujoco, cv2) inside
+``run`` only, so that building the parser for ``simvo --help`` stays fast.
+"""
+
+#: Modules under ``simvo.commands``, in the order ``simvo --help`` lists them. A module that is
+#: listed but not present yet is skipped, so parallel work can add commands independently.
+COMMAND_MODULES: tuple[str, ...] = (
+    "generate",
+    "view",
+    "stats",
+    "train",
+    "evaluate",
+    "metrics",
+    "stream",
+    "fly",
+    "bench",
+    "info",
+)
