@@ -1,0 +1,35 @@
+"""Shared test fixtures: the real-data folder beside the checkout, and seeded generators."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_FIXTURES = ROOT.parent / "shared" / "fixtures"
+
+
+@pytest.fixture
+def shared_fixtures() -> Path:
+    """``../shared/fixtures`` beside the project root; skips the test where it is absent."""
+    if not SHARED_FIXTURES.is_dir():
+        pytest.skip(f"real-data fixtures not found at {SHARED_FIXTURES} (a fresh clone has no ../shared)")
+    return SHARED_FIXTURES
+
+
+@pytest.fixture
+def midair_fixture(shared_fixtures) -> Path:
+    path = shared_fixtures / "midair" / "Kite_test" / "cloudy"
+    if not (path / "sensor_records.hdf5").is_file():
+        pytest.skip(f"Mid-Air fixture missing: {path}")
+    return path
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20261212)

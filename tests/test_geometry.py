@@ -1,0 +1,137 @@
+"""Geometry against scipy and against itself on seeded random data."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from simvo import geometry as geo
+
+
+def random_rotations(rng, n):
+    return Rotation.random(n, random_state=np.random.RandomState(rng.integers(1 << 31))).as_matrix()
+
+
+def test_quaternion_matrix_agrees_with_scipy(rng):
+    q = rng.normal(size=(200, 4))
+    R = geo.quat_to_rotmat(q)
+    R_ref = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+    np.testing.assert_allclose(R, R_ref, atol=1e-12)
+    q_back = geo.rotmat_to_quat(R)
+    q_ref = geo.quat_normalize(q)
+    np.testing.assert_allclose(q_back, q_ref, atol=1e-12)
+
+
+def test_rotmat_to_quat_stable_near_pi(rng):
+    axes = rng.normal(size=(50, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    R = geo.so3_exp(axes * (np.pi - 1e-9))
+    np.testing.assert_allclose(geo.quat_to_rotmat(geo.rotmat_to_quat(R)), R, atol=1e-12)
+
+
+def test_quat_multiply_composes_rotations(rng):
+    q1, q2 = geo.quat_normalize(rng.normal(size=(50, 4))), geo.quat_normalize(rng.normal(size=(50, 4)))
+    np.testing.assert_allclose(geo.quat_to_rotmat(geo.quat_multiply(q1, q2)),
+                               geo.quat_to_rotmat(q1) @ geo.quat_to_rotmat(q2), atol=1e-12)
+    np.testing.assert_allclose(geo.quat_to_rotmat(geo.quat_multiply(q1, geo.quat_conjugate(q1))),
+                               np.broadcast_to(np.eye(3), (50, 3, 3)), atol=1e-12)
+
+
+def test_so3_exp_log_agree_with_scipy(rng):
+    v = rng.normal(size=(200, 3))
+    v *= rng.uniform(0, 3.1, size=(200, 1)) / np.linalg.norm(v, axis=1, keepdims=True)  # angles below pi
+    v[:3] = [[0, 0, 0], [1e-10, 0, 0], [0, 2e-9, -1e-9]]
+    R = geo.so3_exp(v)
+    np.testing.assert_allclose(R, Rotation.from_rotvec(v).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(geo.so3_log(R), v, atol=1e-9)
+    np.testing.assert_allclose(geo.rotation_angle(R), np.linalg.norm(v, axis=1), atol=1e-7)
+
+
+def test_euler_yxz_matches_scipy_intrinsic_YXZ(rng):
+    a = np.column_stack([rng.uniform(-np.pi, np.pi, 300), rng.uniform(-np.pi / 2, np.pi / 2, 300),
+                         rng.uniform(-np.pi, np.pi, 300)])
+    R = geo.euler_yxz_to_rotmat(a)
+    np.testing.assert_allclose(R, Rotation.from_euler("YXZ", a).as_matrix(), atol=1e-12)
+    # R = Ry Rx Rz explicitly
+    np.testing.assert_allclose(R[0], geo.rot_y(a[0, 0]) @ geo.rot_x(a[0, 1]) @ geo.rot_z(a[0, 2]), atol=1e-15)
+
+
+def test_euler_roundtrip_identity(rng):
+    a = np.column_stack([rng.uniform(-np.pi, np.pi, 500), rng.uniform(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3, 500),
+                         rng.uniform(-np.pi, np.pi, 500)])
+    np.testing.assert_allclose(geo.rotmat_to_euler_yxz(geo.euler_yxz_to_rotmat(a)), a, atol=1e-9)
+    R = random_rotations(rng, 500)
+    np.testing.assert_allclose(geo.euler_yxz_to_rotmat(geo.rotmat_to_euler_yxz(R)), R, atol=1e-12)
+
+
+@pytest.mark.parametrize("theta_x", [np.pi / 2, -np.pi / 2])
+def test_euler_gimbal_lock_reconstructs_rotation(theta_x, rng):
+    for ty, tz in rng.uniform(-np.pi, np.pi, size=(20, 2)):
+        R = geo.euler_yxz_to_rotmat([ty, theta_x, tz])
+        a = geo.rotmat_to_euler_yxz(R)
+        assert a[2] == 0.0 and abs(a[1] - theta_x) < 1e-6
+        np.testing.assert_allclose(geo.euler_yxz_to_rotmat(a), R, atol=1e-9)
+
+
+def test_small_angles_match_components():
+    # for a small rotation the angles are the rotation-vector components in y, x, z order
+    v = np.array([1e-4, -2e-4, 3e-4])  # x, y, z
+    a = geo.rotmat_to_euler_yxz(geo.so3_exp(v))
+    np.testing.assert_allclose(a, [v[1], v[0], v[2]], atol=1e-7)
+
+
+def test_se3_inverse_relative_compose(rng):
+    R = random_rotations(rng, 40)
+    T = geo.se3_from_rt(R, rng.normal(size=(40, 3)) * 10)
+    np.testing.assert_allclose(geo.se3_inverse(T) @ T, np.broadcast_to(np.eye(4), T.shape), atol=1e-12)
+    rel = geo.relative_motions(T)
+    np.testing.assert_allclose(T[:-1] @ rel, T[1:], atol=1e-12)
+    # eq. 2 reproduces the absolute trajectory from the relative motions
+    np.testing.assert_allclose(geo.compose_relative_motions(rel, T[0]), T, atol=1e-9)
+
+
+def test_pose6_roundtrip(rng):
+    T = geo.se3_from_rt(random_rotations(rng, 30), rng.normal(size=(30, 3)))
+    np.testing.assert_allclose(geo.pose6_yxz_to_se3(geo.se3_to_pose6_yxz(T)), T, atol=1e-12)
+
+
+def test_frame_changes_are_proper_rotations(rng):
+    for M in (geo.R_NED_ZUP, geo.R_FRD_FLU, geo.R_BODY_CAM, geo.R_CV_GL):
+        np.testing.assert_allclose(M @ M.T, np.eye(3), atol=1e-15)
+        assert np.isclose(np.linalg.det(M), 1.0)
+    R = random_rotations(rng, 10)
+    p = rng.normal(size=(10, 3))
+    R_ned, p_ned = geo.zup_flu_to_ned_frd(R, p)
+    assert np.allclose(np.linalg.det(R_ned), 1.0)
+    R_back, p_back = geo.ned_frd_to_zup_flu(R_ned, p_ned)
+    np.testing.assert_allclose(R_back, R, atol=1e-12)
+    np.testing.assert_allclose(p_back, p, atol=1e-12)
+    # up in z-up is -z in NED; a forward-flying body with yaw 0 keeps x forward
+    np.testing.assert_allclose(geo.zup_flu_to_ned_frd(np.eye(3), [0, 0, 5])[1], [0, 0, -5])
+    # a body yawed +90 deg in z-up (turn left, to the west) is yawed -90 deg in NED
+    R_ned_left, _ = geo.zup_flu_to_ned_frd(geo.rot_z(np.pi / 2), np.zeros(3))
+    np.testing.assert_allclose(R_ned_left, geo.rot_z(-np.pi / 2), atol=1e-12)
+
+
+def test_body_camera_axes():
+    # camera z (optical axis) is body x (forward); camera x is body y (right); camera y is body z (down)
+    np.testing.assert_array_equal(geo.R_BODY_CAM @ [0, 0, 1], [1, 0, 0])
+    np.testing.assert_array_equal(geo.R_BODY_CAM @ [1, 0, 0], [0, 1, 0])
+    np.testing.assert_array_equal(geo.R_BODY_CAM @ [0, 1, 0], [0, 0, 1])
+
+
+def test_midair_to_kitti_forward_flight_moves_along_z():
+    # body flies north (NED x) with yaw 0: in KITTI camera axes that is +z
+    T = geo.se3_from_rt(np.broadcast_to(np.eye(3), (5, 3, 3)), np.column_stack([np.arange(5.0), np.zeros(5), np.zeros(5)]))
+    P = geo.midair_to_kitti_poses(T)
+    np.testing.assert_allclose(P[:, :3, 3], np.column_stack([np.zeros(5), np.zeros(5), np.arange(5.0)]), atol=1e-12)
+    np.testing.assert_allclose(P[0], np.eye(4), atol=1e-15)
+
+
+def test_intrinsics_from_fov_and_projection():
+    K = geo.intrinsics_from_fov(1024, 1024, 90.0)
+    np.testing.assert_allclose(K, [[512, 0, 512], [0, 512, 512], [0, 0, 1]], atol=1e-9)
+    uv, z = geo.project_points(K, np.eye(4), np.array([[1.0, -1.0, 2.0]]))
+    np.testing.assert_allclose(uv, [[768.0, 256.0]])
+    assert z[0] == 2.0
+    with pytest.raises(ValueError):
+        geo.intrinsics_from_fov(0, 10, 90)

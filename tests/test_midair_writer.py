@@ -1,0 +1,108 @@
+"""The Mid-Air writer: exact round trips, and the same layout as the real file."""
+
+import h5py
+import numpy as np
+import pytest
+
+from simvo.errors import FormatError
+from simvo.io import midair
+
+
+def random_record(rng, frames=9, name="trajectory_0000"):
+    g = 4 * (frames - 1) + 1
+    q = rng.normal(size=(g, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    n_gps = g // 100 + 1
+    return midair.TrajectoryRecord(
+        position=rng.normal(size=(g, 3)), velocity=rng.normal(size=(g, 3)), acceleration=rng.normal(size=(g, 3)),
+        attitude_wxyz=q, angular_velocity_world=rng.normal(size=(g, 3)),
+        imu=midair.ImuRecord(rng.normal(size=(g, 3)), rng.normal(size=(g, 3)), rng.normal(size=(1, 3)), rng.normal(size=(1, 3))),
+        gps=midair.GpsRecord(rng.normal(size=(n_gps, 3)), rng.normal(size=(n_gps, 3)), *(rng.uniform(1, 3, (n_gps, 1)) for _ in range(4)),
+                             rng.integers(4, 12, (n_gps, 1)).astype(np.int32)),
+        camera_paths={v: [midair.image_relpath(v, name, i) for i in range(frames)] for v in midair.VIEW_EXTENSIONS},
+        camera_local_positions={"color_right": np.array([0.0, 1.0, 0.0])},
+    )
+
+
+def assert_records_equal(a, b):
+    for key in ("position", "velocity", "acceleration", "attitude_wxyz", "angular_velocity_world"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+    for key in ("accelerometer", "gyroscope", "accelerometer_init_bias_est", "gyroscope_init_bias_est"):
+        np.testing.assert_array_equal(getattr(a.imu, key), getattr(b.imu, key))
+    for key in ("position", "velocity", "GDOP", "HDOP", "PDOP", "VDOP", "no_vis_sats"):
+        np.testing.assert_array_equal(getattr(a.gps, key), getattr(b.gps, key))
+    assert a.camera_paths == b.camera_paths
+
+
+def test_write_read_roundtrip_is_exact(tmp_path, rng):
+    recs = {f"trajectory_{i:04d}": random_record(rng, name=f"trajectory_{i:04d}") for i in (0, 1)}
+    for name, rec in recs.items():
+        midair.write_trajectory(tmp_path, name, rec)
+    with midair.open_climate(tmp_path) as climate:
+        assert climate.trajectory_names == sorted(recs)
+        for name, rec in recs.items():
+            back = climate.trajectory(name).read_record()
+            assert_records_equal(rec, back)
+            np.testing.assert_array_equal(back.camera_local_positions["color_right"], [0, 1, 0])
+            np.testing.assert_array_equal(back.camera_local_positions["color_left"], [0, 0, 0])
+
+
+def _layout(path):
+    """name -> (dtype, rank, sorted attribute keys, attribute kinds) of every dataset of the first trajectory."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        g = f[sorted(f)[0]]
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                attrs = {k: (obj.attrs.get_id(k).get_type().get_class(), obj.attrs.get_id(k).shape) for k in obj.attrs}
+                out[name] = (obj.dtype.str if obj.dtype.kind != "O" else str(h5py.check_string_dtype(obj.dtype)),
+                             obj.ndim, sorted(obj.attrs), attrs)
+        g.visititems(visit)
+    return out
+
+
+def test_written_layout_matches_real_file(tmp_path, midair_fixture):
+    """Re-write the real trajectory with our writer: same datasets, dtypes, ranks, attributes, values."""
+    with midair.open_climate(midair_fixture) as climate:
+        real = climate.trajectory("trajectory_3000").read_record()
+    midair.write_trajectory(tmp_path, "trajectory_3000", real)
+    ours, theirs = _layout(tmp_path / midair.SENSOR_RECORDS), _layout(midair_fixture / midair.SENSOR_RECORDS)
+    assert set(theirs) <= set(ours)
+    for name, spec in theirs.items():
+        assert ours[name] == spec, name
+    with h5py.File(tmp_path / midair.SENSOR_RECORDS, "r") as a, h5py.File(midair_fixture / midair.SENSOR_RECORDS, "r") as b:
+        for name in theirs:
+            ka, kb = a["trajectory_3000"][name], b["trajectory_3000"][name]
+            np.testing.assert_array_equal(ka[()], kb[()])
+            for attr in kb.attrs:
+                va, vb = ka.attrs[attr], kb.attrs[attr]
+                assert type(va) is type(vb) and np.array_equal(va, vb), (name, attr)
+
+
+def test_writer_rejects_bad_input(tmp_path, rng):
+    rec = random_record(rng)
+    rec.position = rec.position[:-1]
+    with pytest.raises(FormatError, match="groundtruth/velocity|groundtruth/position|shape"):
+        midair.write_trajectory(tmp_path, "trajectory_0000", rec)
+    rec = random_record(rng)
+    rec.attitude_wxyz[3, 0] = np.nan
+    with pytest.raises(FormatError, match="NaN"):
+        midair.write_trajectory(tmp_path, "trajectory_0000", rec)
+    rec = random_record(rng)
+    rec.camera_paths["color_left"][0] = "../outside.JPEG"
+    with pytest.raises(FormatError, match="unsafe"):
+        midair.write_trajectory(tmp_path, "trajectory_0000", rec)
+    assert not (tmp_path / midair.SENSOR_RECORDS).exists()  # nothing half-written
+    midair.write_trajectory(tmp_path, "trajectory_0000", random_record(rng))
+    with pytest.raises(FormatError, match="exists already"):
+        midair.write_trajectory(tmp_path, "trajectory_0000", random_record(rng))
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".sensor_records.hdf5.tmp")] == []
+
+
+def test_trajectory_names_and_image_paths():
+    assert midair.trajectory_name(3001) == "trajectory_3001"
+    assert midair.image_relpath("depth", "trajectory_0002", 7) == "depth/trajectory_0002/000007.PNG"
+    assert midair.image_relpath("color_left", "trajectory_0002", 7).endswith("000007.JPEG")
+    with pytest.raises(FormatError):
+        midair.trajectory_name(10000)
