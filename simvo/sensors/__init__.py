@@ -1,0 +1,1 @@
+"""Sensor models on ground truth (numpy only): Mid-Air ground-truth conventions, IMU, GPS, camera products."""

@@ -1,0 +1,143 @@
+"""Off-screen rendering of MuJoCo cameras: colour and planar depth from one pass, segmentation.
+
+``mujoco.Renderer`` draws the scene once per buffer it returns (colour, then depth again). We
+set up the same public pieces (GL context, ``MjvScene``, ``MjrContext``) ourselves so that one
+``mjr_render`` fills both the colour and the depth buffer, which are then read together: on
+Mesa's llvmpipe that halves the cost of a colour + depth frame. The depth conversion follows
+MuJoCo's reversed-Z projection exactly as its own renderer does.
+
+``MUJOCO_GL`` must be set (``egl`` or ``osmesa``) before mujoco is imported; :mod:`simvo.sim`
+sets ``egl`` when it is unset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from simvo.errors import ConfigError
+
+#: Geom group of the drone's own geoms; hidden from its cameras (a Mid-Air camera never sees the drone).
+DRONE_GEOM_GROUP = 3
+
+
+@dataclass
+class RenderedView:
+    """One camera's images. Arrays are top row first (image convention).
+
+    Attributes:
+        color_rgb: (H, W, 3) uint8, or None.
+        depth_m: (H, W) float32 planar z-depth in metres, or None.
+        geom_id: (H, W) int32 geom id per pixel (-1 for sky/background), or None.
+    """
+
+    color_rgb: np.ndarray | None = None
+    depth_m: np.ndarray | None = None
+    geom_id: np.ndarray | None = None
+
+
+class OffscreenRenderer:
+    """Renders named cameras of a model at a fixed size.
+
+    Args:
+        model: the compiled model; its ``<visual><global offwidth offheight>`` must be at least
+            ``width`` x ``height``.
+        width, height: image size in pixels.
+        max_geom: capacity of the abstract scene.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 20000):
+        if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
+            raise ConfigError(
+                f"render size {width}x{height} exceeds the model's offscreen buffer "
+                f"{model.vis.global_.offwidth}x{model.vis.global_.offheight} (MJCF <visual><global offwidth offheight>)"
+            )
+        self.model = model
+        self.width, self.height = int(width), int(height)
+        self._gl = mujoco.GLContext(self.width, self.height)
+        self._gl.make_current()
+        self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        self._con.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._opt = mujoco.MjvOption()
+        self._opt.geomgroup[DRONE_GEOM_GROUP] = 0
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._rgb = np.empty((self.height, self.width, 3), np.uint8)
+        self._zbuf = np.empty((self.height, self.width), np.float32)
+        extent = model.stat.extent
+        self.znear_m = float(model.vis.map.znear * extent)
+        self.zfar_m = float(model.vis.map.zfar * extent)
+
+    def camera_id(self, name: str) -> int:
+        cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+        if cid < 0:
+            raise ConfigError(f"model has no camera named {name!r}")
+        return cid
+
+    def _update(self, data: mujoco.MjData, camera: str | int, segmentation: bool) -> None:
+        self._cam.fixedcamid = camera if isinstance(camera, int) else self.camera_id(camera)
+        mujoco.mjv_updateScene(self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
+
+    def _depth_from_zbuffer(self, z: np.ndarray) -> np.ndarray:
+        # MuJoCo renders with reversed Z; undo its perspective projection (as mujoco.Renderer does).
+        zfar, znear = np.float32(self.zfar_m), np.float32(self.znear_m)
+        c = -(zfar + znear) / (zfar - znear)
+        d = -(np.float32(2) * zfar * znear) / (zfar - znear)
+        c = np.float32(-0.5) * c - np.float32(0.5)
+        d = np.float32(-0.5) * d
+        return (d / (z.astype(np.float64) + c)).astype(np.float32)
+
+    def render(self, data: mujoco.MjData, camera: str | int, *, color: bool = True, depth: bool = True,
+               segmentation: bool = False) -> RenderedView:
+        """Render one camera for the current ``data`` (call ``mj_forward`` or ``mj_kinematics`` first)."""
+        self._gl.make_current()
+        out = RenderedView()
+        if color or depth:
+            self._update(data, camera, segmentation=False)
+            mujoco.mjr_render(self._rect, self._scene, self._con)
+            mujoco.mjr_readPixels(self._rgb if color else None, self._zbuf if depth else None, self._rect, self._con)
+            if color:
+                out.color_rgb = np.flipud(self._rgb).copy()
+            if depth:
+                out.depth_m = self._depth_from_zbuffer(np.flipud(self._zbuf))
+        if segmentation:
+            self._update(data, camera, segmentation=True)
+            mujoco.mjr_render(self._rect, self._scene, self._con)
+            seg = np.empty((self.height, self.width, 3), np.uint8)
+            mujoco.mjr_readPixels(seg, None, self._rect, self._con)
+            segid = (seg[..., 0].astype(np.int32) + (seg[..., 1].astype(np.int32) << 8)
+                     + (seg[..., 2].astype(np.int32) << 16))  # segid + 1, 0 = background
+            lut = np.full(self._scene.ngeom + 1, -1, np.int32)
+            for g in self._scene.geoms[: self._scene.ngeom]:
+                if g.segid >= 0 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                    lut[g.segid + 1] = g.objid
+            out.geom_id = np.flipud(lut[np.clip(segid, 0, lut.size - 1)]).copy()
+        return out
+
+    def close(self) -> None:
+        if self._con is not None:
+            self._gl.make_current()
+            self._con.free()
+            self._con = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+    def __enter__(self) -> "OffscreenRenderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
