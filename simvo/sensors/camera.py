@@ -57,3 +57,36 @@ def normals_from_depth(depth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
     n = np.where(norm > 0, n / np.where(norm > 0, norm, 1.0), np.array([0.0, 0.0, -1.0]))
     facing = np.sum(n * X, axis=-1, keepdims=True) > 0
     return np.where(facing, -n, n).astype(np.float32)
+
+
+def warp_to_target(source_rgb: np.ndarray, target_depth_m: np.ndarray, K: np.ndarray,
+                   T_source_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Predict the target image by sampling the source image through the target's depth.
+
+    Every target pixel centre is back-projected with its depth, moved into the source camera by
+    ``T_source_target`` (OpenCV camera axes), projected with K and sampled bilinearly.
+
+    Returns:
+        ``(warped_rgb, valid)``: (H, W, 3) float32 image and (H, W) bool mask of pixels whose
+        source projection lies inside the source image and in front of the camera.
+    """
+    import cv2
+
+    z = np.asarray(target_depth_m, dtype=np.float64)
+    h, w = z.shape
+    u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    Kinv = np.linalg.inv(K)
+    rays = np.stack([u, v, np.ones_like(u)], -1) @ Kinv.T
+    X_t = rays * z[..., None]
+    R, t = T_source_target[:3, :3], T_source_target[:3, 3]
+    X_s = X_t @ R.T + t
+    zs = X_s[..., 2]
+    uv = X_s @ np.asarray(K, dtype=np.float64).T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        us, vs = uv[..., 0] / zs, uv[..., 1] / zs
+    valid = (zs > 1e-3) & (us >= 0.5) & (us <= w - 0.5) & (vs >= 0.5) & (vs <= h - 0.5)
+    map_x = np.where(valid, us - 0.5, -1).astype(np.float32)
+    map_y = np.where(valid, vs - 0.5, -1).astype(np.float32)
+    warped = cv2.remap(np.asarray(source_rgb, dtype=np.float32), map_x, map_y, cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return warped, valid

@@ -19,8 +19,9 @@ import numpy as np
 
 from simvo.errors import ConfigError
 
-#: Geom group of the drone's own geoms; hidden from its cameras (a Mid-Air camera never sees the drone).
-DRONE_GEOM_GROUP = 3
+#: Geom groups of the drone's own geoms (visual 2, collision 3): hidden from its onboard cameras,
+#: which sit at the body origin inside them (a Mid-Air camera never sees the drone).
+DRONE_GEOM_GROUPS = (2, 3)
 
 
 @dataclass
@@ -46,9 +47,12 @@ class OffscreenRenderer:
             ``width`` x ``height``.
         width, height: image size in pixels.
         max_geom: capacity of the abstract scene.
+        hidden_geom_groups: geom groups not drawn (default: the drone's own geoms).
+        fog: draw the model's fog (MuJoCo's default is off; simvo's conditions use it).
     """
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 20000):
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 20000,
+                 hidden_geom_groups: tuple[int, ...] = DRONE_GEOM_GROUPS, fog: bool = True):
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise ConfigError(
                 f"render size {width}x{height} exceeds the model's offscreen buffer "
@@ -64,7 +68,9 @@ class OffscreenRenderer:
         self._con.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._opt = mujoco.MjvOption()
-        self._opt.geomgroup[DRONE_GEOM_GROUP] = 0
+        for group in hidden_geom_groups:
+            self._opt.geomgroup[group] = 0
+        self._fog = bool(fog)
         self._cam = mujoco.MjvCamera()
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
@@ -82,6 +88,7 @@ class OffscreenRenderer:
     def _update(self, data: mujoco.MjData, camera: str | int, segmentation: bool) -> None:
         self._cam.fixedcamid = camera if isinstance(camera, int) else self.camera_id(camera)
         mujoco.mjv_updateScene(self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = self._fog and not segmentation
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
         self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
 

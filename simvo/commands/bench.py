@@ -1,0 +1,46 @@
+"""``simvo bench WHAT``: run a benchmark and write its section of BENCHMARKS.md."""
+
+from __future__ import annotations
+
+NAME = "bench"
+HELP = "run a benchmark (render, train, evaluate, stream, env) and update BENCHMARKS.md"
+
+#: what -> (module under simvo.bench, function, section title)
+BENCHES = {
+    "render": ("render", "bench_render", "Rendering: frames written per second, simvo vs PyBullet TinyRenderer"),
+    "train": ("train", "bench_train", "Training: segments per second, peak memory, forward time"),
+    "evaluate": ("evaluate", "bench_evaluate", "Evaluation: time per 1,000 frames"),
+    "stream": ("stream", "bench_stream", "Streaming: frames per second, recompute-every-window vs cached engine"),
+    "env": ("env", "bench_env", "Closed loop: env steps per second and real-time factor"),
+}
+
+
+def add_arguments(p) -> None:
+    p.add_argument("what", choices=sorted(BENCHES), help="which benchmark")
+    p.add_argument("--out", default="BENCHMARKS.md", help="the markdown file to update")
+    p.add_argument("--quick", action="store_true", help="fewer frames/iterations (a smoke run; figures are noisier)")
+
+
+def run(args) -> int:
+    import importlib
+
+    from simvo.bench import markdown_table, write_section
+    from simvo.errors import ConfigError
+
+    mod_name, fn_name, title = BENCHES[args.what]
+    try:
+        mod = importlib.import_module(f"simvo.bench.{mod_name}")
+    except ModuleNotFoundError as exc:
+        raise ConfigError(f"benchmark '{args.what}' is not available in this build ({exc.name})") from None
+    fn = getattr(mod, fn_name)
+    rows = fn(quick=args.quick) if "quick" in fn.__code__.co_varnames else fn()
+    notes = getattr(mod, "__doc__", "") or ""
+    body = markdown_table(rows)
+    summary = getattr(mod, "summarize", None)
+    if summary is not None:
+        body += "\n" + summary(rows)
+    body += "\n" + "\n".join(f"> {line}" if line else ">" for line in notes.strip().splitlines()) + "\n"
+    path = write_section(args.what, title, body, path=args.out)
+    print(body)
+    print(f"updated {path}")
+    return 0

@@ -1,0 +1,51 @@
+"""``simvo generate``: fly planned flights in a MuJoCo scene and write a Mid-Air-format dataset."""
+
+from __future__ import annotations
+
+NAME = "generate"
+HELP = "render synthetic flights into a Mid-Air-format dataset (default: a short ci_small flight into ./data)"
+DESCRIPTION = (
+    "Fly planned flights with the physically simulated quadrotor, render them off-screen and write "
+    "<out>/<Scene>/<climate>/sensor_records.hdf5 plus image folders in the Mid-Air layout. Re-running "
+    "skips trajectories that are complete; a killed run leaves nothing half-written."
+)
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--scene", default="ci_small", help="scene name under scenes/ (ci_small, outdoor, urban)")
+    p.add_argument("--flight", dest="flights", action="append", default=None,
+                   help="flight spec name under flights/ or a YAML path; repeat for several (default: ci_small_short)")
+    p.add_argument("--climates", "--conditions", dest="climates", default="sunny",
+                   help="comma-separated Mid-Air climates: sunny,sunset,foggy,cloudy and seasons spring,fall,winter")
+    p.add_argument("--seasons", default="", help="extra season climates to add (spring,fall,winter)")
+    p.add_argument("--resolution", type=int, default=256, help="square image size in pixels (Mid-Air: 1024)")
+    p.add_argument("--views", default=",".join(("color_left", "depth", "segmentation")),
+                   help="comma-separated views, or 'all' (adds color_right, color_down, normals, stereo_disparity, stereo_occlusion)")
+    p.add_argument("--seed", type=int, default=0, help="seed of flight i is seed + i (random flights, sensor noise)")
+    p.add_argument("--count", type=int, default=1, help="flights per flight spec (random specs draw a new path each)")
+    p.add_argument("--out", default="data", help="dataset root")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes (one trajectory each)")
+    p.add_argument("--shard", default=None, help="i/N: only this share of the job list (cluster job arrays)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args) -> int:
+    import sys
+
+    from simvo.generate import generate, parse_shard, plan_jobs
+
+    climates = [c for c in args.climates.split(",") if c] + [s for s in args.seasons.split(",") if s]
+    jobs = plan_jobs(scene=args.scene, flights=args.flights or ["ci_small_short"], climates=climates,
+                     count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
+                     out_root=args.out, shard=parse_shard(args.shard))
+    results = generate(jobs, workers=args.workers, show_progress=not args.quiet)
+    failed = [r for r in results if r.status == "failed"]
+    for r in results:
+        where = f"{r.job.climate_dir}/{r.job.trajectory}"
+        if r.status == "written":
+            print(f"wrote {where}: {r.frames} frames in {r.seconds:.1f} s ({r.frames / max(r.seconds, 1e-9):.1f} fps)")
+        elif r.status == "skipped":
+            print(f"skipped {where}: {r.message}")
+        else:
+            print(f"simvo: error: {where}: {r.message}", file=sys.stderr)
+    return 2 if failed else 0

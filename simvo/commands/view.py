@@ -1,0 +1,25 @@
+"""``simvo view``: a rerun recording (.rrd) of a dataset folder."""
+
+from __future__ import annotations
+
+NAME = "view"
+HELP = "write a rerun recording (.rrd) of a Mid-Air-format dataset: images, depth, ground-truth path and camera"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("path", help="dataset root or one <Scene>/<climate> folder")
+    p.add_argument("--out", default=None, help="output .rrd (default: <path>/view.rrd); open it with `rerun FILE`")
+    p.add_argument("--trajectory", default=None, help="only this trajectory, e.g. trajectory_0000")
+    p.add_argument("--max-frames", type=int, default=None, help="at most this many frames per trajectory")
+    p.add_argument("--every", type=int, default=1, help="log every n-th frame")
+    p.add_argument("--spawn", action="store_true", help="open a rerun viewer instead of writing a file (needs a display)")
+
+
+def run(args) -> int:
+    from simvo.view import record_dataset
+
+    out = record_dataset(args.path, args.out, trajectory=args.trajectory, max_frames=args.max_frames,
+                         every=max(1, args.every), spawn=args.spawn)
+    if out is not None:
+        print(f"wrote {out} (open it with: rerun {out})")
+    return 0

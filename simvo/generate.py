@@ -1,0 +1,325 @@
+"""Synthetic Mid-Air datasets: fly, render and write flights (the ``simvo generate`` job).
+
+Data flow per trajectory: scene + flight spec -> physics flight at 100 Hz (``simvo.sim``) ->
+Mid-Air ground truth, IMU and GPS (``simvo.sensors``) -> off-screen renders at 25 Hz ->
+``<out>/<Scene>/<climate>/`` through the Mid-Air writer (``simvo.io.midair``).
+
+A *climate* is a Mid-Air condition (sunny, sunset, foggy, cloudy) or a season (spring, fall,
+winter, rendered in sunny light). The thousands digit of the trajectory number encodes it as in
+Mid-Air; the same physical flight is rendered once per climate.
+
+Robustness: every trajectory's images go to hidden temporary folders that are renamed when the
+trajectory is whole, and its HDF5 group is added last (atomically, see
+:func:`simvo.io.midair.write_trajectory`). Re-running skips trajectories whose group exists, so a
+killed run resumes where it stopped and leaves nothing half-written.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from simvo.errors import ConfigError, SimulationError, SimvoError
+
+#: Mid-Air's condition digits (Kite) and season digits (PLE).
+CLIMATE_DIGIT: dict[str, int] = {
+    "sunny": 0, "sunset": 1, "foggy": 2, "cloudy": 3, "spring": 4, "fall": 5, "winter": 6,
+}
+SEASONS = ("spring", "fall", "winter")
+#: Views written by default; ``all`` adds the stereo pair products, normals and the down camera.
+DEFAULT_VIEWS = ("color_left", "depth", "segmentation")
+ALL_VIEWS = ("color_left", "color_right", "color_down", "depth", "segmentation", "normals",
+             "stereo_disparity", "stereo_occlusion")
+CAMERA_RATE_HZ = 25.0
+GT_RATE_HZ = 100.0
+
+
+def climate_condition_season(climate: str) -> tuple[str, str]:
+    """Map a climate name to the scene builder's (condition, season)."""
+    if climate not in CLIMATE_DIGIT:
+        raise ConfigError(f"unknown climate {climate!r}; choose from {', '.join(CLIMATE_DIGIT)}")
+    return ("sunny", climate) if climate in SEASONS else (climate, "summer")
+
+
+def parse_views(views: Sequence[str] | str) -> tuple[str, ...]:
+    """Validate a view list (``"all"`` expands to every Mid-Air view we render)."""
+    if isinstance(views, str):
+        views = [v for v in views.split(",") if v]
+    if list(views) == ["all"]:
+        return ALL_VIEWS
+    bad = [v for v in views if v not in ALL_VIEWS]
+    if bad:
+        raise ConfigError(f"unknown view(s) {bad}; choose from {', '.join(ALL_VIEWS)} or 'all'")
+    if "color_left" not in views:
+        raise ConfigError("the views must include color_left (the VO camera)")
+    return tuple(dict.fromkeys(views))
+
+
+def parse_shard(text: str | None) -> tuple[int, int]:
+    """``"i/N"`` (1-based i) -> (i-1, N)."""
+    if not text:
+        return 0, 1
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise ConfigError(f"--shard must look like 2/8, got {text!r}") from None
+    if not 1 <= i <= n:
+        raise ConfigError(f"--shard {text}: need 1 <= i <= N")
+    return i - 1, n
+
+
+@dataclass(frozen=True)
+class Job:
+    """One trajectory to write: a flight (spec + index) rendered under one climate."""
+
+    scene: str
+    flight: str  # spec name or path
+    flight_index: int
+    climate: str
+    seed: int
+    resolution_px: int
+    views: tuple[str, ...]
+    out_root: str
+
+    @property
+    def number(self) -> int:
+        return CLIMATE_DIGIT[self.climate] * 1000 + self.flight_index
+
+    @property
+    def trajectory(self) -> str:
+        return f"trajectory_{self.number:04d}"
+
+    @property
+    def climate_dir(self) -> Path:
+        return Path(self.out_root) / self.scene / self.climate
+
+
+@dataclass
+class JobResult:
+    job: Job
+    status: str  # "written" | "skipped" | "failed"
+    frames: int = 0
+    seconds: float = 0.0
+    message: str = ""
+
+
+def plan_jobs(*, scene: str, flights: Sequence[str], climates: Sequence[str], count: int, seed: int,
+              resolution_px: int, views: Sequence[str], out_root, shard: tuple[int, int] = (0, 1)) -> list[Job]:
+    """The deterministic job list (flights x count x climates), then this shard's share of it."""
+    if count < 1:
+        raise ConfigError("--count must be at least 1")
+    if count * len(flights) > 1000:
+        raise ConfigError("at most 1000 flights per climate (Mid-Air numbers them 000-999)")
+    if not 16 <= resolution_px <= 4096:
+        raise ConfigError(f"resolution {resolution_px} px is outside 16..4096")
+    for c in climates:
+        climate_condition_season(c)
+    views = parse_views(views)
+    jobs = []
+    index = 0
+    for flight in flights:
+        for k in range(count):
+            for climate in climates:
+                jobs.append(Job(scene, flight, index, climate, seed + index, resolution_px, views, str(out_root)))
+            index += 1
+    i, n = shard
+    return jobs[i::n]
+
+
+# ----------------------------------------------------------------------------- one trajectory
+
+
+@dataclass
+class _Flight:
+    record: object  # simvo.sim.physics.FlightRecord
+    gt: object  # simvo.sensors.groundtruth.MidAirGroundTruth
+    imu: object
+    gps: object
+    frame_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+
+
+def fly(job: Job):
+    """Simulate the job's flight and its sensors (deterministic in ``job.seed``); no rendering."""
+    from simvo.sensors import groundtruth, gps, imu
+    from simvo.sim.flight_spec import load_flight_spec
+    from simvo.sim.physics import simulate_flight
+    from simvo.sim.scene import build_scene
+
+    condition, season = climate_condition_season(job.climate)
+    bundle = build_scene(job.scene, condition=condition, season=season, seed=0,
+                         render_size=(job.resolution_px, job.resolution_px))
+    spec = load_flight_spec(job.flight)
+    # Mid-Air's rates are fixed: 100 Hz ground truth, 25 Hz camera (physics and control from the spec).
+    record = simulate_flight(bundle, spec, gt_rate_hz=int(GT_RATE_HZ), seed=job.seed)
+    gt = groundtruth.midair_groundtruth(record.position_xyz, record.quat_wxyz, GT_RATE_HZ)
+    rng = np.random.default_rng([job.seed, 7])  # sensor noise: same for every climate of a flight
+    imu_r = imu.simulate_imu(gt.rotmats, gt.acceleration_ned, gt.angular_velocity_world,
+                             imu.ImuNoiseModel.sample(rng), rng)
+    gps_r = gps.simulate_gps(gt.position_ned, gt.velocity_ned, GT_RATE_HZ, rng)
+    step = int(GT_RATE_HZ / CAMERA_RATE_HZ)
+    frames = (len(record.position_xyz) - 1) // step + 1
+    return bundle, _Flight(record, gt, imu_r, gps_r, np.arange(frames) * step)
+
+
+def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame: int, K: np.ndarray,
+                       baseline_m: float) -> None:
+    from simvo.io import images
+    from simvo.sensors import camera
+
+    wanted = set(view_dirs)
+    need_left_depth = bool(wanted & {"depth", "normals", "stereo_disparity", "stereo_occlusion"})
+    left = renderer.render(data, "color_left", color=True, depth=need_left_depth,
+                           segmentation="segmentation" in wanted)
+    name = f"{frame:06d}"
+    images.write_color_jpeg(view_dirs["color_left"] / f"{name}.JPEG", left.color_rgb)
+    if "depth" in wanted:
+        images.write_depth_png(view_dirs["depth"] / f"{name}.PNG", left.depth_m)
+    if "segmentation" in wanted:
+        images.write_label_png(view_dirs["segmentation"] / f"{name}.PNG", bundle.class_image(left.geom_id))
+    if "normals" in wanted:
+        images.write_normals_png(view_dirs["normals"] / f"{name}.PNG", camera.normals_from_depth(left.depth_m, K))
+    if "stereo_disparity" in wanted:
+        images.write_disparity_png(view_dirs["stereo_disparity"] / f"{name}.PNG",
+                                   camera.disparity_from_depth(left.depth_m, K[0, 0], baseline_m))
+    if wanted & {"color_right", "stereo_occlusion"}:
+        right = renderer.render(data, "color_right", color="color_right" in wanted,
+                                depth="stereo_occlusion" in wanted)
+        if "color_right" in wanted:
+            images.write_color_jpeg(view_dirs["color_right"] / f"{name}.JPEG", right.color_rgb)
+        if "stereo_occlusion" in wanted:
+            occ = camera.stereo_occlusion(left.depth_m, right.depth_m, K[0, 0], baseline_m)
+            images.write_label_png(view_dirs["stereo_occlusion"] / f"{name}.PNG", occ)
+    if "color_down" in wanted:
+        down = renderer.render(data, "color_down", color=True, depth=False)
+        images.write_color_jpeg(view_dirs["color_down"] / f"{name}.JPEG", down.color_rgb)
+
+
+def camera_local_positions(model) -> dict[str, np.ndarray]:
+    """Body-frame (FRD) offsets of the drone's cameras, from the model (for ``local_position``)."""
+    import mujoco
+
+    from simvo import geometry as geo
+
+    out = {}
+    for view in ("color_left", "color_right", "color_down"):
+        cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, view)
+        if cid >= 0:
+            out[view] = geo.R_FRD_FLU @ np.asarray(model.cam_pos[cid], dtype=np.float64)
+    return out
+
+
+def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResult:
+    """Fly, render and write one trajectory; skip it when its HDF5 group already exists."""
+    import time
+
+    import mujoco
+
+    from simvo import geometry as geo
+    from simvo.io import midair
+    from simvo.io.atomic import atomic_path
+    from simvo.sim.render import OffscreenRenderer
+
+    t0 = time.perf_counter()
+    climate_dir = job.climate_dir
+    if midair.has_trajectory(climate_dir, job.trajectory):
+        return JobResult(job, "skipped", message="already complete")
+    bundle, flight = fly(job)
+    model = bundle.model
+    data = mujoco.MjData(model)
+    W = job.resolution_px
+    K = geo.intrinsics_from_fov(W, W, 90.0)
+    local = camera_local_positions(model)
+    baseline_m = float(np.linalg.norm(local.get("color_right", np.array([0.0, 1.0, 0.0])) - local["color_left"]))
+
+    final_dirs = {v: climate_dir / v / job.trajectory for v in job.views}
+    tmp_dirs = {v: d.with_name(f".{d.name}.tmp-{os.getpid()}") for v, d in final_dirs.items()}
+    try:
+        for d in tmp_dirs.values():
+            shutil.rmtree(d, ignore_errors=True)
+            d.mkdir(parents=True)
+        with OffscreenRenderer(model, W, W) as renderer:
+            for frame, row in enumerate(flight.frame_rows):
+                data.qpos[:] = flight.record.qpos[row]
+                data.qvel[:] = 0.0
+                mujoco.mj_forward(model, data)
+                _write_frame_views(renderer, bundle, data, tmp_dirs, frame, K, baseline_m)
+                if progress is not None:
+                    progress(1)
+        for v, d in final_dirs.items():
+            if d.exists():
+                shutil.rmtree(d)  # left by a run killed between renaming and writing the group
+            os.replace(tmp_dirs[v], d)
+    finally:
+        for d in tmp_dirs.values():
+            shutil.rmtree(d, ignore_errors=True)
+
+    n_frames = len(flight.frame_rows)
+    g_rows = flight.frame_rows[-1] + 1
+    gt, imu_r, gps_r = flight.gt, flight.imu, flight.gps
+    rec = midair.TrajectoryRecord(
+        position=gt.position_ned[:g_rows], velocity=gt.velocity_ned[:g_rows],
+        acceleration=gt.acceleration_ned[:g_rows], attitude_wxyz=gt.attitude_wxyz[:g_rows],
+        angular_velocity_world=gt.angular_velocity_world[:g_rows],
+        imu=midair.ImuRecord(imu_r.accelerometer[:g_rows], imu_r.gyroscope[:g_rows],
+                             imu_r.acc_init_bias_est, imu_r.gyr_init_bias_est),
+        gps=midair.GpsRecord(gps_r.position, gps_r.velocity, gps_r.GDOP, gps_r.HDOP, gps_r.PDOP, gps_r.VDOP,
+                             gps_r.no_vis_sats),
+        camera_paths={v: [midair.image_relpath(v, job.trajectory, i) for i in range(n_frames)] for v in job.views},
+        camera_local_positions={v: local.get(v if v.startswith("color") else "color_left", np.zeros(3))
+                                for v in job.views},
+    )
+    midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False)
+    _write_scene_sidecar(climate_dir, job, bundle)
+    return JobResult(job, "written", n_frames, time.perf_counter() - t0)
+
+
+def _write_scene_sidecar(climate_dir: Path, job: Job, bundle) -> None:
+    """``simvo_scene.json`` beside the HDF5 file: what produced it (scene, classes, camera)."""
+    import json
+
+    from simvo.io.atomic import atomic_write_text
+
+    meta = {
+        "scene": job.scene, "climate": job.climate, "resolution_px": job.resolution_px, "fov_deg": 90.0,
+        "camera_rate_hz": CAMERA_RATE_HZ, "groundtruth_rate_hz": GT_RATE_HZ,
+        "segmentation_classes": {name: i for i, name in enumerate(bundle.class_names)},
+        "generator": "simvo generate",
+    }
+    atomic_write_text(climate_dir / "simvo_scene.json", json.dumps(meta, indent=2) + "\n")
+
+
+def _run_job_safely(job: Job) -> JobResult:
+    try:
+        return run_job(job)
+    except SimvoError as exc:
+        return JobResult(job, "failed", message=str(exc))
+
+
+def generate(jobs: Iterable[Job], workers: int = 1, show_progress: bool = True) -> list[JobResult]:
+    """Run jobs, in ``workers`` processes when more than one; failures are collected, not raised."""
+    from tqdm import tqdm
+
+    jobs = list(jobs)
+    results: list[JobResult] = []
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            desc = f"{job.scene}/{job.climate}/{job.trajectory}"
+            with tqdm(desc=desc, unit="frame", disable=not show_progress, leave=True) as bar:
+                try:
+                    results.append(run_job(job, progress=bar.update))
+                except SimvoError as exc:
+                    results.append(JobResult(job, "failed", message=str(exc)))
+        return results
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")  # a fresh GL context per process
+    with ctx.Pool(processes=workers) as pool, tqdm(total=len(jobs), unit="traj", disable=not show_progress) as bar:
+        for res in pool.imap_unordered(_run_job_safely, jobs):
+            results.append(res)
+            bar.update(1)
+    return results

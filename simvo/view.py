@@ -1,0 +1,107 @@
+"""A rerun recording of a Mid-Air-format dataset folder (the ``simvo view`` job).
+
+Logs, over a ``frame`` timeline at camera rate: the colour image (JPEG bytes, not re-encoded),
+depth in metres, segmentation, the ground-truth camera pose with its pinhole frustum, and the
+whole ground-truth path. World axes are Mid-Air's NED (rerun: right-handed, z down); the camera
+uses OpenCV axes (rerun's RDF).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from simvo import geometry as geo
+from simvo.errors import FormatError
+from simvo.io import images, midair
+
+
+def _select(root: Path, trajectory: str | None) -> list[tuple[Path, str]]:
+    climates = midair.find_climates(root)
+    if not climates:
+        raise FormatError(f"{root}: no sensor_records.hdf5 found (not a Mid-Air-format dataset)")
+    out = []
+    for c in climates:
+        with midair.open_climate(c) as clim:
+            for name in clim.trajectory_names:
+                if trajectory is None or name == trajectory:
+                    out.append((c, name))
+    if not out:
+        raise FormatError(f"{root}: no trajectory named {trajectory}")
+    return out
+
+
+def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_frames: int | None = None,
+                   every: int = 1, spawn: bool = False, show_progress: bool = True) -> Path | None:
+    """Write a ``.rrd`` recording of every (or one) trajectory under ``root``; returns its path.
+
+    Args:
+        root: a dataset root or one climate folder.
+        out_rrd: output file (default ``<root>/view.rrd``); ignored when ``spawn`` is True.
+        trajectory: only this trajectory name.
+        max_frames: stop each trajectory after this many frames.
+        every: log every n-th frame.
+        spawn: open a rerun viewer instead of writing a file (needs a display).
+    """
+    import rerun as rr
+    from tqdm import tqdm
+
+    from simvo.io.atomic import atomic_path
+
+    root = Path(root)
+    selection = _select(root, trajectory)
+    rr.init("simvo_view", spawn=spawn)
+    out_path = None
+    tmp_ctx = None
+    if not spawn:
+        out_path = Path(out_rrd) if out_rrd else root / "view.rrd"
+        tmp_ctx = atomic_path(out_path)
+        tmp = tmp_ctx.__enter__()
+        rr.save(str(tmp))
+    try:
+        rr.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
+        for climate_dir, name in selection:
+            with midair.open_climate(climate_dir) as clim:
+                traj = clim.trajectory(name)
+                gt = traj.groundtruth("camera").trajectory
+                T_w_cam = geo.body_to_camera_poses(gt.as_matrices(), traj.T_body_cam("color_left"))
+                base = f"world/{climate_dir.name}/{name}"
+                rr.log(f"{base}/groundtruth_path", rr.LineStrips3D([gt.positions_xyz], colors=[[40, 200, 80]]), static=True)
+                views = set(traj.views)
+                color = traj.image_paths("color_left")
+                depth = traj.image_paths("depth") if "depth" in views else None
+                seg = traj.image_paths("segmentation") if "segmentation" in views else None
+                n = len(color) if max_frames is None else min(len(color), max_frames)
+                first = images.read_color(color[0])
+                h, w = first.shape[:2]
+                K = geo.intrinsics_from_fov(w, h, 90.0)
+                for j in tqdm(range(0, n, every), desc=f"{climate_dir.name}/{name}", disable=not show_progress):
+                    rr.set_time("frame", sequence=j)
+                    rr.set_time("time", duration=float(gt.timestamps_s[j]))
+                    rr.log(f"{base}/camera", rr.Transform3D(translation=T_w_cam[j, :3, 3], mat3x3=T_w_cam[j, :3, :3]))
+                    rr.log(f"{base}/camera/image", rr.Pinhole(image_from_camera=K, resolution=[w, h],
+                                                              camera_xyz=rr.ViewCoordinates.RDF))
+                    rr.log(f"{base}/camera/image/rgb", rr.EncodedImage(contents=color[j].read_bytes(), media_type="image/jpeg"))
+                    if depth is not None:
+                        rr.log(f"{base}/camera/image/depth", rr.DepthImage(images.read_depth(depth[j]), meter=1.0))
+                    if seg is not None:
+                        rr.log(f"{base}/camera/image/segmentation", rr.SegmentationImage(images.read_label_png(seg[j])))
+                    rr.log(f"{base}/position", rr.Points3D([gt.positions_xyz[j]], radii=[0.2], colors=[[255, 80, 40]]))
+        if tmp_ctx is not None:
+            rr.disconnect() if hasattr(rr, "disconnect") else None
+            tmp_ctx.__exit__(None, None, None)
+    except BaseException as exc:
+        if tmp_ctx is not None:
+            tmp_ctx.__exit__(type(exc), exc, exc.__traceback__)
+        raise
+    return out_path
+
+
+def rrd_is_valid(path) -> bool:
+    """True when ``path`` starts with rerun's file magic (a cheap integrity check for tests)."""
+    head = Path(path).read_bytes()[:4]
+    return head in (b"RRF2", b"RRF1", b"RRF0")
+
+
+__all__ = ["record_dataset", "rrd_is_valid", "np"]

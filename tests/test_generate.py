@@ -1,0 +1,251 @@
+"""simvo generate end to end: analytic render goldens, ground truth that matches the pixels,
+determinism, sensor agreement, resumability and clear failures."""
+
+from __future__ import annotations
+
+import textwrap
+
+import mujoco
+import numpy as np
+import pytest
+
+from simvo import geometry as geo
+from simvo.errors import ConfigError
+from simvo.generate import Job, fly, generate, plan_jobs, run_job
+from simvo.io import images, midair
+from simvo.sensors import camera
+from simvo.sim.render import OffscreenRenderer
+from simvo.sim.scene import SCENES_DIR
+
+SIZE = 64
+
+SHORT_FLIGHT = textwrap.dedent("""
+    name: test_short
+    type: waypoints
+    scene: ci_small
+    yaw: {mode: velocity}
+    max_accel_mps2: 4.0
+    waypoints:
+      - {position_m: [-14.0, -8.0, 2.0]}
+      - {position_m: [-9.0, -9.0, 2.5], speed_mps: 4.0}
+      - {position_m: [-5.0, -7.0, 3.0], speed_mps: 4.0}
+""")
+
+RANDOM_FLIGHT = textwrap.dedent("""
+    name: test_random
+    type: random
+    scene: ci_small
+    duration_s: 8.0
+    climb_rate_mps: 4.0
+    speed_mps: [3.0, 5.0]
+    altitude_agl_m: [13.0, 16.0]
+    turn_rate_deg_s: [-30.0, 30.0]
+    maneuver_s: [1.0, 2.0]
+    boundary_margin_m: 6.0
+""")
+
+
+@pytest.fixture(scope="module")
+def flight_yaml(tmp_path_factory):
+    d = tmp_path_factory.mktemp("flights")
+    (d / "short.yaml").write_text(SHORT_FLIGHT)
+    (d / "random.yaml").write_text(RANDOM_FLIGHT)
+    return d
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory, flight_yaml):
+    out = tmp_path_factory.mktemp("data")
+    jobs = plan_jobs(scene="ci_small", flights=[str(flight_yaml / "short.yaml")], climates=["sunny", "foggy"],
+                     count=1, seed=3, resolution_px=SIZE, views="all", out_root=out)
+    results = generate(jobs, show_progress=False)
+    assert [r.status for r in results] == ["written", "written"], [r.message for r in results]
+    return out
+
+
+# ----------------------------------------------------------------------------- analytic goldens
+
+GOLDEN_XML = """
+<mujoco>
+  <include file="{drone}"/>
+  <visual><global offwidth="64" offheight="64"/><quality shadowsize="0" offsamples="0"/></visual>
+  <worldbody>
+    <light pos="0 0 50" dir="0 0 -1" directional="true"/>
+    <geom name="wall" type="plane" pos="{wall_x} 0 0" zaxis="-1 0 0" size="200 200 0.1" rgba="0.5 0.5 0.5 1"/>
+    <geom name="marker" type="sphere" pos="{mx} {my} {mz}" size="0.5" rgba="1 0 0 1" contype="0" conaffinity="0"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _golden_model(wall_x, marker):
+    xml = GOLDEN_XML.format(drone=SCENES_DIR / "drone" / "drone.xml", wall_x=wall_x, mx=marker[0], my=marker[1], mz=marker[2])
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+def test_plane_at_known_distance_renders_that_depth():
+    model = _golden_model(wall_x=12.0, marker=(50, 50, 50))
+    data = mujoco.MjData(model)
+    data.qpos[:3] = [2.0, 0.0, 1.0]  # 10 m in front of the wall, level, facing +x
+    data.qpos[3:7] = [1, 0, 0, 0]
+    mujoco.mj_forward(model, data)
+    with OffscreenRenderer(model, SIZE, SIZE) as r:
+        depth = r.render(data, "color_left", color=False, depth=True).depth_m
+    # planar depth of a fronto-parallel plane is constant: 10 m everywhere
+    np.testing.assert_allclose(depth, 10.0, rtol=1e-4)
+
+
+def test_marker_appears_where_K_and_the_ground_truth_pose_predict(rng):
+    marker_zup = np.array([8.0, -1.5, 2.5])
+    model = _golden_model(wall_x=30.0, marker=marker_zup)
+    data = mujoco.MjData(model)
+    K = geo.intrinsics_from_fov(SIZE, SIZE, 90.0)
+    with OffscreenRenderer(model, SIZE, SIZE) as r:
+        for _ in range(5):
+            p = np.array([0.0, 0.0, 2.0]) + rng.normal(0, 0.5, 3)
+            R = geo.rot_z(rng.uniform(-0.3, 0.3)) @ geo.rot_y(rng.uniform(-0.2, 0.2)) @ geo.rot_x(rng.uniform(-0.3, 0.3))
+            data.qpos[:3] = p
+            data.qpos[3:7] = geo.rotmat_to_quat(R)
+            mujoco.mj_forward(model, data)
+            rgb = r.render(data, "color_left").color_rgb.astype(float)
+            red = (rgb[..., 0] > rgb[..., 1] + 50) & (rgb[..., 0] > rgb[..., 2] + 50)
+            assert red.sum() >= 5
+            vs, us = np.nonzero(red)
+            observed = np.array([us.mean() + 0.5, vs.mean() + 0.5])
+            # prediction through the Mid-Air frames: z-up/FLU -> NED/FRD -> body->camera -> K
+            R_ned, p_ned = geo.zup_flu_to_ned_frd(R, p)
+            T_w_cam = geo.body_to_camera_poses(geo.se3_from_rt(R_ned, p_ned))
+            uv, z = geo.project_points(K, geo.se3_inverse(T_w_cam), (geo.R_NED_ZUP @ marker_zup)[None])
+            assert z[0] > 0
+            np.testing.assert_allclose(observed, uv[0], atol=0.75)
+
+
+# ----------------------------------------------------------------------------- the dataset
+
+
+def test_dataset_reads_back_with_every_view(dataset):
+    for climate in ("sunny", "foggy"):
+        with midair.open_climate(dataset / "ci_small" / climate) as c:
+            name = f"trajectory_{midair.trajectory_name(0 if climate == 'sunny' else 2000)[-4:]}"
+            t = c.trajectory(name)
+            f, g = t.num_frames, t.num_gt_rows
+            assert g == 4 * (f - 1) + 1 and f > 30
+            assert set(t.views) == set(midair.VIEW_EXTENSIONS)
+            np.testing.assert_array_equal(t.camera_local_position("color_right"), [0, 1, 0])
+            img = images.read_color(t.image_paths("color_left")[0])
+            assert img.shape == (SIZE, SIZE, 3)
+            seg = images.read_label_png(t.image_paths("segmentation")[0])
+            assert len(np.unique(seg)) >= 2
+    # the same flight under both climates, different pixels
+    a = midair.open_climate(dataset / "ci_small" / "sunny").trajectory(0)
+    b = midair.open_climate(dataset / "ci_small" / "foggy").trajectory(2000)
+    np.testing.assert_array_equal(a.read_record().position, b.read_record().position)
+    assert a.image_paths()[5].read_bytes() != b.image_paths()[5].read_bytes()
+
+
+def test_ground_truth_matches_pixels(dataset):
+    """Warping frame i into i+1 with depth and the recorded pose beats no warp by a wide margin."""
+    t = midair.open_climate(dataset / "ci_small" / "sunny").trajectory(0)
+    P = t.kitti_poses().as_matrices()
+    K = geo.intrinsics_from_fov(SIZE, SIZE, 90.0)
+    color, depth = t.image_paths("color_left"), t.image_paths("depth")
+    ratios = []
+    for i in range(5, t.num_frames - 1, 7):
+        src = images.read_color(color[i]).astype(np.float32)
+        tgt = images.read_color(color[i + 1]).astype(np.float32)
+        T_src_tgt = geo.se3_inverse(P[i]) @ P[i + 1]
+        warped, valid = camera.warp_to_target(src, images.read_depth(depth[i + 1]), K, T_src_tgt)
+        err_warp = np.abs(warped - tgt)[valid].mean()
+        err_none = np.abs(src - tgt)[valid].mean()
+        ratios.append(err_none / err_warp)
+    # measured: median ratio about 3-4 at 64 px (JPEG noise and resampling bound the warp error)
+    print("warp error ratios", np.round(ratios, 2))
+    assert np.median(ratios) > 2.0, ratios
+
+
+def test_velocities_and_imu_agree_with_physics(dataset, flight_yaml):
+    t = midair.open_climate(dataset / "ci_small" / "sunny").trajectory(0)
+    rec = t.read_record()
+    job = Job("ci_small", str(flight_yaml / "short.yaml"), 0, "sunny", 3, SIZE, ("color_left",), str(dataset))
+    _, flight = fly(job)
+    g = rec.position.shape[0]
+    # finite-difference velocity vs the simulator's own velocity, rotated into the Mid-Air world
+    R_W_zup = flight.gt.T_start_zup[:3, :3].T
+    v_true = flight.record.velocity_xyz[:g] @ R_W_zup.T
+    assert np.abs(rec.velocity[1:-1] - v_true[1:-1]).max() < 0.02
+    # accelerometer minus the noise-free specific force is the bias plus white noise
+    R = midair.open_climate(dataset / "ci_small" / "sunny").trajectory(0).groundtruth("imu").trajectory.rotmats
+    f_body = np.einsum("nji,nj->ni", R, rec.acceleration - [0, 0, 9.81])
+    resid = rec.imu.accelerometer - f_body - flight.imu.acc_bias[:g]
+    assert resid.std() < 3 * 0.2  # the largest noise std the Mid-Air model draws is 0.2 m/s^2
+    np.testing.assert_allclose(resid.std(), np.std(flight.imu.accelerometer[:g] - f_body - flight.imu.acc_bias[:g]))
+
+
+def test_same_seed_same_files_different_seed_different_flight(tmp_path, flight_yaml):
+    spec = str(flight_yaml / "random.yaml")
+    outs = []
+    for name, seed in (("a", 11), ("b", 11), ("c", 12)):
+        jobs = plan_jobs(scene="ci_small", flights=[spec], climates=["sunny"], count=1, seed=seed,
+                         resolution_px=16, views="color_left", out_root=tmp_path / name)
+        assert generate(jobs, show_progress=False)[0].status == "written"
+        outs.append(midair.open_climate(tmp_path / name / "ci_small" / "sunny").trajectory(0))
+    a, b, c = outs
+    ra, rb, rc = a.read_record(), b.read_record(), c.read_record()
+    for key in ("position", "attitude_wxyz", "angular_velocity_world"):
+        np.testing.assert_array_equal(getattr(ra, key), getattr(rb, key))
+    np.testing.assert_array_equal(ra.imu.accelerometer, rb.imu.accelerometer)
+    assert [p.read_bytes() for p in a.image_paths()] == [p.read_bytes() for p in b.image_paths()]
+    n = min(len(ra.position), len(rc.position))
+    assert np.abs(ra.position[:n] - rc.position[:n]).max() > 0.5
+
+
+def test_rerun_skips_complete_and_cleans_leftovers(tmp_path, flight_yaml):
+    jobs = plan_jobs(scene="ci_small", flights=[str(flight_yaml / "short.yaml")], climates=["sunny"], count=1, seed=0,
+                     resolution_px=32, views="color_left,depth", out_root=tmp_path)
+    climate = tmp_path / "ci_small" / "sunny"
+    # what a killed run leaves: a half-written hidden image folder and no HDF5 group
+    stale = climate / "color_left" / ".trajectory_0000.tmp-999"
+    stale.mkdir(parents=True)
+    (stale / "000000.JPEG").write_bytes(b"partial")
+    (climate / "color_left" / "trajectory_0000").mkdir()
+    assert generate(jobs, show_progress=False)[0].status == "written"
+    assert generate(jobs, show_progress=False)[0].status == "skipped"
+    t = midair.open_climate(climate).trajectory(0)
+    assert all(p.is_file() for p in t.image_paths("depth"))
+    assert len(list((climate / "color_left" / "trajectory_0000").iterdir())) == t.num_frames
+
+
+def test_collision_is_reported_and_nothing_written(tmp_path):
+    spec = tmp_path / "crash.yaml"
+    spec.write_text(SHORT_FLIGHT.replace("[-5.0, -7.0, 3.0]", "[-5.0, -7.0, -2.0]").replace("test_short", "crash"))
+    jobs = plan_jobs(scene="ci_small", flights=[str(spec)], climates=["sunny"], count=1, seed=0,
+                     resolution_px=32, views="color_left", out_root=tmp_path / "out")
+    res = generate(jobs, show_progress=False)[0]
+    assert res.status == "failed" and ("touched" in res.message or "collision" in res.message.lower()
+                                       or "ground" in res.message), res.message
+    assert not (tmp_path / "out" / "ci_small" / "sunny" / midair.SENSOR_RECORDS).exists()
+    assert not list((tmp_path / "out").rglob("*.JPEG"))
+
+
+def test_job_planning_and_bad_options():
+    jobs = plan_jobs(scene="ci_small", flights=["a", "b"], climates=["sunny", "cloudy", "winter"], count=2, seed=5,
+                     resolution_px=64, views="color_left", out_root="/x")
+    assert len(jobs) == 12
+    assert sorted({j.number for j in jobs}) == [0, 1, 2, 3, 3000, 3001, 3002, 3003, 6000, 6001, 6002, 6003]
+    shard = plan_jobs(scene="ci_small", flights=["a", "b"], climates=["sunny"], count=2, seed=5, resolution_px=64,
+                      views="color_left", out_root="/x", shard=(1, 2))
+    assert [j.flight_index for j in shard] == [1, 3]
+    with pytest.raises(ConfigError, match="unknown climate"):
+        plan_jobs(scene="ci_small", flights=["a"], climates=["rainy"], count=1, seed=0, resolution_px=64,
+                  views="color_left", out_root="/x")
+    with pytest.raises(ConfigError, match="unknown view"):
+        plan_jobs(scene="ci_small", flights=["a"], climates=["sunny"], count=1, seed=0, resolution_px=64,
+                  views="color_left,thermal", out_root="/x")
+
+
+def test_cli_default_error_is_one_line(tmp_path, capsys):
+    from simvo.cli import main
+
+    code = main(["generate", "--out", str(tmp_path), "--flight", "no_such_flight", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("simvo: error:") and "not found" in err[0]
