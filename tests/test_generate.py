@@ -143,24 +143,34 @@ def test_dataset_reads_back_with_every_view(dataset):
     assert a.image_paths()[5].read_bytes() != b.image_paths()[5].read_bytes()
 
 
-def test_ground_truth_matches_pixels(dataset):
+def test_ground_truth_matches_pixels(tmp_path, flight_yaml):
     """Warping frame i into i+1 with depth and the recorded pose beats no warp by a wide margin."""
-    t = midair.open_climate(dataset / "ci_small" / "sunny").trajectory(0)
+    size = 128
+    jobs = plan_jobs(scene="ci_small", flights=[str(flight_yaml / "short.yaml")], climates=["sunny"], count=1,
+                     seed=0, resolution_px=size, views="color_left,depth", out_root=tmp_path)
+    assert generate(jobs, show_progress=False)[0].status == "written"
+    t = midair.open_climate(tmp_path / "ci_small" / "sunny").trajectory(0)
     P = t.kitti_poses().as_matrices()
-    K = geo.intrinsics_from_fov(SIZE, SIZE, 90.0)
+    K = geo.intrinsics_from_fov(size, size, 90.0)
     color, depth = t.image_paths("color_left"), t.image_paths("depth")
-    ratios = []
-    for i in range(5, t.num_frames - 1, 7):
+    ratios, shifted = [], []
+    for i in range(10, t.num_frames - 2, 6):
         src = images.read_color(color[i]).astype(np.float32)
         tgt = images.read_color(color[i + 1]).astype(np.float32)
-        T_src_tgt = geo.se3_inverse(P[i]) @ P[i + 1]
-        warped, valid = camera.warp_to_target(src, images.read_depth(depth[i + 1]), K, T_src_tgt)
-        err_warp = np.abs(warped - tgt)[valid].mean()
-        err_none = np.abs(src - tgt)[valid].mean()
-        ratios.append(err_none / err_warp)
-    # measured: median ratio about 3-4 at 64 px (JPEG noise and resampling bound the warp error)
-    print("warp error ratios", np.round(ratios, 2))
-    assert np.median(ratios) > 2.0, ratios
+        depth_tgt = images.read_depth(depth[i + 1])
+        errors = {}
+        for name, T_src_tgt in (("true", geo.se3_inverse(P[i]) @ P[i + 1]),
+                                ("late", geo.se3_inverse(P[i + 1]) @ P[i + 2])):
+            warped, valid = camera.warp_to_target(src, depth_tgt, K, T_src_tgt)
+            valid &= depth_tgt < 200.0  # surfaces only: the sky matches either way and dilutes both errors
+            errors[name] = np.abs(warped - tgt)[valid].mean()
+        ratios.append(np.abs(src - tgt)[valid].mean() / errors["true"])
+        shifted.append(errors["late"] / errors["true"])
+    print("no-warp / warp error ratios", np.round(ratios, 2), "median", np.median(ratios))
+    # measured at 128 px on ci_small: median ratio about 3.5 (JPEG and bilinear resampling bound it)
+    assert np.median(ratios) > 2.5, ratios
+    # the recorded pose of this frame pair explains the pixels better than the next pair's pose
+    assert np.median(shifted) > 1.0, shifted
 
 
 def test_velocities_and_imu_agree_with_physics(dataset, flight_yaml):
