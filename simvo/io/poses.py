@@ -180,3 +180,27 @@ def kitti_poses_from_midair(traj_ned_body: Trajectory, T_body_cam=None) -> Traje
     """Mid-Air ground truth (NED, FRD body) -> the KITTI convention (first colour camera frame)."""
     T = geo.midair_to_kitti_poses(traj_ned_body.as_matrices(), T_body_cam)
     return Trajectory.from_matrices(T, traj_ned_body.timestamps_s)
+
+
+def read_kitti_calib_K(sequence_dir, camera: int = 2) -> np.ndarray | None:
+    """(3, 3) intrinsics of camera ``camera`` from a KITTI odometry ``calib.txt`` (``P<camera>:`` line,
+    12 numbers, row-major 3x4 projection; K is its left 3x3 block), or None when there is no calib.txt.
+
+    Raises:
+        FormatError: the file exists but the line is missing or malformed.
+    """
+    calib = Path(sequence_dir) / "calib.txt"
+    if not calib.is_file():
+        return None
+    key = f"P{int(camera)}:"
+    for lineno, line in enumerate(calib.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+        if line.startswith(key):
+            vals = line.split()[1:]
+            try:
+                P = np.asarray([float(v) for v in vals], dtype=np.float64)
+            except ValueError:
+                raise FormatError(f"{calib}:{lineno}: {key} line is not numeric") from None
+            if P.shape != (12,) or not np.all(np.isfinite(P)):
+                raise FormatError(f"{calib}:{lineno}: {key} has {len(vals)} numbers, expected 12 finite ones")
+            return P.reshape(3, 4)[:, :3].copy()
+    raise FormatError(f"{calib}: no {key} line")

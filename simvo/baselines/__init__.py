@@ -1,0 +1,23 @@
+"""Baselines every evaluation report carries: zero motion and a classical OpenCV monocular VO."""
+
+from simvo.baselines.classical_vo import (
+    SCALE_POLICIES,
+    ClassicalVOConfig,
+    ClassicalVOResult,
+    ScalePolicy,
+    classical_vo_trajectory,
+    run_classical_vo,
+    scale_motions,
+)
+from simvo.baselines.zero_motion import zero_motion_trajectory
+
+__all__ = [
+    "SCALE_POLICIES",
+    "ClassicalVOConfig",
+    "ClassicalVOResult",
+    "ScalePolicy",
+    "classical_vo_trajectory",
+    "run_classical_vo",
+    "scale_motions",
+    "zero_motion_trajectory",
+]

@@ -1,0 +1,119 @@
+"""``simvo evaluate``: trained models and baselines on whole trajectories -> poses, metrics.json, report.md.
+
+A thin layer over :func:`simvo.evaluate.evaluate`; see that module for the output folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from simvo.commands.metrics import _max_length, _positive_int
+
+NAME = "evaluate"
+HELP = "evaluate checkpoints and baselines on trajectories: KITTI drift, ATE, RPE, plots, report.md"
+DESCRIPTION = (
+    "Run each --checkpoint over every trajectory of --data (a Mid-Air-format root: all climates and "
+    "trajectories; or a KITTI odometry sequence folder) with the paper's overlapping sliding window, run the "
+    "baselines (zero motion; classical OpenCV VO), and write to --out: KITTI and TUM pose files of every "
+    "estimate and the ground truth, metrics.json (KITTI drift, ATE, RPE per trajectory and means), report.md "
+    "with Table 1/2 style tables, trajectory and drift plots, and with --rerun a rerun recording per trajectory."
+)
+
+
+def _lengths(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.replace(" ", "").split(",") if v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated metres, got {text!r}") from None
+    if not vals or any(not (v > 0 and math.isfinite(v)) for v in vals):
+        raise argparse.ArgumentTypeError(f"segment lengths must be positive metres, got {text!r}")
+    return vals
+
+
+def _baselines(text: str) -> tuple[str, ...]:
+    from simvo.baselines.runner import BASELINES
+
+    if text.strip().lower() in ("none", ""):
+        return ()
+    vals = tuple(dict.fromkeys(v.strip().lower() for v in text.split(",") if v.strip()))
+    bad = [v for v in vals if v not in BASELINES]
+    if bad:
+        raise argparse.ArgumentTypeError(f"unknown baseline(s) {', '.join(bad)}; choose from {', '.join(BASELINES)} "
+                                         "or none")
+    return vals
+
+
+def _intrinsics(text: str) -> tuple[float, float, float, float]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 4 or vals[0] <= 0 or vals[1] <= 0 or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"expected FX,FY,CX,CY in pixels (fx, fy > 0), got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--checkpoint", type=Path, action="append", default=argparse.SUPPRESS, metavar="CKPT",
+                        help="simvo checkpoint to evaluate; repeat for several models side by side (none: baselines only)")
+    parser.add_argument("--data", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
+                        help="Mid-Air-format root (every climate and trajectory) or KITTI sequence folder")
+    parser.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
+                        help="output folder (replaced atomically at the end; must be new or an earlier evaluation)")
+    parser.add_argument("--window", type=_positive_int, default=30, metavar="FRAMES", help="sliding-window length")
+    parser.add_argument("--overlap", type=_positive_int, default=15, metavar="FRAMES",
+                        help="frames shared by consecutive windows (1 .. window-1)")
+    parser.add_argument("--max-length", type=_max_length, default=1000.0, metavar="METRES",
+                        help="truncate trajectories at this ground-truth path length (paper: 1000); 0/none disables")
+    parser.add_argument("--lengths", type=_lengths, default="100,200,300,400,500,600,700,800", metavar="M,M,...",
+                        help="KITTI drift segment lengths in metres (the default is the devkit's; short synthetic "
+                             "flights need e.g. 10,20,30,40,50 - the report states which were used)")
+    parser.add_argument("--step", type=_positive_int, default=argparse.SUPPRESS, metavar="FRAMES",
+                        help="frames between drift segment starts (default: one second of frames, 25 at 25 Hz)")
+    parser.add_argument("--align", choices=("se3", "sim3"), default="se3",
+                        help="alignment before ATE/RPE (se3 for metric-scale models; drift is never aligned)")
+    parser.add_argument("--rpe-delta", type=_positive_int, default=1, metavar="FRAMES", help="RPE frame step")
+    parser.add_argument("--baselines", type=_baselines, default="zero,classical", metavar="LIST",
+                        help="comma-separated baselines: zero, classical, or none")
+    parser.add_argument("--classical-scale", choices=("oracle", "sim3"), default="oracle",
+                        help="classical VO scale: per-step ground-truth step length (oracle, the common practice) or "
+                             "one global Sim(3) scale")
+    parser.add_argument("--intrinsics", type=_intrinsics, default=argparse.SUPPRESS, metavar="FX,FY,CX,CY",
+                        help="camera intrinsics in pixels at native resolution for the classical baseline (default: "
+                             "Mid-Air 90 degree FOV, f = W/2; KITTI calib.txt P2)")
+    parser.add_argument("--corrupt", action="append", default=argparse.SUPPRESS, metavar="SPEC",
+                        help="also evaluate the models on corrupted inputs (extra rows): 'train' (the training "
+                             "augmentation) or e.g. 'brightness=0.3,contrast=0.3,saturation=0.3,holes=0.5'; repeatable")
+    parser.add_argument("--rerun", action="store_true", help="write a rerun recording (.rrd) per trajectory")
+    parser.add_argument("--no-plots", dest="plots", action="store_false", default=argparse.SUPPRESS,
+                        help="skip the PNG figures (written by default)")
+    parser.add_argument("--batch-windows", type=_positive_int, default=8, metavar="N",
+                        help="windows per forward pass")
+    parser.add_argument("--device", default="auto", help="torch device: auto (CUDA if available), cpu, cuda, cuda:1")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the input corruptions")
+
+
+def run(args) -> int:
+    from simvo.evaluate import EvaluateOptions, evaluate
+
+    opts = EvaluateOptions(
+        window_frames=args.window, overlap_frames=args.overlap, max_length_m=args.max_length,
+        lengths_m=args.lengths, step_frames=getattr(args, "step", None), align=args.align,
+        rpe_delta_frames=args.rpe_delta, baselines=args.baselines, classical_scale=args.classical_scale,
+        intrinsics_px=getattr(args, "intrinsics", None), corruptions=tuple(getattr(args, "corrupt", ())),
+        rerun=args.rerun, plots=getattr(args, "plots", True), batch_windows=args.batch_windows, device=args.device,
+        seed=args.seed,
+    )
+    doc = evaluate(getattr(args, "checkpoint", []), args.data, args.out, opts)
+    print()
+    for name, est in doc["estimators"].items():
+        m = est["mean"]
+
+        def f(v, d=2):
+            return "-" if v is None else f"{v:.{d}f}"
+
+        print(f"{name:>40}: t_rel {f(m['t_rel_percent'])} %  r_rel {f(m['r_rel_deg_per_100m'])} deg/100m  "
+              f"ATE {f(m['ate_trans_m'], 3)} m  ({m['num_trajectories']} trajectories)")
+    return 0

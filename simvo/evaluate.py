@@ -1,0 +1,493 @@
+"""Evaluation of trained VO models on whole trajectories (the library behind ``simvo evaluate``).
+
+For every trajectory of a data folder (Mid-Air layout: every climate found by
+:func:`simvo.io.midair.find_climates`, every trajectory; or KITTI odometry sequences), truncated
+at ``max_length_m`` of ground-truth path (the paper: 1,000 m):
+
+1. every checkpoint's model runs over the whole trajectory with the overlapping sliding window
+   (:mod:`simvo.inference.sliding_window`), on clean inputs and on each corruption
+   (:mod:`simvo.inference.corruption`);
+2. the baselines run (:mod:`simvo.baselines`: zero motion, classical OpenCV VO);
+3. each estimate is scored against the ground truth (:func:`trajectory_metrics`: KITTI drift,
+   ATE, RPE) and written as KITTI and TUM pose files.
+
+Then ``metrics.json`` (the *evaluation document*, below), ``report.md`` and the figures are
+written, and optionally one rerun recording per trajectory. The whole output folder is built
+beside ``out`` and renamed onto it at the end (:func:`simvo.io.atomic.atomic_dir`), so a failed
+run leaves the previous output as it was.
+
+Output folder::
+
+    metrics.json  report.md
+    poses/<trajectory>/groundtruth.{kitti,tum}.txt  poses/<trajectory>/<estimator>.{kitti,tum}.txt
+    plots/<trajectory>_{top,side,drift,error}.png   plots/drift_per_length.png
+    rerun/<trajectory>.rrd                           (with rerun=True)
+
+Evaluation document (``metrics.json``)::
+
+    format "simvo-evaluation", version 1, settings {...}, notes [...],
+    trajectories: [{name, slug, num_frames, num_frames_total, rate_hz, path_length_m, step_frames}],
+    estimators: {name: {slug, kind, checkpoint, model_kind, preset, corruption, base_name, ...,
+                        trajectories: {trajectory name: metrics (see trajectory_metrics)},
+                        mean: {t_rel_percent, r_rel_deg_per_100m, ate_trans_m, ate_rot_deg, rpe_trans_m,
+                               rpe_rot_deg, num_trajectories, num_trajectories_with_drift},
+                        per_length: {"100": {num_segments, t_rel_percent, r_rel_deg_per_100m} | null, ...},
+                        pooled: {num_segments, t_rel_percent, r_rel_deg_per_100m}}}
+
+``mean`` is the plain mean over trajectories (those without a drift figure are left out of the
+drift means); ``per_length`` and ``pooled`` average every segment of every trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from simvo import __version__
+from simvo.baselines.classical_vo import SCALE_POLICIES, ClassicalVOConfig, ScalePolicy
+from simvo.baselines.runner import BASELINES, baseline_entries, run_baselines
+from simvo.errors import ConfigError, TrajectoryError
+from simvo.metrics import KITTI_LENGTHS_M, AlignmentError, ate, default_step_frames, kitti_drift, rpe
+from simvo.trajectory import Trajectory
+
+DOC_FORMAT = "simvo-evaluation"
+
+
+@dataclass
+class EvaluateOptions:
+    """Settings of one evaluation (see ``simvo evaluate --help`` for each).
+
+    Attributes:
+        window_frames, overlap_frames: sliding window (paper: 30 / 15).
+        max_length_m: truncate trajectories at this ground-truth path length; None = off.
+        lengths_m: KITTI drift segment lengths, metres (default the devkit's 100..800).
+        step_frames: drift segment-start spacing; None = one second of frames.
+        align: ATE/RPE alignment, "se3" or "sim3".
+        rpe_delta_frames: RPE frame step.
+        baselines: subset of :data:`BASELINES`.
+        classical_scale: the classical baseline's scale policy ("oracle" or "sim3").
+        classical_config: its OpenCV parameters.
+        intrinsics_px: (fx, fy, cx, cy) at native resolution; overrides Mid-Air's 90 degree FOV
+            and KITTI's calib.txt.
+        corruptions: corruption specs (:func:`simvo.inference.corruption.parse_corruption`).
+        rerun: write a rerun recording per trajectory.
+        plots: write figures.
+        batch_windows: windows per forward pass.
+        device: "auto" (CUDA if available), "cpu", "cuda", ...
+        seed: seeds the corruptions.
+    """
+
+    window_frames: int = 30
+    overlap_frames: int = 15
+    max_length_m: float | None = 1000.0
+    lengths_m: tuple[float, ...] = KITTI_LENGTHS_M
+    step_frames: int | None = None
+    align: str = "se3"
+    rpe_delta_frames: int = 1
+    baselines: tuple[str, ...] = BASELINES
+    classical_scale: ScalePolicy = "oracle"
+    classical_config: ClassicalVOConfig = field(default_factory=ClassicalVOConfig)
+    intrinsics_px: tuple[float, float, float, float] | None = None
+    corruptions: tuple[str, ...] = ()
+    rerun: bool = False
+    plots: bool = True
+    batch_windows: int = 8
+    device: str = "auto"
+    seed: int = 0
+
+    def check(self) -> None:
+        from simvo.inference import check_window
+
+        check_window(self.window_frames, self.overlap_frames)
+        if self.align not in ("se3", "sim3"):
+            raise ConfigError(f"align must be se3 or sim3, got {self.align!r}")
+        bad = [b for b in self.baselines if b not in BASELINES]
+        if bad:
+            raise ConfigError(f"unknown baseline(s) {bad}; choose from {', '.join(BASELINES)} or none")
+        if self.classical_scale not in SCALE_POLICIES:
+            raise ConfigError(f"classical scale must be one of {', '.join(SCALE_POLICIES)}, got {self.classical_scale!r}")
+        if not self.lengths_m or any(not (x > 0 and math.isfinite(x)) for x in self.lengths_m):
+            raise ConfigError(f"segment lengths must be positive metres, got {self.lengths_m}")
+        if self.max_length_m is not None and not self.max_length_m > 0:
+            raise ConfigError(f"max length must be positive metres or None, got {self.max_length_m}")
+
+
+def slugify(name: str) -> str:
+    """A file-name-safe version of a name ("Kite/sunny/trajectory_0000" -> "Kite_sunny_trajectory_0000")."""
+    s = re.sub(r"[^A-Za-z0-9._=-]+", "_", name).strip("._")
+    return s or "unnamed"
+
+
+def _finite(x) -> float | None:
+    return None if x is None or not math.isfinite(float(x)) else float(x)
+
+
+# ----------------------------------------------------------------------------- metrics
+
+
+def trajectory_metrics(T_gt, T_est, *, rate_hz: float, lengths_m=KITTI_LENGTHS_M, step_frames: int | None = None,
+                       align: str = "se3", rpe_delta_frames: int = 1) -> dict:
+    """Every figure of one estimate against its ground truth, JSON-ready (NaN -> None).
+
+    Args:
+        T_gt, T_est: (N, 4, 4) poses (or Trajectories), frame by frame, already truncated.
+        rate_hz: frame rate (default drift step = one second of frames).
+        lengths_m, step_frames: KITTI drift settings.
+        align: ATE/RPE alignment; an estimate whose positions cannot be aligned (constant, e.g.
+            zero motion) is scored unaligned, and ``ate_align`` says so.
+        rpe_delta_frames: RPE frame step.
+
+    Returns:
+        {t_rel_percent, r_rel_deg_per_100m, num_segments, step_frames, per_length {"100": {...} | None},
+        ate_trans_m, ate_rot_deg, ate_align, ate_scale, rpe {delta_frames, num_pairs, trans_rmse_m, rot_rmse_deg}}
+    """
+    step = step_frames or default_step_frames(rate_hz)
+    drift = kitti_drift(T_gt, T_est, lengths_m=lengths_m, step_frames=step, rate_hz=rate_hz)
+    align_used = align
+    try:
+        abs_err = ate(T_gt, T_est, align=align)
+    except AlignmentError:
+        align_used = "none"
+        abs_err = ate(T_gt, T_est, align="none")
+    try:
+        rel = rpe(T_gt, T_est, delta_frames=rpe_delta_frames, align=align_used)
+        rpe_doc = {"delta_frames": rpe_delta_frames, "num_pairs": int(rel.pairs.shape[0]),
+                   "trans_rmse_m": _finite(rel.trans_rmse_m), "rot_rmse_deg": _finite(rel.rot_rmse_deg)}
+    except (TrajectoryError, AlignmentError):
+        rpe_doc = {"delta_frames": rpe_delta_frames, "num_pairs": 0, "trans_rmse_m": None, "rot_rmse_deg": None}
+    return {
+        "t_rel_percent": _finite(drift.t_rel_percent),
+        "r_rel_deg_per_100m": _finite(drift.r_rel_deg_per_100m),
+        "num_segments": len(drift.segments),
+        "step_frames": step,
+        "per_length": {
+            f"{length:g}": None if ld is None else {
+                "num_segments": ld.num_segments, "t_rel_percent": ld.t_err_percent,
+                "r_rel_deg_per_100m": ld.r_err_deg_per_100m}
+            for length, ld in drift.per_length.items()
+        },
+        "ate_trans_m": _finite(abs_err.trans_rmse_m),
+        "ate_rot_deg": _finite(abs_err.rot_rmse_deg),
+        "ate_align": align_used,
+        "ate_scale": float(abs_err.transform.scale),
+        "rpe": rpe_doc,
+    }
+
+
+def summarize_estimator(per_traj: dict[str, dict], lengths_m) -> tuple[dict, dict, dict]:
+    """(mean over trajectories, per-length pooled over segments, all segments pooled) of one estimator."""
+    def mean_of(values):
+        vals = [v for v in values if v is not None]
+        return float(np.mean(vals)) if vals else None
+
+    ms = list(per_traj.values())
+    mean = {
+        "t_rel_percent": mean_of(m["t_rel_percent"] for m in ms),
+        "r_rel_deg_per_100m": mean_of(m["r_rel_deg_per_100m"] for m in ms),
+        "ate_trans_m": mean_of(m["ate_trans_m"] for m in ms),
+        "ate_rot_deg": mean_of(m["ate_rot_deg"] for m in ms),
+        "rpe_trans_m": mean_of(m["rpe"]["trans_rmse_m"] for m in ms),
+        "rpe_rot_deg": mean_of(m["rpe"]["rot_rmse_deg"] for m in ms),
+        "num_trajectories": len(ms),
+        "num_trajectories_with_drift": sum(m["t_rel_percent"] is not None for m in ms),
+    }
+    per_length, tot_n, tot_t, tot_r = {}, 0, 0.0, 0.0
+    for length in lengths_m:
+        key = f"{float(length):g}"
+        entries = [m["per_length"].get(key) for m in ms]
+        entries = [e for e in entries if e]
+        n = sum(e["num_segments"] for e in entries)
+        if n:
+            t = sum(e["num_segments"] * e["t_rel_percent"] for e in entries)
+            r = sum(e["num_segments"] * e["r_rel_deg_per_100m"] for e in entries)
+            per_length[key] = {"num_segments": n, "t_rel_percent": t / n, "r_rel_deg_per_100m": r / n}
+            tot_n, tot_t, tot_r = tot_n + n, tot_t + t, tot_r + r
+        else:
+            per_length[key] = None
+    pooled = {"num_segments": tot_n, "t_rel_percent": tot_t / tot_n if tot_n else None,
+              "r_rel_deg_per_100m": tot_r / tot_n if tot_n else None}
+    return mean, per_length, pooled
+
+
+# ----------------------------------------------------------------------------- data
+
+
+@dataclass
+class EvalSequence:
+    """One trajectory to evaluate (ground truth in the KITTI convention).
+
+    Attributes:
+        name: id relative to the data root (``Kite_test/cloudy/trajectory_3000``, ``kitti/07``).
+        image_paths: the F colour images.
+        gt: camera-rate ground truth, KITTI convention, with timestamps (seconds).
+        rate_hz: camera rate.
+        K: (3, 3) intrinsics at native resolution, or None when unknown.
+        K_source: where K came from (for the report).
+    """
+
+    name: str
+    image_paths: list[Path]
+    gt: Trajectory
+    rate_hz: float
+    K: np.ndarray | None
+    K_source: str
+
+
+def load_sequences(data, intrinsics_px=None) -> list[EvalSequence]:
+    """Every trajectory with ground truth under ``data`` (Mid-Air layout or KITTI), sorted by name.
+
+    Mid-Air: K from the 90 degree field of view (f = W/2, centre W/2, H/2), timestamps j/25 s.
+    KITTI: K from ``calib.txt`` (P2) when present, timestamps from ``times.txt`` when present.
+    ``intrinsics_px`` (fx, fy, cx, cy) overrides both.
+    """
+    from simvo.data.sources import discover_sequences
+    from simvo.geometry import intrinsics_from_fov
+    from simvo.io import midair
+    from simvo.io.images import read_color
+    from simvo.io.poses import read_kitti_calib_K, read_kitti_sequence
+
+    data = Path(data)
+    is_midair = bool(midair.find_climates(data))
+    out = []
+    for seq in discover_sequences(data):
+        paths = [Path(p) for p in seq.image_paths]
+        n = len(paths)
+        ts = np.arange(n) / seq.rate_hz
+        if not is_midair:  # KITTI: times.txt where present and strictly increasing
+            kitti_ts = read_kitti_sequence(paths[0].parent.parent).timestamps_s
+            if kitti_ts.shape == (n,) and np.all(np.diff(kitti_ts) > 0):
+                ts = kitti_ts
+        gt = Trajectory.from_matrices(seq.T_w_cam, ts)
+        if intrinsics_px is not None:
+            fx, fy, cx, cy = intrinsics_px
+            K, src = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), "given (--intrinsics)"
+        elif is_midair:
+            h, w = read_color(paths[0]).shape[:2]
+            K, src = intrinsics_from_fov(w, h, 90.0), "Mid-Air 90 degree field of view (f = W/2)"
+        else:
+            K = read_kitti_calib_K(paths[0].parent.parent)
+            src = "KITTI calib.txt (P2)" if K is not None else "unknown (no calib.txt; give --intrinsics)"
+        out.append(EvalSequence(seq.name, paths, gt, seq.rate_hz, K, src))
+    return out
+
+
+def truncate_sequence(seq: EvalSequence, max_length_m: float | None) -> EvalSequence:
+    """The prefix of ``seq`` within ``max_length_m`` of ground-truth path (first frame always kept)."""
+    if max_length_m is None:
+        return seq
+    gt = seq.gt.truncated_at_length(max_length_m)
+    return EvalSequence(seq.name, seq.image_paths[: len(gt)], gt, seq.rate_hz, seq.K, seq.K_source)
+
+
+# ----------------------------------------------------------------------------- models
+
+
+@dataclass
+class LoadedModel:
+    """A checkpoint's model ready to run, with what the report states about it."""
+
+    name: str
+    model: object
+    meta: object
+    preprocess: Callable
+    info: dict
+
+
+def load_models(checkpoints: Sequence, device) -> list[LoadedModel]:
+    """Load every checkpoint (:func:`simvo.training.checkpoints.load_model`); names from the model class
+    (SelfAttentionVO, DeepVO), made unique with the checkpoint name when two share one."""
+    from simvo.data.transforms import resize_rgb
+    from simvo.training.checkpoints import load_model
+
+    loaded = []
+    for path in checkpoints:
+        model, meta = load_model(path, device=device)
+        w, h = meta.preset.input_size_wh
+        norm = meta.normalization
+
+        def preprocess(rgb, _w=w, _h=h, _norm=norm):
+            return _norm.apply_uint8(resize_rgb(rgb, _w, _h))
+
+        info = {"checkpoint": str(path), "model_kind": meta.model_kind, "preset": meta.preset.name,
+                "input_size": f"{w}x{h}", "epoch": meta.epoch, "num_parameters": int(model.num_parameters()),
+                "normalization": norm.to_dict()}
+        loaded.append(LoadedModel(type(model).__name__, model, meta, preprocess, info))
+    counts: dict[str, int] = {}
+    for lm in loaded:
+        counts[lm.name] = counts.get(lm.name, 0) + 1
+    seen: set[str] = set()
+    for lm in loaded:
+        if counts[lm.name] > 1:
+            stem = Path(lm.info["checkpoint"]).stem
+            parent = Path(lm.info["checkpoint"]).parent.name
+            lm.name = f"{lm.name} ({parent}/{stem})" if parent else f"{lm.name} ({stem})"
+        while lm.name in seen:
+            lm.name += "'"
+        seen.add(lm.name)
+    return loaded
+
+
+def resolve_device(device: str):
+    import torch
+
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(device)
+    except RuntimeError:
+        raise ConfigError(f"unknown device {device!r}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("--device cuda given but CUDA is not available")
+    return dev
+
+
+# ----------------------------------------------------------------------------- driver
+
+
+def _estimate_models(models: list[LoadedModel], seq: EvalSequence, corruptions, opts: EvaluateOptions, device,
+                     log) -> dict[str, tuple[Trajectory, dict]]:
+    """name -> (trajectory, extra info) for every model and input condition on one trajectory."""
+    from simvo.inference import ImageFrames, infer_trajectory
+    from simvo.inference.corruption import make_corruptor
+
+    out = {}
+    for lm in models:
+        for corruption in [None, *corruptions]:
+            name = lm.name if corruption is None else f"{lm.name} [{corruption.spec}]"
+            corrupt = None if corruption is None else make_corruptor(
+                corruption, seq.name, seed=opts.seed, fill_rgb=tuple(lm.meta.normalization.mean_rgb))
+            frames = ImageFrames(seq.image_paths, lm.preprocess, corrupt=corrupt)
+            t0 = time.perf_counter()
+            traj = infer_trajectory(lm.model, frames, seq.gt.timestamps_s, window=opts.window_frames,
+                                    overlap=opts.overlap_frames, batch_windows=opts.batch_windows, device=device)
+            dt = time.perf_counter() - t0
+            out[name] = (traj, {"seconds": dt, "frames_per_second": len(seq.gt) / dt if dt > 0 else None})
+            log(f"  {name}: {len(seq.gt)} frames in {dt:.1f} s ({len(seq.gt) / max(dt, 1e-9):.1f} frames/s)")
+    return out
+
+
+def _check_out_dir(out: Path) -> None:
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "metrics.json").is_file())):
+        raise ConfigError(f"{out} exists and is not an earlier evaluation output (no metrics.json); "
+                          "refusing to replace it - choose a new --out folder")
+
+
+def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None = None,
+             log: Callable[[str], None] = print) -> dict:
+    """Run the whole evaluation and write its output folder (see the module docstring).
+
+    Args:
+        checkpoints: simvo checkpoint files (may be empty: baselines only).
+        data: Mid-Air-format root or KITTI sequence folder.
+        out: output folder; replaced atomically when the run completes (an existing folder must
+            be an earlier evaluation output).
+        options: :class:`EvaluateOptions`.
+        log: progress printer.
+
+    Returns:
+        The evaluation document (also written as ``metrics.json``).
+    """
+    from simvo.inference.corruption import parse_corruption
+    from simvo.io.atomic import atomic_dir
+    from simvo.report.outputs import write_overall_outputs, write_trajectory_outputs
+
+    opts = options or EvaluateOptions()
+    opts.check()
+    out = Path(out)
+    _check_out_dir(out)
+    if not checkpoints and not opts.baselines:
+        raise ConfigError("nothing to evaluate: no --checkpoint and --baselines none")
+    corruptions = [parse_corruption(s) for s in opts.corruptions]
+    if corruptions and not checkpoints:
+        raise ConfigError("--corrupt needs at least one --checkpoint (corruptions apply to the models)")
+    device = resolve_device(opts.device)
+    models = load_models(checkpoints, device)
+    sequences = load_sequences(data, opts.intrinsics_px)
+    lengths = tuple(float(x) for x in opts.lengths_m)
+    notes: list[str] = []
+    doc = {
+        "format": DOC_FORMAT, "version": 1, "simvo_version": __version__,
+        "settings": {
+            "data": str(data), "window_frames": opts.window_frames, "overlap_frames": opts.overlap_frames,
+            "max_length_m": opts.max_length_m, "lengths_m": list(lengths),
+            "lengths_are_kitti_default": lengths == KITTI_LENGTHS_M, "step_frames": opts.step_frames,
+            "align": opts.align, "rpe_delta_frames": opts.rpe_delta_frames, "baselines": list(opts.baselines),
+            "classical_scale": opts.classical_scale, "classical_config": opts.classical_config.describe(),
+            "corruptions": [{"spec": c.spec, "description": c.describe()} for c in corruptions],
+            "device": str(device), "seed": opts.seed, "batch_windows": opts.batch_windows,
+        },
+        "notes": notes, "trajectories": [], "estimators": {},
+    }
+    estimators = doc["estimators"]
+    for lm in models:
+        for c in [None, *corruptions]:
+            name = lm.name if c is None else f"{lm.name} [{c.spec}]"
+            estimators[name] = {"kind": "model" if c is None else "model-corrupted", "base_name": lm.name,
+                                "corruption": None if c is None else c.spec, **lm.info}
+    estimators.update(baseline_entries(opts.baselines, opts.classical_scale, opts.classical_config))
+    used_slugs: set[str] = set()
+    for name, est in estimators.items():
+        slug = slugify(name)
+        while slug in used_slugs or slug == "groundtruth":
+            slug += "_"
+        used_slugs.add(slug)
+        est["slug"] = slug
+        est["trajectories"] = {}
+
+    figures: dict[str, dict[str, str]] = {}
+    traj_slugs: set[str] = set()
+    with atomic_dir(out) as tmp:
+        for k, full in enumerate(sequences):
+            seq = truncate_sequence(full, opts.max_length_m)
+            slug = slugify(seq.name)
+            while slug in traj_slugs:
+                slug += "_"
+            traj_slugs.add(slug)
+            entry = {"name": seq.name, "slug": slug, "num_frames": len(seq.gt), "num_frames_total": len(full.gt),
+                     "rate_hz": seq.rate_hz, "path_length_m": float(seq.gt.path_lengths_m()[-1]),
+                     "step_frames": opts.step_frames or default_step_frames(seq.rate_hz), "intrinsics": seq.K_source}
+            log(f"[{k + 1}/{len(sequences)}] {seq.name}: {len(seq.gt)} frames, {entry['path_length_m']:.1f} m")
+            if len(seq.gt) < 2:
+                notes.append(f"{seq.name}: fewer than 2 frames after truncation, skipped")
+                continue
+            estimates = _estimate_models(models, seq, corruptions, opts, device, log)
+            found, baseline_notes = run_baselines(
+                seq.image_paths, seq.K, seq.gt.as_matrices(), seq.gt.timestamps_s, baselines=opts.baselines,
+                classical_scale=opts.classical_scale, classical_config=opts.classical_config, log=log)
+            estimates.update(found)
+            notes += [f"{seq.name}: {n}" for n in baseline_notes]
+            for name, (traj, extra) in estimates.items():
+                m = trajectory_metrics(seq.gt.as_matrices(), traj.as_matrices(), rate_hz=seq.rate_hz,
+                                       lengths_m=lengths, step_frames=opts.step_frames, align=opts.align,
+                                       rpe_delta_frames=opts.rpe_delta_frames)
+                m["extra"] = extra
+                estimators[name]["trajectories"][seq.name] = m
+            figures[seq.name], files = write_trajectory_outputs(
+                tmp, entry, seq.gt, {n: t for n, (t, _) in estimates.items()}, estimators, lengths_m=lengths,
+                plots=opts.plots, rerun=opts.rerun, image_paths=seq.image_paths, K=seq.K)
+            entry["groundtruth_files"] = files.pop("groundtruth")
+            for name, rel in files.items():
+                estimators[name]["trajectories"][seq.name]["pose_files"] = rel
+            if opts.rerun:
+                entry["rerun"] = f"rerun/{slug}.rrd"
+            doc["trajectories"].append(entry)
+        if not doc["trajectories"]:
+            raise TrajectoryError(f"{data}: no trajectory with at least 2 frames to evaluate")
+        for name, est in estimators.items():
+            est["mean"], est["per_length"], est["pooled"] = summarize_estimator(est["trajectories"], lengths)
+        longest_m = max(t["path_length_m"] for t in doc["trajectories"])
+        if longest_m <= min(lengths):
+            msg = (f"no trajectory is longer than the shortest drift segment ({min(lengths):g} m; the longest has "
+                   f"{longest_m:.1f} m): there are no drift figures - give shorter --lengths, e.g. "
+                   f"{','.join(f'{longest_m * f:.2g}' for f in (0.2, 0.4, 0.6, 0.8))}")
+            notes.append(msg)
+            log(f"note: {msg}")
+        write_overall_outputs(tmp, doc, figures, plots=opts.plots)
+    log(f"wrote {out}/report.md and {out}/metrics.json")
+    return doc

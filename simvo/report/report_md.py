@@ -1,0 +1,129 @@
+"""``report.md``: the human-readable evaluation report, built from the evaluation document.
+
+The document is the ``metrics.json`` dict of :mod:`simvo.evaluate`; figures are referenced by
+paths relative to the report's folder. Everything a reader needs to interpret the numbers is
+stated in the report itself: the window, the truncation, the segment lengths (and whether they
+are the KITTI devkit's), the alignment, the classical baseline's scale policy and parameters,
+and the corruption semantics.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+from simvo.io.atomic import atomic_write_text
+from simvo.metrics import KITTI_LENGTHS_M
+from simvo.report.tables import per_length_table, per_trajectory_table, summary_table
+
+
+def _lengths_note(lengths_m) -> str:
+    lengths = [float(x) for x in lengths_m]
+    text = ", ".join(f"{x:g}" for x in lengths)
+    if tuple(lengths) == KITTI_LENGTHS_M:
+        return f"{text} m (the KITTI devkit's lengths)"
+    return f"{text} m (**custom lengths**, not the KITTI devkit's 100..800 m: figures are not comparable to KITTI tables)"
+
+
+def _settings_section(doc: dict) -> list[str]:
+    s = doc["settings"]
+    step = (f"every {s['step_frames']} frames" if s.get("step_frames")
+            else "every second of frames (round(rate): 25 at 25 Hz, 10 at 10 Hz)")
+    trunc = "none" if s.get("max_length_m") is None else f"{s['max_length_m']:g} m of ground-truth path"
+    lines = [
+        "## Settings",
+        "",
+        f"- data: `{s['data']}` ({len(doc['trajectories'])} trajectories)",
+        f"- sliding window: {s['window_frames']} frames, {s['overlap_frames']} of overlap "
+        f"(windows start every {s['window_frames'] - s['overlap_frames']} frames; each later window contributes only "
+        "the motions not yet predicted); poses composed with eq. 2",
+        f"- truncation: {trunc}",
+        f"- KITTI drift: segment lengths {_lengths_note(s['lengths_m'])}; segment starts {step}; no alignment "
+        "(devkit). A trajectory shorter than the shortest length has no drift figure (`-`); its mean leaves it out",
+        f"- ATE: RMSE after {s['align']} Umeyama alignment of positions; RPE: consecutive pairs, delta "
+        f"{s['rpe_delta_frames']} frame(s), RMSE",
+        "- Table 1 pools the segments of all trajectories per length (devkit style); Table 2 and the summary "
+        "average per-trajectory figures (plain mean over trajectories)",
+        f"- device: {s.get('device', 'cpu')}",
+    ]
+    return lines
+
+
+def _estimators_section(doc: dict) -> list[str]:
+    lines = ["## Estimators", ""]
+    for name, est in doc["estimators"].items():
+        kind = est["kind"]
+        if kind.startswith("model"):
+            bits = [f"checkpoint `{est.get('checkpoint')}`"]
+            for key, label in (("model_kind", "network"), ("preset", "preset"), ("input_size", "input"),
+                               ("epoch", "epoch"), ("num_parameters", "parameters")):
+                if est.get(key) is not None:
+                    bits.append(f"{label} {est[key]}")
+            if est.get("corruption"):
+                bits.append(f"inputs corrupted: `{est['corruption']}`")
+            lines.append(f"- **{name}**: " + ", ".join(bits))
+        else:
+            lines.append(f"- **{name}** (baseline): {est.get('description', '')}")
+    notes = doc.get("notes") or []
+    if notes:
+        lines += ["", "Notes:", ""] + [f"- {n}" for n in notes]
+    return lines
+
+
+def _corruption_section(doc: dict) -> list[str]:
+    specs = doc["settings"].get("corruptions") or []
+    if not specs:
+        return []
+    return [
+        "## Robustness (corrupted inputs)",
+        "",
+        "Models are also run on inputs perturbed with the training augmentation (`simvo.data.augment`) at the "
+        "strengths below; these are the extra rows of the summary (paper Table 3 style). Brightness, contrast and "
+        "saturation are drawn once per trajectory (as training draws them once per segment); holes are drawn per "
+        "frame and filled with the model's dataset mean colour; every draw is seeded from "
+        f"(seed {doc['settings'].get('seed', 0)}, trajectory, frame), so every model sees the same corrupted frames. "
+        "The baselines run on clean inputs only.",
+        "",
+        *[f"- `{c['spec']}`: {c['description']}" for c in specs],
+    ]
+
+
+def write_report_md(path, doc: dict, figures: Mapping[str, Mapping[str, str]] | None = None,
+                    overall_figures: Mapping[str, str] | None = None) -> Path:
+    """Write ``report.md``.
+
+    Args:
+        path: output path (atomic write).
+        doc: the evaluation document (``metrics.json`` content).
+        figures: trajectory name -> {"top", "side", "drift", "error"} -> PNG path relative to the report.
+        overall_figures: {"drift": path, ...} figures over all trajectories.
+    """
+    figures = figures or {}
+    overall_figures = overall_figures or {}
+    lines = ["# simvo evaluation report", ""]
+    lines += _settings_section(doc) + [""]
+    lines += _estimators_section(doc) + [""]
+    lines += ["## Summary (mean over trajectories)", "", summary_table(doc)]
+    lines += _corruption_section(doc) + [""]
+    clean_only = ("" if not doc["settings"].get("corruptions") else
+                  "Clean inputs; the corrupted-input rows are in the summary above.\n")
+    lines += ["## Drift per path length (Table 1 style)", "", clean_only, per_length_table(doc)]
+    if "drift" in overall_figures:
+        lines += [f"![drift per path length]({overall_figures['drift']})", ""]
+    lines += ["## Per trajectory (Table 2 style)", "", clean_only, per_trajectory_table(doc)]
+    lines += ["## Trajectories", "",
+              "Top view (x right vs z forward of the first camera) and side view (z forward vs -y up); ground truth "
+              "dashed black. Pose files (KITTI and TUM, readable by evo) are under `poses/`.", ""]
+    for traj in doc["trajectories"]:
+        figs = figures.get(traj["name"], {})
+        lines += [f"### {traj['name']}", "",
+                  f"{traj['num_frames']} frames ({traj['num_frames_total']} before truncation), "
+                  f"{traj['path_length_m']:.1f} m of path, {traj['rate_hz']:g} Hz.", ""]
+        for key, label in (("top", "top view"), ("side", "side view"), ("drift", "drift per length"),
+                           ("error", "position error")):
+            if key in figs:
+                lines.append(f"![{label}]({figs[key]})")
+        if traj.get("rerun"):
+            lines.append(f"\nRerun recording: `{traj['rerun']}` (open with `rerun {traj['rerun']}`)")
+        lines.append("")
+    return atomic_write_text(Path(path), "\n".join(lines).rstrip() + "\n")

@@ -1,0 +1,178 @@
+"""Baselines: zero motion, and the OpenCV classical VO on a ray-cast textured room."""
+
+import cv2
+import numpy as np
+import pytest
+
+from simvo import geometry as geo
+from simvo.baselines import (
+    ClassicalVOConfig,
+    classical_vo_trajectory,
+    run_classical_vo,
+    scale_motions,
+    zero_motion_trajectory,
+)
+from simvo.errors import ConfigError
+
+# A closed box around the camera (KITTI camera axes: x right, y down, z forward): floor, ceiling,
+# side walls and an end wall, each an (axis, coordinate in metres) plane.
+ROOM_PLANES = [(1, 2.0), (1, -3.0), (0, -4.0), (0, 4.0), (2, 14.0)]
+W_PX, H_PX = 256, 192
+K = np.array([[128.0, 0.0, 128.0], [0.0, 128.0, 96.0], [0.0, 0.0, 1.0]])  # 90 deg horizontal FOV
+
+
+def textures(rng, size=256):
+    out = []
+    for _ in ROOM_PLANES:
+        t = cv2.GaussianBlur(rng.random((size, size)).astype(np.float32), (0, 0), 2.0)
+        out.append(((t - t.min()) / (t.max() - t.min()) * 255).astype(np.float32))
+    return out
+
+
+def render_room(T_w_cam, tex, px_per_m=12.0):
+    """Ray-cast the textured room from camera pose ``T_w_cam`` (4, 4): (H, W, 3) uint8 grey RGB."""
+    u, v = np.meshgrid(np.arange(W_PX) + 0.5, np.arange(H_PX) + 0.5)
+    rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    d = rays_cam @ T_w_cam[:3, :3].T
+    c = T_w_cam[:3, 3]
+    best = np.full((H_PX, W_PX), np.inf)
+    img = np.zeros((H_PX, W_PX), np.float32)
+    for (axis, value), t in zip(ROOM_PLANES, tex):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (value - c[axis]) / d[..., axis]
+        s = np.where(np.isfinite(s) & (s > 1e-6), s, np.inf)
+        p = c + np.where(np.isfinite(s), s, 0.0)[..., None] * d
+        a, b = [i for i in range(3) if i != axis]
+        mx = np.mod(p[..., a] * px_per_m, t.shape[1] - 1).astype(np.float32)
+        my = np.mod(p[..., b] * px_per_m, t.shape[0] - 1).astype(np.float32)
+        val = cv2.remap(t, mx, my, cv2.INTER_LINEAR)
+        nearer = s < best
+        img = np.where(nearer, val, img)
+        best = np.where(nearer, s, best)
+    return np.repeat(np.clip(img, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def flight(rel6, n):
+    rel6 = np.tile(np.asarray(rel6, float), (n - 1, 1))
+    return geo.compose_relative_motions(geo.pose6_yxz_to_se3(rel6)), rel6
+
+
+def unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+@pytest.mark.parametrize("rel6", [
+    [0.02, 0.0, 0.0, 0.0, 0.0, 0.30],      # forward while turning right (+theta_y: yaw about camera y, down)
+    [-0.02, 0.01, 0.0, 0.25, 0.0, 0.10],   # sideways right and a little forward, turning left, pitching
+])
+def test_classical_vo_recovers_rotation_and_translation_directions(rng, rel6):
+    T_true, rel_true = flight(rel6, 10)
+    tex = textures(rng)
+    frames = [render_room(T, tex) for T in T_true]
+    res = run_classical_vo(frames, K)
+    assert res.T_rel_unit.shape == (9, 4, 4)
+    assert res.status_counts()["essential"] == 9
+    assert np.all(res.num_inliers > 100)
+    # translation direction: unit vectors close to the truth
+    t_est = res.T_rel_unit[:, :3, 3]
+    np.testing.assert_allclose(np.linalg.norm(t_est, axis=1), 1.0, atol=1e-9)
+    cos_t = np.sum(t_est * unit(rel_true[:, 3:]), axis=1)
+    assert cos_t.min() > 0.9 and cos_t.mean() > 0.97
+    # rotation: same axis and sense, angle within 0.01 rad of the truth
+    rv_true = geo.so3_log(geo.euler_yxz_to_rotmat(rel_true[:, :3]))
+    rv_est = geo.so3_log(res.T_rel_unit[:, :3, :3])
+    assert np.sum(unit(rv_est.mean(0)) * unit(rv_true.mean(0))) > 0.95
+    assert np.all(np.abs(np.linalg.norm(rv_est, axis=1) - np.linalg.norm(rv_true, axis=1)) < 0.01)
+    assert np.all(np.sign(geo.se3_to_pose6_yxz(res.T_rel_unit)[:, 0]) == np.sign(rel6[0]))
+
+
+def test_pure_rotation_takes_the_homography_path(rng):
+    T_true, rel_true = flight([0.002, 0.0, 0.0, 0.0, 0.0, 0.0], 5)  # 0.1 deg/frame: ~0.26 px of flow
+    tex = textures(rng)
+    res = run_classical_vo([render_room(T, tex) for T in T_true], K)
+    assert res.status == ["rotation_only"] * 4
+    rv_est = geo.so3_log(res.T_rel_unit[:, :3, :3])
+    np.testing.assert_allclose(rv_est[:, 1], 0.002, atol=1e-3)
+    np.testing.assert_array_equal(res.T_rel_unit[:, :3, 3], 0.0)  # no direction known yet
+
+
+def test_textureless_frames_fall_back_without_crashing(rng):
+    tex = textures(rng)
+    T_true, _ = flight([0.0, 0.0, 0.0, 0.0, 0.0, 0.3], 6)
+    frames = [render_room(T, tex) for T in T_true[:3]] + [np.full((H_PX, W_PX, 3), 128, np.uint8)] * 3
+    res = run_classical_vo(frames, K)
+    assert res.status[:2] == ["essential", "essential"]
+    assert res.status[2:] == ["kept_last"] * 3
+    np.testing.assert_array_equal(res.T_rel_unit[2], res.T_rel_unit[1])
+    blank = run_classical_vo([np.zeros((64, 64, 3), np.uint8)] * 3, K)
+    assert blank.status == ["zero", "zero"]
+    np.testing.assert_array_equal(blank.T_rel_unit, np.broadcast_to(np.eye(4), (2, 4, 4)))
+
+
+def test_large_images_are_downscaled_with_k(rng):
+    T_true, rel_true = flight([0.01, 0.0, 0.0, 0.0, 0.0, 0.3], 4)
+    tex = textures(rng)
+    frames = [render_room(T, tex) for T in T_true]
+    small = run_classical_vo(frames, K, ClassicalVOConfig(max_side_px=128))
+    assert small.status_counts()["essential"] == 3
+    cos_t = np.sum(small.T_rel_unit[:, :3, 3] * unit(rel_true[:, 3:]), axis=1)
+    assert cos_t.min() > 0.9
+
+
+def test_scale_policies(rng):
+    T_gt, rel = flight([0.01, 0.0, 0.0, 0.1, 0.0, 1.0], 8)
+    T_gt[:, :3, 3] *= np.linspace(1, 2, 8)[:, None]  # varying speed
+    rel_gt = geo.relative_motions(T_gt)
+    T_unit = rel_gt.copy()
+    T_unit[:, :3, 3] = unit(rel_gt[:, :3, 3])
+    oracle, s = scale_motions(T_unit, "oracle", T_gt=T_gt)
+    assert s is None
+    np.testing.assert_allclose(oracle, rel_gt, atol=1e-12)
+    # a constant-speed estimate at 1/3 scale: sim3 finds the factor 3
+    T_third = rel_gt.copy()
+    T_third[:, :3, 3] /= 3.0
+    T_gt_c = geo.compose_relative_motions(rel_gt)
+    scaled, s = scale_motions(T_third, "sim3", T_gt=T_gt_c)
+    assert s == pytest.approx(3.0, rel=1e-9)
+    np.testing.assert_allclose(scaled, rel_gt, atol=1e-9)
+    # degenerate (zero steps): unit steps kept, no scale
+    zero = np.broadcast_to(np.eye(4), (7, 4, 4))
+    out, s = scale_motions(zero, "sim3", T_gt=T_gt)
+    assert s is None and np.array_equal(out, zero)
+    with pytest.raises(ConfigError):
+        scale_motions(T_unit, "magic", T_gt=T_gt)
+
+
+def test_classical_vo_trajectory_with_oracle_scale_tracks_the_truth(rng):
+    T_true, _ = flight([0.01, 0.0, 0.0, 0.05, 0.0, 0.3], 10)
+    tex = textures(rng)
+    traj, res, s = classical_vo_trajectory([render_room(T, tex) for T in T_true], K, T_true, np.arange(10) / 25.0)
+    assert len(traj) == 10 and s is None
+    # step lengths are the ground truth's; endpoint within 10 % of the path length
+    np.testing.assert_allclose(np.diff(traj.path_lengths_m()), np.linalg.norm(geo.relative_motions(T_true)[:, :3, 3], axis=1))
+    path = traj.path_lengths_m()[-1]
+    assert np.linalg.norm(traj.positions_xyz[-1] - T_true[-1, :3, 3]) < 0.1 * path
+
+
+def test_zero_motion():
+    traj = zero_motion_trajectory(np.arange(5) / 25.0)
+    assert len(traj) == 5
+    np.testing.assert_array_equal(traj.as_matrices(), np.broadcast_to(np.eye(4), (5, 4, 4)))
+
+
+def test_classical_vo_on_real_midair_frames(midair_fixture):
+    """Frames 4-8 of the real Mid-Air trajectory (0.8 m and ~0.2 deg per frame, 1024x1024)."""
+    from simvo.io import midair
+    from simvo.io.images import read_color
+
+    with midair.open_climate(midair_fixture) as climate:
+        traj = climate.trajectory("trajectory_3000")
+        paths = traj.image_paths()[4:9]
+        rel = geo.relative_motions(traj.kitti_poses().as_matrices()[4:9])
+    res = run_classical_vo([read_color(p) for p in paths], geo.intrinsics_from_fov(1024, 1024, 90.0))
+    assert res.status == ["essential"] * 4
+    rot_err_deg = np.degrees(geo.rotation_angle(np.swapaxes(rel[:, :3, :3], 1, 2) @ res.T_rel_unit[:, :3, :3]))
+    assert rot_err_deg.max() < 0.1  # measured <= 0.03 deg; plain RANSAC gives 0.43
+    cos_t = np.sum(unit(rel[:, :3, 3]) * res.T_rel_unit[:, :3, 3], axis=1)
+    assert cos_t.min() > 0.995
