@@ -143,9 +143,24 @@ class _Flight:
     frame_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
 
+def sensors_for_flight(positions_zup: np.ndarray, quats_zup_flu_wxyz: np.ndarray, seed: int):
+    """Mid-Air ground truth, IMU and GPS of a flight sampled at 100 Hz in MuJoCo frames.
+
+    The sensor noise is drawn from ``seed`` alone, so every climate of a flight (and every
+    re-run) gets the same IMU and GPS records.
+    """
+    from simvo.sensors import groundtruth, gps, imu
+
+    gt = groundtruth.midair_groundtruth(positions_zup, quats_zup_flu_wxyz, GT_RATE_HZ)
+    rng = np.random.default_rng([seed, 7])
+    imu_r = imu.simulate_imu(gt.rotmats, gt.acceleration_ned, gt.angular_velocity_world,
+                             imu.ImuNoiseModel.sample(rng), rng)
+    gps_r = gps.simulate_gps(gt.position_ned, gt.velocity_ned, GT_RATE_HZ, rng)
+    return gt, imu_r, gps_r
+
+
 def fly(job: Job):
     """Simulate the job's flight and its sensors (deterministic in ``job.seed``); no rendering."""
-    from simvo.sensors import groundtruth, gps, imu
     from simvo.sim.flight_spec import load_flight_spec
     from simvo.sim.physics import simulate_flight
     from simvo.sim.scene import build_scene
@@ -156,14 +171,54 @@ def fly(job: Job):
     spec = load_flight_spec(job.flight)
     # Mid-Air's rates are fixed: 100 Hz ground truth, 25 Hz camera (physics and control from the spec).
     record = simulate_flight(bundle, spec, gt_rate_hz=int(GT_RATE_HZ), seed=job.seed)
-    gt = groundtruth.midair_groundtruth(record.position_xyz, record.quat_wxyz, GT_RATE_HZ)
-    rng = np.random.default_rng([job.seed, 7])  # sensor noise: same for every climate of a flight
-    imu_r = imu.simulate_imu(gt.rotmats, gt.acceleration_ned, gt.angular_velocity_world,
-                             imu.ImuNoiseModel.sample(rng), rng)
-    gps_r = gps.simulate_gps(gt.position_ned, gt.velocity_ned, GT_RATE_HZ, rng)
+    gt, imu_r, gps_r = sensors_for_flight(record.position_xyz, record.quat_wxyz, job.seed)
     step = int(GT_RATE_HZ / CAMERA_RATE_HZ)
     frames = (len(record.position_xyz) - 1) // step + 1
     return bundle, _Flight(record, gt, imu_r, gps_r, np.arange(frames) * step)
+
+
+def build_trajectory_record(gt, imu_r, gps_r, *, name: str, views: Sequence[str], n_frames: int,
+                            local_positions: dict[str, np.ndarray]):
+    """The :class:`~simvo.io.midair.TrajectoryRecord` of ``n_frames`` camera frames (G = 4(F-1)+1 rows)."""
+    from simvo.io import midair
+
+    g_rows = int(GT_RATE_HZ / CAMERA_RATE_HZ) * (n_frames - 1) + 1
+    return midair.TrajectoryRecord(
+        position=gt.position_ned[:g_rows], velocity=gt.velocity_ned[:g_rows],
+        acceleration=gt.acceleration_ned[:g_rows], attitude_wxyz=gt.attitude_wxyz[:g_rows],
+        angular_velocity_world=gt.angular_velocity_world[:g_rows],
+        imu=midair.ImuRecord(imu_r.accelerometer[:g_rows], imu_r.gyroscope[:g_rows],
+                             imu_r.acc_init_bias_est, imu_r.gyr_init_bias_est),
+        gps=midair.GpsRecord(gps_r.position, gps_r.velocity, gps_r.GDOP, gps_r.HDOP, gps_r.PDOP, gps_r.VDOP,
+                             gps_r.no_vis_sats),
+        camera_paths={v: [midair.image_relpath(v, name, i) for i in range(n_frames)] for v in views},
+        camera_local_positions={v: local_positions.get(v if v.startswith("color") else "color_left", np.zeros(3))
+                                for v in views},
+    )
+
+
+class ImageFolders:
+    """Hidden temporary image folders of one trajectory, renamed into place by :meth:`commit`."""
+
+    def __init__(self, climate_dir: Path, traj_name: str, views: Sequence[str]):
+        self.final = {v: Path(climate_dir) / v / traj_name for v in views}
+        self.tmp = {v: d.with_name(f".{d.name}.tmp-{os.getpid()}") for v, d in self.final.items()}
+
+    def __enter__(self) -> dict[str, Path]:
+        for d in self.tmp.values():
+            shutil.rmtree(d, ignore_errors=True)
+            d.mkdir(parents=True)
+        return self.tmp
+
+    def commit(self) -> None:
+        for v, d in self.final.items():
+            if d.exists():
+                shutil.rmtree(d)  # left by a run killed between renaming and writing the group
+            os.replace(self.tmp[v], d)
+
+    def __exit__(self, *exc) -> None:
+        for d in self.tmp.values():
+            shutil.rmtree(d, ignore_errors=True)
 
 
 def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame: int, K: np.ndarray,
@@ -221,7 +276,6 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
 
     from simvo import geometry as geo
     from simvo.io import midair
-    from simvo.io.atomic import atomic_path
     from simvo.sim.render import OffscreenRenderer
 
     t0 = time.perf_counter()
@@ -236,43 +290,19 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
     local = camera_local_positions(model)
     baseline_m = float(np.linalg.norm(local.get("color_right", np.array([0.0, 1.0, 0.0])) - local["color_left"]))
 
-    final_dirs = {v: climate_dir / v / job.trajectory for v in job.views}
-    tmp_dirs = {v: d.with_name(f".{d.name}.tmp-{os.getpid()}") for v, d in final_dirs.items()}
-    try:
-        for d in tmp_dirs.values():
-            shutil.rmtree(d, ignore_errors=True)
-            d.mkdir(parents=True)
-        with OffscreenRenderer(model, W, W) as renderer:
-            for frame, row in enumerate(flight.frame_rows):
-                data.qpos[:] = flight.record.qpos[row]
-                data.qvel[:] = 0.0
-                mujoco.mj_forward(model, data)
-                _write_frame_views(renderer, bundle, data, tmp_dirs, frame, K, baseline_m)
-                if progress is not None:
-                    progress(1)
-        for v, d in final_dirs.items():
-            if d.exists():
-                shutil.rmtree(d)  # left by a run killed between renaming and writing the group
-            os.replace(tmp_dirs[v], d)
-    finally:
-        for d in tmp_dirs.values():
-            shutil.rmtree(d, ignore_errors=True)
-
+    folders = ImageFolders(climate_dir, job.trajectory, job.views)
+    with folders as tmp_dirs, OffscreenRenderer(model, W, W) as renderer:
+        for frame, row in enumerate(flight.frame_rows):
+            data.qpos[:] = flight.record.qpos[row]
+            data.qvel[:] = 0.0
+            mujoco.mj_forward(model, data)
+            _write_frame_views(renderer, bundle, data, tmp_dirs, frame, K, baseline_m)
+            if progress is not None:
+                progress(1)
+        folders.commit()
     n_frames = len(flight.frame_rows)
-    g_rows = flight.frame_rows[-1] + 1
-    gt, imu_r, gps_r = flight.gt, flight.imu, flight.gps
-    rec = midair.TrajectoryRecord(
-        position=gt.position_ned[:g_rows], velocity=gt.velocity_ned[:g_rows],
-        acceleration=gt.acceleration_ned[:g_rows], attitude_wxyz=gt.attitude_wxyz[:g_rows],
-        angular_velocity_world=gt.angular_velocity_world[:g_rows],
-        imu=midair.ImuRecord(imu_r.accelerometer[:g_rows], imu_r.gyroscope[:g_rows],
-                             imu_r.acc_init_bias_est, imu_r.gyr_init_bias_est),
-        gps=midair.GpsRecord(gps_r.position, gps_r.velocity, gps_r.GDOP, gps_r.HDOP, gps_r.PDOP, gps_r.VDOP,
-                             gps_r.no_vis_sats),
-        camera_paths={v: [midair.image_relpath(v, job.trajectory, i) for i in range(n_frames)] for v in job.views},
-        camera_local_positions={v: local.get(v if v.startswith("color") else "color_left", np.zeros(3))
-                                for v in job.views},
-    )
+    rec = build_trajectory_record(flight.gt, flight.imu, flight.gps, name=job.trajectory, views=job.views,
+                                  n_frames=n_frames, local_positions=local)
     midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False)
     _write_scene_sidecar(climate_dir, job, bundle)
     return JobResult(job, "written", n_frames, time.perf_counter() - t0)
