@@ -1,0 +1,170 @@
+"""Fly a mission closed-loop on the navigation estimate (the ``simvo fly`` job).
+
+The built-in policy is a waypoint follower on the *estimated* state only: it turns towards
+the current waypoint (relative position from the observation's ``goal``), flies at the
+mission's cruise speed, slows down within ``slow_radius_m`` and climbs or descends to the
+waypoint's height. Success, errors and distances are judged on the true state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class FlightReport:
+    """Outcome of one closed-loop mission.
+
+    Attributes:
+        success: the goal was reached (true position within the goal radius).
+        reason: "goal", "crash", "geofence" or "time limit".
+        final_true_error_m: true distance from the goal at the end.
+        final_nav_error_m: distance between the estimated and the true position at the end.
+        distance_flown_m: true path length.
+        nav_error_per_distance: final_nav_error_m / distance_flown_m (VO drift per metre).
+        time_s: simulated time. steps: env steps. return_: summed reward.
+        true_xyz, est_xyz: (T, 3) positions per env step (z-up world).
+    """
+
+    mission: str
+    nav_source: str
+    success: bool
+    reason: str
+    final_true_error_m: float
+    final_nav_error_m: float
+    distance_flown_m: float
+    nav_error_per_distance: float
+    time_s: float
+    steps: int
+    return_: float
+    true_xyz: np.ndarray = field(repr=False)
+    est_xyz: np.ndarray = field(repr=False)
+    waypoints_xyz: np.ndarray = field(repr=False)
+    recorded: str | None = None
+
+    def summary(self) -> dict:
+        keys = ("mission", "nav_source", "success", "reason", "final_true_error_m", "final_nav_error_m",
+                "distance_flown_m", "nav_error_per_distance", "time_s", "steps", "return_", "recorded")
+        return {k: getattr(self, k) for k in keys}
+
+
+def waypoint_policy(obs: dict, *, cruise_speed_mps: float, max_speed_mps: float, max_climb_mps: float,
+                    max_yaw_rate_rad_s: float, slow_radius_m: float = 3.0, yaw_gain: float = 1.5) -> np.ndarray:
+    """Normalised velocity action towards ``obs["goal"]`` (heading frame: forward, left, up)."""
+    g = np.asarray(obs["goal"], float)
+    horiz = np.hypot(g[0], g[1])
+    speed = cruise_speed_mps * min(1.0, np.linalg.norm(g) / slow_radius_m)
+    bearing = np.arctan2(g[1], g[0])
+    # fly forward when roughly facing the waypoint, otherwise turn first
+    forward = speed * max(0.0, np.cos(bearing)) if horiz > 1e-6 else 0.0
+    lateral = speed * np.sin(bearing) * 0.3 if horiz > 1e-6 else 0.0
+    climb = np.clip(g[2], -max_climb_mps, max_climb_mps)
+    yaw_rate = np.clip(yaw_gain * bearing, -max_yaw_rate_rad_s, max_yaw_rate_rad_s) if horiz > 0.5 else 0.0
+    return np.array([forward / max_speed_mps, lateral / max_speed_mps, climb / max_climb_mps,
+                     yaw_rate / max_yaw_rate_rad_s], dtype=np.float32)
+
+
+def fly_mission(mission: str = "ci_small_hop", *, nav_source: str = "vo", checkpoint: str | None = None,
+                seed: int = 0, record_dir: str | None = None, rerun_path: str | None = None,
+                show_progress: bool = False, **env_kwargs) -> FlightReport:
+    """Fly one episode of ``simvo/VONav-v0`` with the waypoint policy; returns the report."""
+    from tqdm import tqdm
+
+    from simvo.envs.vonav_v0 import VONavEnv
+
+    env = VONavEnv(mission=mission, nav_source=nav_source, checkpoint=checkpoint, record_dir=record_dir,
+                   render_mode="rgb_array", **env_kwargs)
+    try:
+        obs, info = env.reset(seed=seed)
+        lim = env.limits
+        true_xyz, est_xyz, frames = [info["true_position"]], [info["est_position"]], [env.render()]
+        total = 0.0
+        max_steps = int(np.ceil(env.mission.time_limit_s / env.dt)) + 1
+        reason = "time limit"
+        with tqdm(total=max_steps, desc=f"fly {env.mission.name} ({nav_source})", disable=not show_progress) as bar:
+            while True:
+                a = waypoint_policy(obs, cruise_speed_mps=env.mission.cruise_speed_mps, max_speed_mps=lim[0],
+                                    max_climb_mps=lim[2], max_yaw_rate_rad_s=lim[3])
+                obs, r, term, trunc, info = env.step(a)
+                total += r
+                true_xyz.append(info["true_position"])
+                est_xyz.append(info["est_position"])
+                if rerun_path:
+                    frames.append(env.render())
+                bar.update(1)
+                if term or trunc:
+                    if info["is_success"]:
+                        reason = "goal"
+                    elif info["collision"]:
+                        reason = "crash"
+                    elif info["reward_terms"].get("geofence"):
+                        reason = "geofence"
+                    break
+        flown = info["distance_flown_m"]
+        report = FlightReport(
+            mission=env.mission.name, nav_source=nav_source, success=bool(info["is_success"]), reason=reason,
+            final_true_error_m=float(info["distance_to_goal_m"]), final_nav_error_m=float(info["vo_error_m"]),
+            distance_flown_m=float(flown), nav_error_per_distance=float(info["vo_error_m"] / max(flown, 1e-9)),
+            time_s=float(info["time_s"]), steps=len(true_xyz) - 1, return_=float(total),
+            true_xyz=np.array(true_xyz), est_xyz=np.array(est_xyz), waypoints_xyz=env.mission.waypoints_xyz.copy(),
+            recorded=info.get("recorded"),
+        )
+        if rerun_path:
+            _log_rerun(report, frames, rerun_path)
+        return report
+    finally:
+        env.close()
+
+
+def plot_flight(report: FlightReport, path) -> Path:
+    """Top and side views of the true and estimated paths with the waypoints; PNG (atomic)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from simvo.io.atomic import atomic_path
+
+    t, e, w = report.true_xyz, report.est_xyz, report.waypoints_xyz
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for ax, (i, j), labels in ((ax1, (0, 1), ("x north (m)", "y west (m)")), (ax2, (0, 2), ("x north (m)", "z up (m)"))):
+        ax.plot(t[:, i], t[:, j], "k--", label="true")
+        ax.plot(e[:, i], e[:, j], "-", color="tab:red", label=f"estimated ({report.nav_source})")
+        ax.plot(w[:, i], w[:, j], "o", color="tab:green", label="waypoints")
+        ax.plot(t[0, i], t[0, j], "ks", label="start")
+        ax.set_xlabel(labels[0])
+        ax.set_ylabel(labels[1])
+        ax.grid(alpha=0.3)
+    ax1.set_aspect("equal", adjustable="datalim")
+    ax1.legend(loc="best", fontsize=8)
+    status = "reached the goal" if report.success else f"failed ({report.reason})"
+    fig.suptitle(f"{report.mission}: {status}; final error {report.final_true_error_m:.2f} m, "
+                 f"nav error {report.final_nav_error_m:.2f} m over {report.distance_flown_m:.1f} m")
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def _log_rerun(report: FlightReport, frames: list, path) -> None:
+    import rerun as rr
+
+    from simvo.io.atomic import atomic_path
+
+    with atomic_path(Path(path)) as tmp:
+        rec = rr.RecordingStream("simvo_fly")
+        rec.save(str(tmp))
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log("world/waypoints", rr.Points3D(report.waypoints_xyz, radii=0.3, colors=[[40, 200, 80]]), static=True)
+        for i, (pt, pe) in enumerate(zip(report.true_xyz, report.est_xyz)):
+            rec.set_time("step", sequence=i)
+            rec.log("world/true_path", rr.LineStrips3D([report.true_xyz[: i + 1]], colors=[[30, 30, 30]]))
+            rec.log("world/estimated_path", rr.LineStrips3D([report.est_xyz[: i + 1]], colors=[[220, 40, 40]]))
+            if i < len(frames) and frames[i] is not None:
+                rec.log("camera/image", rr.Image(frames[i]))
+        rec.flush()
