@@ -1,0 +1,17 @@
+# A CPU-sized variant built by the same code: square 128x128 frames (Mid-Air frames are square),
+# FlowNetS widths divided by 4 (16 ... 256 channels, conv6 gives 256 x 2 x 2 = 1,024 features),
+# 128 hidden units per LSTM direction, 4 heads x 2 attention layers. Dropouts as in the paper.
+name: small
+image_width_px: 128
+image_height_px: 128
+channel_multiplier: 0.25
+conv_dropout: 0.2
+conv_last_dropout: 0.5
+rnn_hidden_size: 128
+rnn_num_layers: 2
+rnn_dropout: 0.5
+attention_layers: 2
+attention_heads: 4
+attention_dropout: 0.65
+between_dropout: 0.5
+head_hidden_size: 64

@@ -1,0 +1,52 @@
+"""``simvo train``: train SelfAttentionVO or DeepVO on Mid-Air-format or KITTI folders."""
+
+from __future__ import annotations
+
+NAME = "train"
+HELP = "train SelfAttentionVO or DeepVO (paper procedure: eq. 3 loss, Adagrad, early stopping)"
+DESCRIPTION = (
+    "Train a VO network on segments of 5-7 frames. --data is a folder of Mid-Air climate folders "
+    "(as `simvo generate` writes under ./data) or KITTI odometry sequences. Without --val, every 5th "
+    "trajectory by name is held out for validation (one trajectory: its last 20% of frames). Writes "
+    "RUNDIR/last.pt, best.pt, log.csv and loss_curve.png every epoch. Runs unchanged under torchrun "
+    "(DistributedDataParallel, gloo on CPU, NCCL on GPU)."
+)
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--data", default="data", help="training data root")
+    parser.add_argument("--val", default=None, help="validation data root; unset: split off --data")
+    parser.add_argument("--model", choices=("selfattention", "deepvo"), default="selfattention")
+    parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")
+    parser.add_argument("--epochs", type=int, default=100, help="maximum epochs")
+    parser.add_argument("--out", default="runs/train", help="run folder (checkpoints, log, plots)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
+    parser.add_argument("--init", default=None,
+                        help="initial weights: a simvo checkpoint, FlowNetS (flownets_bn_EPE2.459.pth.tar), "
+                             "a DeepVO-pytorch or SelfAttentionVO state dict")
+    parser.add_argument("--freeze-encoder", action="store_true", help="do not train the FlowNetS encoder")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--batch-size", type=int, default=15, help="segments per (global) batch")
+    parser.add_argument("--lr", type=float, default=0.0005, help="Adagrad learning rate")
+    parser.add_argument("--patience", type=int, default=15, help="early stopping: epochs without improvement")
+    parser.add_argument("--workers", type=int, default=2, help="DataLoader worker processes")
+    parser.add_argument("--cache-dir", default=None, help="resized-frame cache (default: RUNDIR/cache)")
+    parser.add_argument("--no-augment", action="store_true", help="train without augmentation")
+    parser.add_argument("--device", default=None, choices=("cpu", "cuda"), help="default: CUDA when available")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run(args) -> int:
+    from simvo.training.trainer import TrainConfig, train
+
+    cfg = TrainConfig(data=args.data, val=args.val, model=args.model, preset=args.preset, epochs=args.epochs,
+                      out=args.out, resume=args.resume, init=args.init, freeze_encoder=args.freeze_encoder,
+                      seed=args.seed, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
+                      workers=args.workers, cache_dir=args.cache_dir, augment=not args.no_augment,
+                      device=args.device, progress=not args.no_progress)
+    result = train(cfg)
+    if int(__import__("os").environ.get("RANK", "0")) == 0:
+        how = "stopped early" if result.stopped_early else "finished"
+        print(f"{how} after {result.epochs_completed} epochs: best validation loss {result.best_val_loss:.5g} "
+              f"(epoch {result.best_epoch}) -> {result.run_dir / 'best.pt'}")
+    return 0

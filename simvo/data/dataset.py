@@ -1,0 +1,78 @@
+"""The training dataset: segments of cached frames with their relative-motion targets.
+
+``SegmentDataset[i]`` (or ``[(i, epoch)]``, as :class:`~simvo.data.segments.LengthGroupedBatchSampler`
+yields) returns ``(frames, targets)``:
+
+* ``frames``: (L, 3, H, W) float32, normalised (:mod:`simvo.data.normalization`), augmented
+  when augmentation is on, with a generator seeded from ``(seed, epoch, i)`` only;
+* ``targets``: (L-1, 6) float32 ``[theta_y, theta_x, theta_z, t_x, t_y, t_z]``.
+
+Frames come from the uint8 memory maps of :class:`~simvo.data.cache.FrameCache`, opened lazily
+in each DataLoader worker (a memmap is never pickled).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from simvo.data.augment import AugmentConfig, augment_segment
+from simvo.data.cache import FrameCache
+from simvo.data.normalization import Normalization
+from simvo.data.segments import Segment, draw_segments, segment_targets
+from simvo.data.sources import FrameSequence
+
+
+class SegmentDataset(torch.utils.data.Dataset):
+    """Segments of ``sequences`` read from ``cache``.
+
+    Args:
+        sequences: the trajectories (their caches must be built: ``cache.ensure(seq)``).
+        cache: the frame cache at the model's input size.
+        normalization: per-channel stats.
+        seed: draws the segment lengths and seeds augmentation.
+        augment: augmentation ranges, or None for none (validation).
+        min_frames, max_frames: segment length range (frames).
+    """
+
+    def __init__(self, sequences: Sequence[FrameSequence], cache: FrameCache, normalization: Normalization,
+                 seed: int = 0, augment: AugmentConfig | None = None, min_frames: int = 5, max_frames: int = 7):
+        self.sequences = list(sequences)
+        self.cache = cache
+        self.normalization = normalization
+        self.seed = int(seed)
+        self.augment = augment
+        self.segments: list[Segment] = draw_segments([s.num_frames for s in self.sequences], seed, min_frames, max_frames)
+        self._targets = [segment_targets(self.sequences[g.sequence_index].T_w_cam[g.start:g.start + g.length])
+                         .astype(np.float32) for g in self.segments]
+        self._maps: dict[int, np.memmap] = {}
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_maps"] = {}
+        return state
+
+    def __len__(self) -> int:
+        return len(self.segments)
+
+    @property
+    def lengths(self) -> list[int]:
+        """Frames per segment (for the batch sampler)."""
+        return [g.length for g in self.segments]
+
+    def _frames_u8(self, seg: Segment) -> np.ndarray:
+        m = self._maps.get(seg.sequence_index)
+        if m is None:
+            m = self._maps[seg.sequence_index] = self.cache.open(self.sequences[seg.sequence_index])
+        return np.array(m[seg.start:seg.start + seg.length])
+
+    def __getitem__(self, key) -> tuple[torch.Tensor, torch.Tensor]:
+        index, epoch = (key if isinstance(key, tuple) else (key, 0))
+        seg = self.segments[int(index)]
+        frames01 = torch.from_numpy(self._frames_u8(seg)).permute(0, 3, 1, 2).to(torch.float32) / 255.0
+        if self.augment is not None:
+            rng = np.random.default_rng([self.seed, int(epoch), int(index)])
+            frames01 = augment_segment(frames01, rng, self.augment, self.normalization.mean_rgb)
+        return self.normalization.apply(frames01), torch.from_numpy(self._targets[int(index)])

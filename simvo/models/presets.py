@@ -1,0 +1,143 @@
+"""Model presets: YAML files under ``model/presets/`` parsed, in this one place, into a dataclass.
+
+A preset fixes everything about a network that is not learned: the input size, the encoder's
+channel widths (as a multiplier of FlowNetS's), the recurrent and attention sizes and every
+dropout. ``paper`` is the configuration of the paper (FACTS section 3); ``small`` is the same
+code at CPU size. A preset name or a path to a YAML file is accepted wherever a preset is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, get_args
+
+import yaml
+
+from simvo.errors import ConfigError
+
+#: The two networks of the paper.
+ModelKind = Literal["selfattention", "deepvo"]
+MODEL_KINDS: tuple[str, ...] = get_args(ModelKind)
+
+#: ``<repo>/model/presets`` (the folder this module's presets live in).
+PRESET_DIR = Path(__file__).resolve().parents[2] / "model" / "presets"
+
+
+@dataclass(frozen=True)
+class ModelPreset:
+    """Hyper-parameters of SelfAttentionVO / DeepVO that are fixed before training.
+
+    Attributes:
+        name: preset name (``paper``, ``small`` or the YAML file's stem).
+        image_width_px, image_height_px: network input size; frames are resized to it.
+        channel_multiplier: FlowNetS conv widths (64 ... 1024) are multiplied by this and rounded.
+        conv_dropout: Dropout probability after each conv block but the last.
+        conv_last_dropout: Dropout probability after conv6.
+        rnn_hidden_size: LSTM hidden units (per direction for the bidirectional SelfAttentionVO).
+        rnn_num_layers: stacked LSTM layers.
+        rnn_dropout: Dropout on the LSTM output.
+        attention_layers, attention_heads: SelfAttentionVO's multi-head self-attention stack;
+            the embedding is ``2 * rnn_hidden_size`` and must divide by the head count.
+        attention_dropout: dropout on the attention weights (inside ``nn.MultiheadAttention``).
+        between_dropout: Dropout applied (with LeakyReLU 0.1) after every attention layer.
+        head_hidden_size: SelfAttentionVO's regression head ``Linear(2H, this) -> Linear(this, 6)``.
+    """
+
+    name: str
+    image_width_px: int
+    image_height_px: int
+    channel_multiplier: float = 1.0
+    conv_dropout: float = 0.2
+    conv_last_dropout: float = 0.5
+    rnn_hidden_size: int = 1000
+    rnn_num_layers: int = 2
+    rnn_dropout: float = 0.5
+    attention_layers: int = 3
+    attention_heads: int = 8
+    attention_dropout: float = 0.65
+    between_dropout: float = 0.5
+    head_hidden_size: int = 256
+
+    def __post_init__(self) -> None:
+        where = f"model preset {self.name!r}"
+        for key in ("image_width_px", "image_height_px", "rnn_hidden_size", "rnn_num_layers",
+                    "attention_layers", "attention_heads", "head_hidden_size"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"{where}: {key} must be a positive integer, got {v!r}")
+        if self.image_width_px < 64 or self.image_height_px < 64:
+            raise ConfigError(f"{where}: input {self.image_width_px}x{self.image_height_px} px is below the 64 px "
+                              "the six stride-2 convolutions need")
+        if not isinstance(self.channel_multiplier, (int, float)) or not 0.0 < float(self.channel_multiplier) <= 4.0:
+            raise ConfigError(f"{where}: channel_multiplier must be in (0, 4], got {self.channel_multiplier!r}")
+        for key in ("conv_dropout", "conv_last_dropout", "rnn_dropout", "attention_dropout", "between_dropout"):
+            v = getattr(self, key)
+            if not isinstance(v, (int, float)) or not 0.0 <= float(v) < 1.0:
+                raise ConfigError(f"{where}: {key} must be a probability in [0, 1), got {v!r}")
+        if (2 * self.rnn_hidden_size) % self.attention_heads:
+            raise ConfigError(f"{where}: the attention embedding 2 x {self.rnn_hidden_size} does not divide into "
+                              f"{self.attention_heads} heads")
+
+    @property
+    def input_size_wh(self) -> tuple[int, int]:
+        """``(width_px, height_px)`` of the network input."""
+        return self.image_width_px, self.image_height_px
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (YAML/checkpoint friendly)."""
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> "ModelPreset":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+_FIELDS = {f.name: f for f in dataclasses.fields(ModelPreset)}
+
+
+def preset_from_dict(data: dict[str, Any], where: str = "model preset") -> ModelPreset:
+    """Build a :class:`ModelPreset` from a mapping; unknown or missing keys raise :class:`ConfigError`."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(_FIELDS))
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {unknown}; known: {sorted(_FIELDS)}")
+    required = [n for n, f in _FIELDS.items()
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise ConfigError(f"{where}: missing keys {missing}")
+    return ModelPreset(**data)
+
+
+def available_presets() -> list[str]:
+    """Names of the YAML presets shipped under ``model/presets/``."""
+    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml")) if PRESET_DIR.is_dir() else []
+
+
+def load_preset(name_or_path: str | Path | ModelPreset) -> ModelPreset:
+    """Load a preset by name (``paper``, ``small``) or from a YAML file path.
+
+    Raises:
+        ConfigError: unknown name, unreadable/invalid YAML, unknown keys or bad values.
+    """
+    if isinstance(name_or_path, ModelPreset):
+        return name_or_path
+    text = str(name_or_path)
+    path = Path(text)
+    if not (path.suffix in (".yaml", ".yml") or path.is_file()):
+        path = PRESET_DIR / f"{text}.yaml"
+        if not path.is_file():
+            raise ConfigError(f"unknown model preset {text!r}; available: {', '.join(available_presets()) or 'none'} "
+                              "(or give a path to a YAML file)")
+    if not path.is_file():
+        raise ConfigError(f"model preset file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: invalid YAML ({exc.__class__.__name__})") from None
+    if isinstance(data, dict):
+        data.setdefault("name", path.stem)
+    return preset_from_dict(data, where=str(path))

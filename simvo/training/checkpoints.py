@@ -1,0 +1,99 @@
+"""Training checkpoints: one torch file with everything needed to resume or to run the model.
+
+Layout (a dict of plain types and tensors, loadable with ``torch.load(weights_only=True)``)::
+
+    format: "simvo-checkpoint", version: 1, simvo_version
+    model_kind: "selfattention" | "deepvo", preset: ModelPreset fields
+    model_state, optimizer_state
+    epoch (completed epochs), best_val_loss, best_epoch, epochs_without_improvement
+    normalization: {mean_rgb, std_rgb}, train_config: {...}, data: {train/val sequence names}
+    history: [per-epoch rows as in log.csv], rng_states: {torch, cuda}
+
+Files are written to a temporary name and renamed (``os.replace``), so a killed run leaves
+the previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from simvo.data.normalization import Normalization
+from simvo.errors import FormatError
+from simvo.io.atomic import atomic_path
+from simvo.models import VOModel, build_model
+from simvo.models.presets import ModelPreset, preset_from_dict
+from simvo.models.weights import read_checkpoint as _read_torch_dict
+
+CHECKPOINT_FORMAT = "simvo-checkpoint"
+CHECKPOINT_VERSION = 1
+LAST = "last.pt"
+BEST = "best.pt"
+
+
+def save_checkpoint(path, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` (see the module docstring) to ``path`` atomically."""
+    payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **payload}
+    with atomic_path(Path(path)) as tmp:
+        torch.save(payload, tmp)
+    return Path(path)
+
+
+def read_checkpoint(path) -> dict[str, Any]:
+    """Load one of our checkpoints on the CPU (``weights_only=True``).
+
+    Raises:
+        FormatError: missing or unreadable file, or not a simvo checkpoint.
+    """
+    ckpt = _read_torch_dict(path)
+    if ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise FormatError(f"{path}: not a simvo training checkpoint (public weights go through --init)")
+    if int(ckpt.get("version", 0)) > CHECKPOINT_VERSION:
+        raise FormatError(f"{path}: checkpoint version {ckpt.get('version')} is newer than this simvo reads")
+    for key in ("model_kind", "preset", "model_state", "normalization"):
+        if key not in ckpt:
+            raise FormatError(f"{path}: checkpoint lacks '{key}'")
+    return ckpt
+
+
+@dataclass(frozen=True)
+class CheckpointMeta:
+    """What evaluation and streaming need besides the weights.
+
+    Attributes:
+        path: the checkpoint file.
+        model_kind: "selfattention" or "deepvo".
+        preset: the model preset (input size ``preset.input_size_wh``).
+        normalization: per-channel stats the model was trained with.
+        epoch: completed training epochs.
+        best_val_loss, best_epoch: validation loss (eq. 3) of the best epoch so far.
+        train_config: the training options, as saved.
+    """
+
+    path: Path
+    model_kind: str
+    preset: ModelPreset
+    normalization: Normalization
+    epoch: int
+    best_val_loss: float | None
+    best_epoch: int | None
+    train_config: dict
+
+
+def load_model(path, device: str | torch.device = "cpu") -> tuple[VOModel, CheckpointMeta]:
+    """Rebuild the model of a checkpoint, load its weights, put it in eval mode on ``device``."""
+    ckpt = read_checkpoint(path)
+    preset = preset_from_dict(dict(ckpt["preset"]), where=f"{path} preset")
+    model = build_model(ckpt["model_kind"], preset)
+    try:
+        model.load_state_dict(ckpt["model_state"])
+    except RuntimeError as exc:
+        raise FormatError(f"{path}: weights do not fit a {ckpt['model_kind']} model of its preset ({str(exc)[:200]})") from None
+    model.to(device).eval()
+    meta = CheckpointMeta(Path(path), ckpt["model_kind"], preset, Normalization.from_dict(ckpt["normalization"]),
+                          int(ckpt.get("epoch", 0)), ckpt.get("best_val_loss"), ckpt.get("best_epoch"),
+                          dict(ckpt.get("train_config", {})))
+    return model, meta

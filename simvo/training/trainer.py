@@ -1,0 +1,305 @@
+"""Training of SelfAttentionVO / DeepVO as in the paper (FACTS section 3).
+
+Loss eq. 3, Adagrad (lr 0.0005), mini-batches of 15 equal-length segments of 5-7 frames,
+validation every epoch, early stopping after ``patience`` epochs without a better validation
+loss. Every epoch writes ``RUNDIR/last.pt`` (and ``RUNDIR/best.pt`` when it improved),
+``log.csv`` and ``loss_curve.png``.
+
+Reproducibility: the model is initialised from ``seed``; each epoch reseeds torch's global
+generator (dropout) from ``(seed, epoch, rank)``; batch order and augmentation depend on
+``(seed, epoch)`` only. A run resumed from ``last.pt`` therefore ends with exactly the
+weights of an unbroken run.
+
+Distributed: under ``torchrun`` the same code runs DistributedDataParallel (see
+:mod:`simvo.training.distributed`); ``batch_size`` is the global batch, shared out over the
+processes; only rank 0 writes files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from simvo import __version__
+from simvo.data import (AugmentConfig, FrameCache, LengthGroupedBatchSampler, Normalization, SegmentDataset,
+                        compute_stats, discover_sequences, load_stats, save_stats, split_validation)
+from simvo.errors import ConfigError
+from simvo.models import MODEL_KINDS, VOModel, build_model, load_preset
+from simvo.models.loss import segment_losses
+from simvo.models.weights import load_pretrained
+from simvo.training import distributed as dd
+from simvo.training.checkpoints import BEST, LAST, read_checkpoint, save_checkpoint
+from simvo.training.report import plot_loss_curve, write_log_csv
+
+#: Options that must be the same when a run is resumed.
+_RESUME_FIXED = ("model", "preset", "seed", "batch_size", "min_segment_frames", "max_segment_frames", "freeze_encoder")
+#: Frames used to compute normalisation stats when the dataset has none stored.
+_STATS_MAX_FRAMES = 2000
+
+
+@dataclass
+class TrainConfig:
+    """Options of ``simvo train`` (see its ``--help``); paths may be str or Path."""
+
+    data: Path = Path("data")
+    out: Path = Path("runs/train")
+    val: Path | None = None
+    model: str = "selfattention"
+    preset: str = "small"
+    epochs: int = 100
+    batch_size: int = 15
+    lr: float = 0.0005
+    patience: int = 15
+    seed: int = 0
+    workers: int = 2
+    resume: bool = False
+    init: Path | None = None
+    freeze_encoder: bool = False
+    augment: bool = True
+    min_segment_frames: int = 5
+    max_segment_frames: int = 7
+    val_fraction: float = 0.2
+    cache_dir: Path | None = None
+    device: str | None = None
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for key in ("data", "out", "val", "init", "cache_dir"):
+            v = getattr(self, key)
+            if v is not None:
+                setattr(self, key, Path(v))
+        if self.model not in MODEL_KINDS:
+            raise ConfigError(f"--model must be one of {', '.join(MODEL_KINDS)}, got {self.model!r}")
+        for key in ("epochs", "batch_size", "patience"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"--{key.replace('_', '-')} must be >= 1, got {getattr(self, key)}")
+        if self.workers < 0:
+            raise ConfigError(f"--workers must be >= 0, got {self.workers}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ConfigError(f"--lr must be a positive number, got {self.lr}")
+
+    def to_dict(self) -> dict:
+        return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(self).items()}
+
+
+@dataclass
+class TrainResult:
+    """Outcome of :func:`train`: where the run is and how it ended."""
+
+    run_dir: Path
+    epochs_completed: int
+    best_val_loss: float
+    best_epoch: int
+    stopped_early: bool
+    history: list[dict] = field(default_factory=list)
+
+
+def _epoch_seed(seed: int, epoch: int, rank: int) -> int:
+    return int(np.random.SeedSequence([seed, epoch, rank]).generate_state(1, dtype=np.uint64)[0] >> 1)
+
+
+def _log(ctx: dd.DistContext, msg: str) -> None:
+    if ctx.is_main:
+        print(msg, flush=True)
+
+
+def _normalization(cfg: TrainConfig, ctx: dd.DistContext, train_seqs) -> Normalization:
+    """Stats stored with the data, else computed here from the training frames and stored."""
+    norm, msg = None, ""
+    if ctx.is_main:
+        norm = load_stats(cfg.data)
+        if norm is not None:
+            msg = f"normalisation: {cfg.data}/simvo_stats.json"
+        else:
+            paths = [p for s in train_seqs for p in s.image_paths]
+            stride = max(1, math.ceil(len(paths) / _STATS_MAX_FRAMES))
+            norm, frames, pixels = compute_stats(paths[::stride], workers=max(1, cfg.workers))
+            try:
+                where = save_stats(cfg.data, norm, frames, pixels, frame_stride=stride, sequences=len(train_seqs))
+            except OSError:
+                where = save_stats(cfg.out, norm, frames, pixels, frame_stride=stride, sequences=len(train_seqs))
+            msg = f"normalisation: no stats stored with the data; computed from {frames} training frames -> {where}"
+        _log(ctx, msg)
+    return dd.broadcast_object(ctx, norm)
+
+
+def _build_data(cfg: TrainConfig, ctx: dd.DistContext, preset):
+    train_seqs = discover_sequences(cfg.data)
+    if cfg.val is not None:
+        val_seqs, split_note = discover_sequences(cfg.val), f"validation data: {cfg.val}"
+    else:
+        train_seqs, val_seqs, split_note = split_validation(train_seqs, cfg.val_fraction)
+    _log(ctx, split_note)
+    norm = _normalization(cfg, ctx, train_seqs)
+    cache = FrameCache(cfg.cache_dir or cfg.out / "cache", preset.image_width_px, preset.image_height_px,
+                       workers=max(1, cfg.workers))
+    if ctx.is_main:
+        for s in train_seqs + val_seqs:
+            cache.ensure(s, progress=cfg.progress)
+    dd.barrier(ctx)
+    augment = AugmentConfig() if cfg.augment else None
+    lengths = (cfg.min_segment_frames, cfg.max_segment_frames)
+    train_ds = SegmentDataset(train_seqs, cache, norm, cfg.seed, augment, *lengths)
+    val_ds = SegmentDataset(val_seqs, cache, norm, cfg.seed + 1, None, *lengths)
+    if len(train_ds) == 0 or len(val_ds) == 0:
+        raise ConfigError(f"no segments of {cfg.min_segment_frames}+ frames in the "
+                          f"{'training' if len(train_ds) == 0 else 'validation'} data")
+    data_info = {"train_sequences": [s.name for s in train_seqs], "val_sequences": [s.name for s in val_seqs],
+                 "split": split_note, "train_segments": len(train_ds), "val_segments": len(val_ds)}
+    return train_ds, val_ds, norm, data_info
+
+
+def _loader(ds, sampler, cfg: TrainConfig, ctx: dd.DistContext):
+    return torch.utils.data.DataLoader(
+        ds, batch_sampler=sampler, num_workers=cfg.workers, persistent_workers=cfg.workers > 0,
+        pin_memory=ctx.device.type == "cuda", generator=torch.Generator().manual_seed(cfg.seed))
+
+
+def _check_resume(cfg: TrainConfig, ckpt: dict, path: Path) -> None:
+    saved = ckpt.get("train_config", {})
+    now = cfg.to_dict()
+    diff = [f"{k}: {saved.get(k)!r} -> {now[k]!r}" for k in _RESUME_FIXED if k in saved and saved[k] != now[k]]
+    if diff:
+        raise ConfigError(f"--resume: {path} was trained with other settings ({'; '.join(diff)})")
+
+
+def _run_epoch(model, loader, optimizer, ctx, cfg, epoch, train: bool) -> tuple[float, int]:
+    """Mean per-segment loss (eq. 3) over the epoch, and the number of segments, over all ranks."""
+    total, count = 0.0, 0
+    desc = f"epoch {epoch + 1}/{cfg.epochs} {'train' if train else 'val'}"
+    from tqdm import tqdm
+
+    bar = tqdm(loader, desc=desc, unit="batch", leave=False, disable=not (cfg.progress and ctx.is_main))
+    for frames, targets in bar:
+        frames = frames.to(ctx.device, non_blocking=True)
+        targets = targets.to(ctx.device, non_blocking=True)
+        if train:
+            n_global = dd.all_reduce_sum(ctx, frames.shape[0])[0] if ctx.distributed else frames.shape[0]
+            per_segment = segment_losses(model(frames), targets)
+            # DDP averages gradients over ranks: scale so the step is that of the global batch mean.
+            loss = per_segment.sum() * (ctx.world_size / n_global)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+        else:
+            with torch.no_grad():
+                per_segment = segment_losses(model(frames), targets)
+        total += float(per_segment.detach().sum())
+        count += int(frames.shape[0])
+        bar.set_postfix(loss=f"{total / max(count, 1):.4g}")
+    total, count = dd.all_reduce_sum(ctx, total, count)
+    return total / max(count, 1.0), int(count)
+
+
+def train(cfg: TrainConfig) -> TrainResult:
+    """Train (or resume) a model as configured; returns how the run ended. See the module docstring."""
+    ctx = dd.init_distributed(cfg.device)
+    try:
+        return _train(cfg, ctx)
+    finally:
+        dd.shutdown(ctx)
+
+
+def _train(cfg: TrainConfig, ctx: dd.DistContext) -> TrainResult:
+    out = cfg.out
+    last_path, best_path = out / LAST, out / BEST
+    ckpt = None
+    if cfg.resume and last_path.is_file():
+        ckpt = read_checkpoint(last_path)
+        _check_resume(cfg, ckpt, last_path)
+    elif cfg.resume:
+        _log(ctx, f"--resume: no {last_path} yet, starting a new run")
+    elif last_path.is_file():
+        raise ConfigError(f"{out} already holds a run ({LAST}); pass --resume to continue it or choose another --out")
+    if ctx.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+
+    preset = load_preset(cfg.preset)
+    torch.manual_seed(cfg.seed)
+    model: VOModel = build_model(cfg.model, preset)
+    if cfg.init is not None and ckpt is None:
+        report = load_pretrained(model, cfg.init)
+        _log(ctx, "--init " + report.summary())
+    if cfg.freeze_encoder:
+        model.freeze_encoder()
+    model.to(ctx.device)
+    params = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.Adagrad(params, lr=cfg.lr)
+
+    train_ds, val_ds, norm, data_info = _build_data(cfg, ctx, preset)
+    history: list[dict] = []
+    start_epoch, best_val, best_epoch, stale = 0, math.inf, 0, 0
+    if ckpt is not None:
+        model.load_state_dict(ckpt["model_state"])
+        optimizer.load_state_dict(ckpt["optimizer_state"])
+        for group in optimizer.param_groups:
+            group["lr"] = cfg.lr
+        start_epoch, history = int(ckpt["epoch"]), list(ckpt.get("history", []))
+        best_val, best_epoch = float(ckpt["best_val_loss"]), int(ckpt["best_epoch"])
+        stale = int(ckpt["epochs_without_improvement"])
+        torch.set_rng_state(ckpt["rng_states"]["torch"])
+        _log(ctx, f"resuming {last_path} after epoch {start_epoch} (best val {best_val:.5g} at epoch {best_epoch})")
+
+    net = model
+    if ctx.distributed:
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
+    train_sampler = LengthGroupedBatchSampler(train_ds.lengths, cfg.batch_size, cfg.seed, shuffle=True,
+                                              rank=ctx.rank, world_size=ctx.world_size)
+    val_sampler = LengthGroupedBatchSampler(val_ds.lengths, cfg.batch_size, cfg.seed, shuffle=False,
+                                            rank=ctx.rank, world_size=ctx.world_size, shard_batches=True)
+    train_loader, val_loader = _loader(train_ds, train_sampler, cfg, ctx), _loader(val_ds, val_sampler, cfg, ctx)
+    _log(ctx, f"{cfg.model} ({preset.name}, {preset.image_width_px}x{preset.image_height_px}, "
+              f"{model.num_parameters(trainable_only=True):,} trainable parameters) on {ctx.device}"
+              f"{f' x {ctx.world_size} processes ({ctx.backend})' if ctx.distributed else ''}: "
+              f"{len(train_ds)} training / {len(val_ds)} validation segments")
+
+    stopped_early = stale >= cfg.patience
+    for epoch in range(start_epoch, cfg.epochs):
+        if stale >= cfg.patience:
+            stopped_early = True
+            break
+        torch.manual_seed(_epoch_seed(cfg.seed, epoch, ctx.rank))
+        train_sampler.set_epoch(epoch)
+        t0 = time.perf_counter()
+        net.train()
+        train_loss, n_train = _run_epoch(net, train_loader, optimizer, ctx, cfg, epoch, train=True)
+        t_train = time.perf_counter() - t0
+        model.eval()
+        val_loss, _ = _run_epoch(model, val_loader, None, ctx, cfg, epoch, train=False)
+        improved = val_loss < best_val
+        if improved:
+            best_val, best_epoch, stale = val_loss, epoch + 1, 0
+        else:
+            stale += 1
+        history.append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss, "best_val_loss": best_val,
+                        "epochs_without_improvement": stale, "lr": cfg.lr,
+                        "epoch_time_s": time.perf_counter() - t0, "train_segments_per_s": n_train / max(t_train, 1e-9)})
+        if ctx.is_main:
+            payload = {
+                "simvo_version": __version__, "model_kind": cfg.model, "preset": preset.to_dict(),
+                "model_state": model.state_dict(), "optimizer_state": optimizer.state_dict(),
+                "epoch": epoch + 1, "best_val_loss": best_val, "best_epoch": best_epoch,
+                "epochs_without_improvement": stale, "normalization": norm.to_dict(),
+                "train_config": cfg.to_dict(), "data": data_info, "history": history,
+                "world_size": ctx.world_size,
+                "rng_states": {"torch": torch.get_rng_state(),
+                               "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else []},
+            }
+            if improved:
+                save_checkpoint(best_path, payload)
+            save_checkpoint(last_path, payload)
+            write_log_csv(out / "log.csv", history)
+            plot_loss_curve(out / "loss_curve.png", history, title=f"{cfg.model} / {preset.name}")
+            _log(ctx, f"epoch {epoch + 1}/{cfg.epochs}: train {train_loss:.5g}  val {val_loss:.5g}"
+                      f"{'  (best)' if improved else f'  (best {best_val:.5g} at {best_epoch}, {stale}/{cfg.patience})'}")
+    if stale >= cfg.patience:
+        stopped_early = True
+        _log(ctx, f"early stop: {stale} epochs without improvement; best val {best_val:.5g} at epoch {best_epoch}")
+    return TrainResult(out, len(history), best_val, best_epoch, stopped_early, history)

@@ -1,0 +1,164 @@
+"""Training: outputs, checkpoints, exact resume, fine-tuning from public weights, early stopping, DDP."""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from simvo.cli import main as cli_main
+from simvo.data.synthetic import write_textured_plane_climate
+from simvo.errors import ConfigError
+from simvo.training import TrainConfig, load_model, read_checkpoint, train
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """One intra-op thread: on a shared 2-core machine, OpenMP spinning makes 2 threads up to 8x slower."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+TINY_PRESET = """\
+name: tiny
+image_width_px: 64
+image_height_px: 64
+channel_multiplier: 0.125
+rnn_hidden_size: 16
+attention_layers: 1
+attention_heads: 2
+head_hidden_size: 16
+"""
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    base = tmp_path_factory.mktemp("train")
+    data = base / "data"
+    write_textured_plane_climate(data / "Kite_training" / "sunny", num_trajectories=3, num_frames=20, size_px=48, seed=7)
+    preset = base / "tiny.yaml"
+    preset.write_text(TINY_PRESET)
+    return data, preset, base
+
+
+def _cfg(setup, out, **kw):
+    data, preset, base = setup
+    args = dict(data=data, out=base / out, preset=str(preset), epochs=2, batch_size=3, workers=0, seed=5,
+                progress=False, cache_dir=base / "cache")
+    args.update(kw)
+    return TrainConfig(**args)
+
+
+def _assert_same_state(a: dict, b: dict):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+def test_train_writes_checkpoints_log_and_plot(setup):
+    data, preset, base = setup
+    rc = cli_main(["train", "--data", str(data), "--preset", str(preset), "--epochs", "2", "--out", str(base / "cli"),
+                   "--workers", "0", "--batch-size", "3", "--no-progress", "--cache-dir", str(base / "cache")])
+    assert rc == 0
+    run = base / "cli"
+    for name in ("last.pt", "best.pt", "log.csv", "loss_curve.png"):
+        assert (run / name).is_file(), name
+    assert (run / "loss_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = list(csv.DictReader((run / "log.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    ckpt = read_checkpoint(run / "last.pt")
+    assert ckpt["epoch"] == 2 and ckpt["model_kind"] == "selfattention" and ckpt["preset"]["name"] == "tiny"
+    assert ckpt["best_val_loss"] == pytest.approx(min(float(r["val_loss"]) for r in rows), rel=1e-9)
+    assert "optimizer_state" in ckpt and "torch" in ckpt["rng_states"]
+    assert ckpt["data"]["val_sequences"] and not set(ckpt["data"]["val_sequences"]) & set(ckpt["data"]["train_sequences"])
+    assert (data / "simvo_stats.json").is_file()  # stats computed and stored with the data
+
+    model, meta = load_model(run / "best.pt")
+    assert not model.training and meta.preset.input_size_wh == (64, 64) and meta.epoch == ckpt["best_epoch"]
+    assert meta.normalization.to_dict() == ckpt["normalization"]
+    with torch.no_grad():
+        assert model(torch.zeros(1, 4, 3, 64, 64)).shape == (1, 3, 6)
+    with pytest.raises(ConfigError, match="already holds a run"):
+        train(_cfg(setup, "cli"))
+
+
+def test_resume_after_a_kill_gives_the_unbroken_result(setup):
+    unbroken = train(_cfg(setup, "unbroken", epochs=2))
+    first = train(_cfg(setup, "broken", epochs=1))
+    assert first.epochs_completed == 1
+    resumed = train(_cfg(setup, "broken", epochs=2, resume=True, workers=2))  # worker count does not matter
+    assert resumed.epochs_completed == 2
+    a = read_checkpoint(unbroken.run_dir / "last.pt")
+    b = read_checkpoint(resumed.run_dir / "last.pt")
+    _assert_same_state(a["model_state"], b["model_state"])
+    assert [r["train_loss"] for r in a["history"]] == [r["train_loss"] for r in b["history"]]
+    assert [r["val_loss"] for r in a["history"]] == [r["val_loss"] for r in b["history"]]
+    sa, sb = a["optimizer_state"]["state"], b["optimizer_state"]["state"]
+    assert sa.keys() == sb.keys() and all(torch.equal(sa[k]["sum"], sb[k]["sum"]) for k in sa)
+    with pytest.raises(ConfigError, match="other settings"):
+        train(_cfg(setup, "broken", epochs=3, resume=True, model="deepvo"))
+
+
+def _public_deepvo_file(path: Path, model) -> Path:
+    """Our DeepVO's weights under the DeepVO-pytorch module names (conv1.., rnn, linear)."""
+    state = {k.removeprefix("encoder."): v.clone() for k, v in model.state_dict().items()}
+    torch.save(state, path)
+    return path
+
+
+def test_init_from_public_weights_with_frozen_encoder(setup):
+    from simvo.models import build_model, load_preset
+
+    _, preset, base = setup
+    torch.manual_seed(123)
+    donor = build_model("deepvo", load_preset(preset))
+    with torch.no_grad():
+        donor.encoder.conv1[1].running_mean.uniform_(-0.1, 0.1)  # recognisable BatchNorm statistics
+    init = _public_deepvo_file(base / "deepvo_pytorch.pth", donor)
+    result = train(_cfg(setup, "finetune", model="deepvo", epochs=1, init=init, freeze_encoder=True))
+    state = read_checkpoint(result.run_dir / "last.pt")["model_state"]
+    for k, v in donor.state_dict().items():
+        if k.startswith("encoder."):
+            assert torch.equal(state[k], v), k  # frozen: weights and BatchNorm statistics unchanged
+    assert not torch.equal(state["linear.weight"], donor.linear.weight)  # the head trained
+
+
+def test_early_stopping_after_patience_epochs(setup):
+    # a frozen encoder and a vanishing learning rate leave the validation loss where it is
+    result = train(_cfg(setup, "stop", epochs=10, patience=2, lr=1e-30, freeze_encoder=True))
+    assert result.stopped_early and result.epochs_completed == 3 and result.best_epoch == 1
+    assert [r["epochs_without_improvement"] for r in result.history] == [0, 1, 2]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ddp_two_cpu_processes(setup):
+    data, preset, base = setup
+    out = base / "ddp"
+    env = dict(os.environ, OMP_NUM_THREADS="1", GLOO_SOCKET_IFNAME=os.environ.get("GLOO_SOCKET_IFNAME", "lo"))
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_addr=127.0.0.1",
+           f"--master_port={_free_port()}", "-m", "simvo", "train", "--data", str(data), "--preset", str(preset),
+           "--epochs", "2", "--out", str(out), "--workers", "0", "--batch-size", "4", "--device", "cpu",
+           "--no-progress", "--seed", "5", "--cache-dir", str(base / "cache_ddp")]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    ckpt = read_checkpoint(out / "last.pt")
+    assert ckpt["epoch"] == 2 and ckpt["world_size"] == 2
+    assert proc.stdout.count("epoch 2/2:") == 1  # only rank 0 reports (and writes)
+    rows = list(csv.DictReader((out / "log.csv").open()))
+    assert len(rows) == 2
+    model, _ = load_model(out / "last.pt")
+    assert model.num_parameters() > 0
+    shutil.rmtree(out)
