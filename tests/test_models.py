@@ -136,19 +136,21 @@ def test_loss_matches_hand_computation():
         pose_loss(pred, target[:, :1])
 
 
-def test_small_deepvo_overfits_a_few_segments():
-    """Loss falls by 10x on 3 fixed segments of random frames (measured: 600x to 12,000x over seeds).
+@pytest.mark.parametrize("kind", ["deepvo", "selfattention"])
+def test_small_model_overfits_a_few_segments(kind):
+    """Loss falls by 10x on 3 fixed segments of random frames (DeepVO measured: 600x to 12,000x).
 
-    SelfAttentionVO is not used here: with the authors' attention stack (no residual, no
-    LayerNorm) the attention is uniform at initialisation and every time step's output is the
-    same to float precision (rank collapse); within a few hundred steps it then learns only
-    each segment's mean motion (measured: loss 20.4 -> 11.0, see the report), and with one
-    attention layer it escapes for some seeds only.
+    SelfAttentionVO runs with the small preset's ``attention_residual``: with the authors'
+    attention stack (no residual, no LayerNorm) the attention is uniform at initialisation and
+    every time step's output is the same (see the next test), and it then learns only each
+    segment's mean motion (measured: loss 20.4 -> 11.0).
     """
     torch.manual_seed(0)
     preset = load_preset("small").replace(image_width_px=64, image_height_px=64, conv_dropout=0.0, conv_last_dropout=0.0,
-                                          rnn_dropout=0.0, channel_multiplier=0.125, rnn_hidden_size=64)
-    model = build_model("deepvo", preset).train()
+                                          rnn_dropout=0.0, channel_multiplier=0.125, rnn_hidden_size=64,
+                                          attention_dropout=0.0, between_dropout=0.0)
+    assert preset.attention_residual
+    model = build_model(kind, preset).train()
     gen = torch.Generator().manual_seed(1)
     frames = torch.randn(3, 6, 3, 64, 64, generator=gen)
     target = torch.cat([0.05 * torch.randn(3, 5, 3, generator=gen), torch.randn(3, 5, 3, generator=gen)], dim=-1)
@@ -161,6 +163,20 @@ def test_small_deepvo_overfits_a_few_segments():
         opt.step()
         losses.append(loss.item())
     assert losses[-1] < losses[0] / 10, (losses[0], losses[-1])
+
+
+def test_faithful_attention_stack_collapses_time_steps_and_residual_does_not():
+    """Why the small preset deviates: without a residual every step gets the same output at init."""
+    torch.manual_seed(3)
+    base = load_preset("small").replace(image_width_px=64, image_height_px=64)
+    frames = torch.randn(2, 8, 3, 64, 64)
+    spread = {}
+    for residual in (False, True):
+        model = build_model("selfattention", base.replace(attention_residual=residual)).eval()
+        with torch.no_grad():
+            out = model(frames)
+        spread[residual] = float((out - out.mean(dim=1, keepdim=True)).abs().max())
+    assert spread[False] < 1e-4 * spread[True], spread
 
 
 def test_selfattention_gradients_reach_every_parameter():

@@ -1,6 +1,9 @@
 # A CPU-sized variant built by the same code: square 128x128 frames (Mid-Air frames are square),
 # FlowNetS widths divided by 4 (16 ... 256 channels, conv6 gives 256 x 2 x 2 = 1,024 features),
 # 128 hidden units per LSTM direction, 4 heads x 2 attention layers. Dropouts as in the paper.
+# One stated deviation: attention_residual (x + block(x)); without it SelfAttentionVO's attention
+# is uniform at initialisation and training stalls at each window's mean motion (measured; see
+# simvo/models/presets.py). The paper preset keeps the authors' architecture.
 name: small
 image_width_px: 128
 image_height_px: 128
@@ -15,3 +18,4 @@ attention_heads: 4
 attention_dropout: 0.65
 between_dropout: 0.5
 head_hidden_size: 64
+attention_residual: true

@@ -43,6 +43,11 @@ class ModelPreset:
         attention_dropout: dropout on the attention weights (inside ``nn.MultiheadAttention``).
         between_dropout: Dropout applied (with LeakyReLU 0.1) after every attention layer.
         head_hidden_size: SelfAttentionVO's regression head ``Linear(2H, this) -> Linear(this, 6)``.
+        attention_residual: add each attention block's output to its input (``x + block(x)``).
+            Off in the paper's architecture (the authors' code has no residual). Measured here: without
+            it the LSTM outputs are so small (about 0.05) that attention is uniform at initialisation,
+            every time step gets the same output, and training stalls at the window's mean motion;
+            the CPU ``small`` preset turns it on so the model can learn (a stated deviation).
     """
 
     name: str
@@ -59,6 +64,7 @@ class ModelPreset:
     attention_dropout: float = 0.65
     between_dropout: float = 0.5
     head_hidden_size: int = 256
+    attention_residual: bool = False
 
     def __post_init__(self) -> None:
         where = f"model preset {self.name!r}"

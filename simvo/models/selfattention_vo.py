@@ -53,6 +53,7 @@ class SelfAttentionVO(VOModel):
         x, _ = self.rnn(features)
         x = self.rnn_dropout(x)
         for att in self.attention:
-            x, _ = att(x, x, x, need_weights=False)
-            x = self.between(x)
+            y, _ = att(x, x, x, need_weights=False)
+            y = self.between(y)
+            x = x + y if self.preset.attention_residual else y
         return self.fc(x)
