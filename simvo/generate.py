@@ -109,8 +109,13 @@ class JobResult:
 
 
 def plan_jobs(*, scene: str, flights: Sequence[str], climates: Sequence[str], count: int, seed: int,
-              resolution_px: int, views: Sequence[str], out_root, shard: tuple[int, int] = (0, 1)) -> list[Job]:
-    """The deterministic job list (flights x count x climates), then this shard's share of it."""
+              resolution_px: int, views: Sequence[str], out_root, shard: tuple[int, int] = (0, 1),
+              seeds: Sequence[int] | None = None) -> list[Job]:
+    """The deterministic job list (flights x count x climates), then this shard's share of it.
+
+    Flight i (numbered across specs and counts) flies with seed ``seed + i``, or ``seeds[i]``
+    when an explicit list is given (recipes); its climates share that seed.
+    """
     if count < 1:
         raise ConfigError("--count must be at least 1")
     if count * len(flights) > 1000:
@@ -121,12 +126,49 @@ def plan_jobs(*, scene: str, flights: Sequence[str], climates: Sequence[str], co
         climate_condition_season(c)
     views = parse_views(views)
     jobs = []
+    if seeds is not None and len(seeds) != count * len(flights):
+        raise ConfigError(f"{len(seeds)} seeds given for {count * len(flights)} flights")
     index = 0
     for flight in flights:
         for k in range(count):
+            flight_seed = int(seeds[index]) if seeds is not None else seed + index
             for climate in climates:
-                jobs.append(Job(scene, flight, index, climate, seed + index, resolution_px, views, str(out_root)))
+                jobs.append(Job(scene, flight, index, climate, flight_seed, resolution_px, views, str(out_root)))
             index += 1
+    i, n = shard
+    return jobs[i::n]
+
+
+def plan_recipe(path, out_root, shard: tuple[int, int] = (0, 1)) -> list[Job]:
+    """Jobs of a dataset recipe (YAML: scene, resolution_px, views, splits of flights/seeds/climates).
+
+    Each split is written under ``<out_root>/<split>/``; see ``model/ci/recipe.yaml``.
+    """
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"recipe {path} not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("splits"), dict) or not data["splits"]:
+        raise ConfigError(f"{path}: a recipe needs a 'splits' mapping")
+    unknown = set(data) - {"name", "scene", "resolution_px", "views", "splits", "description"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown key(s) {sorted(unknown)}")
+    jobs: list[Job] = []
+    for split, spec in data["splits"].items():
+        if not isinstance(spec, dict) or not {"flights", "seeds", "climates"} <= set(spec):
+            raise ConfigError(f"{path}: split {split!r} needs flights, seeds and climates")
+        flights, seeds = list(spec["flights"]), list(spec["seeds"])
+        if len(seeds) % len(flights):
+            raise ConfigError(f"{path}: split {split!r}: the seeds must divide evenly among the flights")
+        jobs += plan_jobs(scene=data.get("scene", "ci_small"), flights=flights, climates=list(spec["climates"]),
+                          count=len(seeds) // len(flights), seed=0, seeds=seeds,
+                          resolution_px=int(data.get("resolution_px", 128)),
+                          views=data.get("views", list(DEFAULT_VIEWS)), out_root=Path(out_root) / str(split))
     i, n = shard
     return jobs[i::n]
 

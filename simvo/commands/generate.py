@@ -26,18 +26,23 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default="data", help="dataset root")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (one trajectory each)")
     p.add_argument("--shard", default=None, help="i/N: only this share of the job list (cluster job arrays)")
+    p.add_argument("--recipe", default=None,
+                   help="a dataset recipe YAML (e.g. model/ci/recipe.yaml): its splits replace the flight options")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
 def run(args) -> int:
     import sys
 
-    from simvo.generate import generate, parse_shard, plan_jobs
+    from simvo.generate import generate, parse_shard, plan_jobs, plan_recipe
 
     climates = [c for c in args.climates.split(",") if c] + [s for s in args.seasons.split(",") if s]
-    jobs = plan_jobs(scene=args.scene, flights=args.flights or ["ci_small_short"], climates=climates,
-                     count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
-                     out_root=args.out, shard=parse_shard(args.shard))
+    if args.recipe:
+        jobs = plan_recipe(args.recipe, args.out, shard=parse_shard(args.shard))
+    else:
+        jobs = plan_jobs(scene=args.scene, flights=args.flights or ["ci_small_short"], climates=climates,
+                         count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
+                         out_root=args.out, shard=parse_shard(args.shard))
     results = generate(jobs, workers=args.workers, show_progress=not args.quiet)
     failed = [r for r in results if r.status == "failed"]
     for r in results:

@@ -1,7 +1,7 @@
 """A uint8 memory-map cache of resized frames, so JPEG decoding never starves training.
 
 Each sequence is decoded once, resized to the network input and stored as one raw
-``(F, H, W, 3)`` uint8 RGB file ``<cache_dir>/<sequence>-<key>.u8``. The key hashes the
+``(F, H, W, 3)`` uint8 RGB file ``<cache_dir>/<sequence>-<source>-<W>x<H>-<key>.u8``. The key hashes the
 target size, the resize method and every source file's path, size and modification time:
 a changed source or size gives a new key, so a stale cache is never read (the old file of
 that sequence is deleted when the new one is built). Files are built under a temporary
@@ -56,8 +56,14 @@ class FrameCache:
         self.width_px, self.height_px = int(width_px), int(height_px)
         self.workers = max(1, int(workers))
 
+    def _prefix(self, seq: FrameSequence) -> str:
+        # The name is relative to its dataset root, so two roots (train/ and val/) can hold the same
+        # name: the source folder's hash keeps their files apart (and stale-file cleanup per source).
+        source = hashlib.sha1(str(Path(seq.image_paths[0]).resolve().parent).encode()).hexdigest()[:8]
+        return f"{_safe(seq.name)}-{source}-{self.width_px}x{self.height_px}-"
+
     def path_for(self, seq: FrameSequence) -> Path:
-        return self.cache_dir / f"{_safe(seq.name)}-{self.width_px}x{self.height_px}-{cache_key(seq, self.width_px, self.height_px)}.u8"
+        return self.cache_dir / f"{self._prefix(seq)}{cache_key(seq, self.width_px, self.height_px)}.u8"
 
     def shape_for(self, seq: FrameSequence) -> tuple[int, int, int, int]:
         return (seq.num_frames, self.height_px, self.width_px, 3)
@@ -69,8 +75,7 @@ class FrameCache:
         if path.is_file() and path.stat().st_size == expected:
             return path
         self.cache_dir.mkdir(parents=True, exist_ok=True)
-        prefix = f"{_safe(seq.name)}-{self.width_px}x{self.height_px}-"
-        for old in self.cache_dir.glob(prefix + "*.u8"):
+        for old in self.cache_dir.glob(self._prefix(seq) + "*.u8"):
             if old != path:
                 old.unlink(missing_ok=True)
         with atomic_path(path) as tmp:

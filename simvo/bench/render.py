@@ -1,0 +1,191 @@
+"""``simvo bench render``: frames written per second by our renderer vs PyBullet's CPU renderer.
+
+Both sides draw the same content and write the same files per frame (colour JPEG + float16
+depth PNG), along the same camera path (the ci_small default flight's first seconds):
+
+* simvo: the scene's MJCF through :class:`~simvo.sim.render.OffscreenRenderer` (EGL on Mesa
+  llvmpipe here), colour and depth from one pass.
+* PyBullet: the scene's primitive geoms (boxes, spheres, capsules, cylinders, the ground plane
+  as a large box; a height field as its bounding box, stated in the table) rebuilt in PyBullet,
+  rendered with ``getCameraImage`` and its TinyRenderer (``ER_TINY_RENDERER``, the CPU
+  renderer), same 90 degree field of view and image size.
+
+Real-time factor = frames per second / 25 (the Mid-Air camera rate).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from simvo.io import images
+
+
+def _camera_path(bundle, n_frames: int):
+    """(n, 4, 4) camera poses (MuJoCo world, OpenGL camera axes) along a short default flight."""
+    import mujoco
+
+    from simvo.generate import Job, fly
+
+    job = Job(bundle.name, "ci_small_short", 0, "sunny", 0, 64, ("color_left",), "/tmp") if bundle.name == "ci_small" else None
+    model = bundle.model
+    data = mujoco.MjData(model)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "color_left")
+    if job is not None:
+        _, flight = fly(job)
+        qpos = flight.record.qpos[flight.frame_rows[:n_frames]]
+    else:  # fly straight over the scene from its spawn pose
+        qpos = np.repeat(model.key_qpos[:1] if model.nkey else data.qpos[None], n_frames, axis=0).copy()
+        qpos[:, :3] = np.asarray(bundle.spawn_pose.position_xyz)
+        qpos[:, 0] += np.arange(n_frames) * 0.4
+    poses = []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        T = np.eye(4)
+        T[:3, :3] = data.cam_xmat[cam].reshape(3, 3)
+        T[:3, 3] = data.cam_xpos[cam]
+        poses.append(T)
+    return qpos, np.array(poses)
+
+
+def bench_simvo(bundle, qpos: np.ndarray, size_px: int, out_dir: Path) -> float:
+    """Frames per second for render + colour JPEG + depth PNG at ``size_px``."""
+    import mujoco
+
+    from simvo.sim.render import OffscreenRenderer
+
+    data = mujoco.MjData(bundle.model)
+    with OffscreenRenderer(bundle.model, size_px, size_px) as r:
+        data.qpos[:] = qpos[0]
+        mujoco.mj_forward(bundle.model, data)
+        r.render(data, "color_left")  # warm-up
+        t0 = time.perf_counter()
+        for i, q in enumerate(qpos):
+            data.qpos[:] = q
+            mujoco.mj_forward(bundle.model, data)
+            v = r.render(data, "color_left", color=True, depth=True)
+            images.write_color_jpeg(out_dir / f"{i:06d}.JPEG", v.color_rgb)
+            images.write_depth_png(out_dir / f"{i:06d}.PNG", v.depth_m)
+        return len(qpos) / (time.perf_counter() - t0)
+
+
+def pybullet_scene(bundle):
+    """Rebuild the scene's primitive geoms in a fresh PyBullet DIRECT client; returns (client, notes)."""
+    import mujoco
+    import pybullet as p
+
+    from simvo.sim.render import DRONE_GEOM_GROUPS
+
+    model = bundle.model
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cid = p.connect(p.DIRECT)
+    notes = set()
+    GT = mujoco.mjtGeom
+    for g in range(model.ngeom):
+        if model.geom_group[g] in DRONE_GEOM_GROUPS:  # the drone's own geoms (hidden from its cameras)
+            continue
+        typ = model.geom_type[g]
+        size = model.geom_size[g]
+        rgba = model.geom_rgba[g].copy()
+        if model.geom_matid[g] >= 0:
+            rgba = model.mat_rgba[model.geom_matid[g]].copy()
+        pos = data.geom_xpos[g]
+        quat_wxyz = np.empty(4)
+        mujoco.mju_mat2Quat(quat_wxyz, data.geom_xmat[g])
+        orn = [quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]]
+        if typ == GT.mjGEOM_PLANE:
+            half = [size[0] or 500.0, size[1] or 500.0, 0.05]
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=cid)
+            pos = pos - np.array([0, 0, 0.05])
+        elif typ == GT.mjGEOM_BOX:
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=size.tolist(), rgbaColor=rgba, physicsClientId=cid)
+        elif typ == GT.mjGEOM_SPHERE:
+            vis = p.createVisualShape(p.GEOM_SPHERE, radius=float(size[0]), rgbaColor=rgba, physicsClientId=cid)
+        elif typ == GT.mjGEOM_ELLIPSOID:
+            vis = p.createVisualShape(p.GEOM_SPHERE, radius=float(np.mean(size)), rgbaColor=rgba, physicsClientId=cid)
+            notes.add("ellipsoids as spheres")
+        elif typ == GT.mjGEOM_CAPSULE:
+            vis = p.createVisualShape(p.GEOM_CAPSULE, radius=float(size[0]), length=float(2 * size[1]), rgbaColor=rgba,
+                                      physicsClientId=cid)
+        elif typ == GT.mjGEOM_CYLINDER:
+            vis = p.createVisualShape(p.GEOM_CYLINDER, radius=float(size[0]), length=float(2 * size[1]), rgbaColor=rgba,
+                                      physicsClientId=cid)
+        elif typ == GT.mjGEOM_HFIELD:
+            hid = model.geom_dataid[g]
+            sx, sy, sz, base = model.hfield_size[hid]
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[sx, sy, max(sz / 2, 0.05)], rgbaColor=rgba,
+                                      physicsClientId=cid)
+            pos = pos + np.array([0, 0, sz / 2])
+            notes.add("height field as its bounding box")
+        elif typ == GT.mjGEOM_MESH:
+            lo, hi = model.geom_aabb[g][:3] - model.geom_aabb[g][3:], model.geom_aabb[g][:3] + model.geom_aabb[g][3:]
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=((hi - lo) / 2).tolist(), rgbaColor=rgba, physicsClientId=cid)
+            notes.add("meshes as boxes")
+        else:
+            continue
+        p.createMultiBody(baseMass=0, baseVisualShapeIndex=vis, basePosition=pos.tolist(), baseOrientation=orn,
+                          physicsClientId=cid)
+    return cid, sorted(notes)
+
+
+def bench_pybullet(cid: int, cam_poses: np.ndarray, size_px: int, out_dir: Path) -> float:
+    """Frames per second of PyBullet's TinyRenderer for colour + depth + the same files."""
+    import pybullet as p
+
+    near, far = 0.05, 1000.0
+    proj = p.computeProjectionMatrixFOV(fov=90.0, aspect=1.0, nearVal=near, farVal=far)
+
+    def view_matrix(T):
+        eye = T[:3, 3]
+        forward = -T[:3, 2]  # OpenGL camera looks along -z, +y up
+        return p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), T[:3, 1].tolist())
+
+    p.getCameraImage(size_px, size_px, view_matrix(cam_poses[0]), proj, renderer=p.ER_TINY_RENDERER, physicsClientId=cid)
+    t0 = time.perf_counter()
+    for i, T in enumerate(cam_poses):
+        w, h, rgba, zbuf, _ = p.getCameraImage(size_px, size_px, view_matrix(T), proj, renderer=p.ER_TINY_RENDERER,
+                                               physicsClientId=cid)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3]
+        z = np.asarray(zbuf, dtype=np.float32).reshape(h, w)
+        depth = far * near / (far - (far - near) * z)
+        images.write_color_jpeg(out_dir / f"{i:06d}.JPEG", np.ascontiguousarray(rgb))
+        images.write_depth_png(out_dir / f"{i:06d}.PNG", depth)
+    return len(cam_poses) / (time.perf_counter() - t0)
+
+
+def bench_render(scenes=("ci_small", "outdoor"), sizes=(64, 128, 256, 512, 1024), frames: int = 50,
+                 with_pybullet: bool = True, quick: bool = False) -> list[dict]:
+    """Rows of the render benchmark (one per scene and size)."""
+    if quick:
+        frames = 10
+    from simvo.sim.scene import build_scene
+
+    rows = []
+    for scene in scenes:
+        bundle = build_scene(scene, condition="sunny", season="summer", seed=0, render_size=(max(sizes), max(sizes)))
+        qpos, cam_poses = _camera_path(bundle, frames)
+        cid, notes = (None, [])
+        if with_pybullet:
+            try:
+                cid, notes = pybullet_scene(bundle)
+            except ImportError:
+                with_pybullet = False
+        for size in sizes:
+            with tempfile.TemporaryDirectory() as tmp:
+                fps = bench_simvo(bundle, qpos, size, Path(tmp))
+            row = {"scene": scene, "size_px": size, "simvo_fps": fps, "simvo_rtf": fps / 25.0}
+            if cid is not None:
+                with tempfile.TemporaryDirectory() as tmp:
+                    pb = bench_pybullet(cid, cam_poses, size, Path(tmp))
+                row.update({"pybullet_fps": pb, "ratio": fps / pb, "pybullet_notes": "; ".join(notes) or "-"})
+            rows.append(row)
+        if cid is not None:
+            import pybullet as p
+
+            p.disconnect(cid)
+    return rows

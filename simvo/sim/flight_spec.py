@@ -1,0 +1,405 @@
+"""Flight specs: the one place that parses ``flights/*.yaml`` into dataclasses.
+
+Two kinds of flight (see ``flights/README.md`` for the file format):
+
+* :class:`WaypointFlight` (``type: waypoints``): a start point and waypoints, each with the
+  cruise speed of the segment that arrives at it and an optional yaw mode for that segment:
+  ``velocity`` (face the direction of travel), ``fixed`` (an angle) or ``lookat`` (a point).
+  The planner rounds turning waypoints (:mod:`simvo.sim.paths`).
+* :class:`RandomExploreFlight` (``type: random``): Mid-Air-style random exploration from the
+  scene's spawn, drawn from a seed: speeds, altitudes above ground, turn rates and manoeuvre
+  durations in given ranges, for a given duration.
+
+Positions are in the MuJoCo z-up world (x north, y west, z up), metres; angles in the YAML are
+degrees (yaw about z-up, 0 = north, counter-clockwise, so 90 = west), radians in the dataclasses.
+Every malformed spec raises :class:`~simvo.errors.ConfigError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Union
+
+import numpy as np
+import yaml
+
+from simvo.errors import ConfigError
+
+#: The repository's flights/ folder (presets).
+FLIGHTS_DIR = Path(__file__).resolve().parents[2] / "flights"
+
+YawModeName = Literal["velocity", "fixed", "lookat"]
+YAW_MODES: tuple[str, ...] = ("velocity", "fixed", "lookat")
+
+
+def check_rates(physics_hz, control_hz, groundtruth_hz, camera_hz=None, *, where: str = "rates") -> tuple[int, ...]:
+    """Validate simulation rates (Hz): positive integers, each dividing the faster one.
+
+    physics must be a multiple of control and of ground truth; ground truth a multiple of the
+    camera rate (Mid-Air: camera frame j is ground-truth row 4j). Returns the rates as ints.
+    """
+    names = ("physics_hz", "control_hz", "groundtruth_hz", "camera_hz")
+    values = (physics_hz, control_hz, groundtruth_hz, camera_hz)
+    out = []
+    for name, v in zip(names, values):
+        if v is None and name == "camera_hz":
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0 or v != int(v):
+            raise ConfigError(f"{where}: {name} must be a positive whole number of Hz, got {v!r}")
+        out.append(int(v))
+    physics, control, gt = out[:3]
+    if physics % control:
+        raise ConfigError(f"{where}: control rate {control} Hz does not divide the physics rate {physics} Hz")
+    if physics % gt:
+        raise ConfigError(f"{where}: ground-truth rate {gt} Hz does not divide the physics rate {physics} Hz")
+    if len(out) == 4 and gt % out[3]:
+        raise ConfigError(f"{where}: camera rate {out[3]} Hz does not divide the ground-truth rate {gt} Hz")
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Simulation rates in Hz (validated by :func:`check_rates`)."""
+
+    physics_hz: int = 500
+    control_hz: int = 250
+    groundtruth_hz: int = 100
+    camera_hz: int = 25
+
+    def __post_init__(self) -> None:
+        check_rates(self.physics_hz, self.control_hz, self.groundtruth_hz, self.camera_hz)
+
+
+@dataclass(frozen=True)
+class YawMode:
+    """How the heading is chosen on a segment.
+
+    Attributes:
+        mode: ``velocity`` (yaw = direction of horizontal travel), ``fixed`` or ``lookat``.
+        angle_rad: the heading of ``fixed`` (about z-up, 0 = north, counter-clockwise).
+        target_xy: (2,) the point ``lookat`` faces, world metres.
+    """
+
+    mode: str = "velocity"
+    angle_rad: float | None = None
+    target_xy: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A point the flight passes through.
+
+    Attributes:
+        position_xyz: (3,) world metres; z is above ground when the flight's altitude is ``agl``.
+        speed_mps: cruise speed on the segment that arrives here (None for the start).
+        yaw: yaw mode of that segment (None: the flight's default).
+    """
+
+    position_xyz: np.ndarray
+    speed_mps: float | None = None
+    yaw: YawMode | None = None
+
+
+@dataclass(frozen=True)
+class WaypointFlight:
+    """A flight through waypoints (``type: waypoints``); starts and ends at rest."""
+
+    name: str
+    waypoints: tuple[Waypoint, ...]
+    yaw: YawMode = field(default_factory=YawMode)
+    altitude: Literal["absolute", "agl"] = "absolute"
+    max_accel_mps2: float = 4.0
+    scene: str | None = None
+    rates: Rates = field(default_factory=Rates)
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class RandomExploreFlight:
+    """Random exploration (``type: random``) from the scene's spawn; drawn from the seed.
+
+    Ranges are (min, max). Speeds m/s, altitudes m above ground, turn rates rad/s, durations s.
+    ``boundary_margin_m``: distance from the scene's bounds at which the drone turns back;
+    ``waypoint_interval_s``: spacing of the reference spline's knots.
+    """
+
+    name: str
+    duration_s: float
+    speed_range_mps: tuple[float, float]
+    altitude_agl_range_m: tuple[float, float]
+    turn_rate_range_rad_s: tuple[float, float]
+    maneuver_range_s: tuple[float, float] = (3.0, 8.0)
+    climb_rate_max_mps: float = 2.0
+    max_accel_mps2: float = 2.5
+    boundary_margin_m: float = 10.0
+    waypoint_interval_s: float = 1.0
+    yaw: YawMode = field(default_factory=YawMode)
+    scene: str | None = None
+    rates: Rates = field(default_factory=Rates)
+    description: str = ""
+
+
+FlightSpec = Union[WaypointFlight, RandomExploreFlight]
+
+
+# ----------------------------------------------------------------------------- parsing helpers
+
+
+class _Reader:
+    """Typed access to one YAML mapping with error messages that name the file and key path."""
+
+    def __init__(self, data: Any, where: str):
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+        self.data, self.where, self.used = data, where, set()
+
+    def _path(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = ...) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise ConfigError(f"{self._path(key)} is missing")
+            return default
+        return self.data[key]
+
+    def number(self, key: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False) -> float:
+        v = self.raw(key, default)
+        return _as_number(v, self._path(key), positive=positive, nonneg=nonneg)
+
+    def vector(self, key: str, size: int | tuple[int, ...], default: Any = ...) -> np.ndarray:
+        v = self.raw(key, default)
+        sizes = (size,) if isinstance(size, int) else size
+        if not isinstance(v, (list, tuple)) or len(v) not in sizes:
+            raise ConfigError(f"{self._path(key)} must be a list of {' or '.join(map(str, sizes))} numbers, got {v!r}")
+        return np.array([_as_number(x, f"{self._path(key)}[{i}]") for i, x in enumerate(v)])
+
+    def range(self, key: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False) -> tuple[float, float]:
+        lo, hi = self.vector(key, 2, default)
+        path = self._path(key)
+        if lo > hi:
+            raise ConfigError(f"{path} must be [min, max] with min <= max, got [{lo}, {hi}]")
+        if positive and lo <= 0:
+            raise ConfigError(f"{path} must be > 0, got [{lo}, {hi}]")
+        if nonneg and lo < 0:
+            raise ConfigError(f"{path} must be >= 0, got [{lo}, {hi}]")
+        return float(lo), float(hi)
+
+    def text(self, key: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
+        v = self.raw(key, default)
+        if not isinstance(v, str):
+            raise ConfigError(f"{self._path(key)} must be a string, got {v!r}")
+        if choices is not None and v not in choices:
+            raise ConfigError(f"{self._path(key)} must be one of {', '.join(choices)}, got {v!r}")
+        return v
+
+    def sub(self, key: str) -> "_Reader":
+        return _Reader(self.raw(key), self._path(key))
+
+    def finish(self) -> None:
+        unknown = sorted(set(map(str, self.data)) - self.used)
+        if unknown:
+            raise ConfigError(f"{self.where or 'spec'}: unknown key(s) {', '.join(unknown)}")
+
+
+def _as_number(v: Any, path: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{path} must be a number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ConfigError(f"{path} must be finite, got {v}")
+    if positive and v <= 0:
+        raise ConfigError(f"{path} must be > 0, got {v}")
+    if nonneg and v < 0:
+        raise ConfigError(f"{path} must be >= 0, got {v}")
+    return v
+
+
+def _yaw(r: _Reader) -> YawMode:
+    mode = r.text("mode", choices=YAW_MODES)
+    if mode == "fixed":
+        out = YawMode("fixed", angle_rad=math.radians(r.number("angle_deg")))
+    elif mode == "lookat":
+        out = YawMode("lookat", target_xy=r.vector("target_m", (2, 3))[:2])
+    else:
+        out = YawMode("velocity")
+    r.finish()
+    return out
+
+
+def _rates(root: _Reader) -> Rates:
+    if not root.has("rates"):
+        root.used.add("rates")
+        return Rates()
+    r = root.sub("rates")
+    d = Rates()
+    values = [r.raw(k, getattr(d, k)) for k in ("physics_hz", "control_hz", "groundtruth_hz", "camera_hz")]
+    r.finish()
+    return Rates(*check_rates(*values, where=r.where))
+
+
+def _waypoints(root: _Reader) -> tuple[Waypoint, ...]:
+    items = root.raw("waypoints")
+    if not isinstance(items, list) or len(items) < 2:
+        raise ConfigError(f"{root._path('waypoints')} must be a list of at least 2 waypoints (the first is the start)")
+    out = []
+    for i, item in enumerate(items):
+        r = _Reader(item, f"{root._path('waypoints')}[{i}]")
+        pos = r.vector("position_m", 3)
+        if i == 0:
+            if r.has("speed_mps") or r.has("yaw"):
+                raise ConfigError(f"{r.where}: the first waypoint is the start; speed_mps and yaw belong to later "
+                                  "waypoints (they describe the segment arriving there)")
+            speed, yaw = None, None
+        else:
+            speed = r.number("speed_mps", positive=True)
+            yaw = _yaw(r.sub("yaw")) if r.has("yaw") else None
+        r.finish()
+        if out and np.linalg.norm(pos - out[-1].position_xyz) < 1e-3:
+            raise ConfigError(f"{r.where}: repeats the previous waypoint's position")
+        out.append(Waypoint(pos, speed, yaw))
+    return tuple(out)
+
+
+def parse_flight_spec(data: Any, source: str = "flight spec") -> FlightSpec:
+    """Turn a parsed YAML mapping into a :class:`WaypointFlight` or :class:`RandomExploreFlight`."""
+    root = _Reader(data, "")
+    root.where = source
+    kind = root.text("type", choices=("waypoints", "random"))
+    name = root.text("name")
+    scene = root.text("scene") if root.has("scene") else None
+    root.used.add("scene")
+    description = root.text("description", "")
+    rates = _rates(root)
+    yaw = _yaw(root.sub("yaw")) if root.has("yaw") else YawMode()
+    root.used.add("yaw")
+    if kind == "waypoints":
+        spec: FlightSpec = WaypointFlight(
+            name=name, waypoints=_waypoints(root), yaw=yaw,
+            altitude=root.text("altitude", "absolute", choices=("absolute", "agl")),  # type: ignore[arg-type]
+            max_accel_mps2=root.number("max_accel_mps2", 4.0, positive=True),
+            scene=scene, rates=rates, description=description)
+    else:
+        turn_deg = root.range("turn_rate_deg_s")
+        spec = RandomExploreFlight(
+            name=name, duration_s=root.number("duration_s", positive=True),
+            speed_range_mps=root.range("speed_mps", positive=True),
+            altitude_agl_range_m=root.range("altitude_agl_m", positive=True),
+            turn_rate_range_rad_s=(math.radians(turn_deg[0]), math.radians(turn_deg[1])),
+            maneuver_range_s=root.range("maneuver_s", [3.0, 8.0], positive=True),
+            climb_rate_max_mps=root.number("climb_rate_mps", 2.0, positive=True),
+            max_accel_mps2=root.number("max_accel_mps2", 2.5, positive=True),
+            boundary_margin_m=root.number("boundary_margin_m", 10.0, nonneg=True),
+            waypoint_interval_s=root.number("waypoint_interval_s", 1.0, positive=True),
+            yaw=yaw, scene=scene, rates=rates, description=description)
+        if spec.duration_s < 2 * spec.waypoint_interval_s:
+            raise ConfigError(f"{source}: duration_s must cover at least two waypoint intervals")
+    root.finish()
+    return spec
+
+
+def load_flight_spec(path_or_name: str | Path) -> FlightSpec:
+    """Read a flight spec from a YAML file, or by preset name from ``flights/`` (e.g. ``ci_small_short``)."""
+    path = Path(path_or_name)
+    if path.suffix == "" and len(path.parts) == 1:
+        path = FLIGHTS_DIR / f"{path_or_name}.yaml"
+    if not path.is_file():
+        presets = sorted(p.stem for p in FLIGHTS_DIR.glob("*.yaml")) if FLIGHTS_DIR.is_dir() else []
+        raise ConfigError(f"flight spec {path} not found" + (f"; presets: {', '.join(presets)}" if presets else ""))
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    return parse_flight_spec(data, source=str(path))
+
+
+# ----------------------------------------------------------------------------- missions
+
+
+@dataclass(frozen=True)
+class MissionSpec:
+    """A closed-loop navigation mission (``type: mission``): fly through waypoints to a goal.
+
+    Attributes:
+        name, scene, condition, description: what and where.
+        start_xyz: (3,) take-off position (z-up world, m); start_yaw_rad its heading.
+        waypoints_xyz: (K, 3) waypoints to reach in order; the last one is the goal.
+        goal_radius_m: a waypoint counts as reached within this true distance.
+        time_limit_s: the episode is truncated after this much simulated time.
+        cruise_speed_mps: the speed the built-in waypoint policy flies at.
+    """
+
+    name: str
+    scene: str
+    start_xyz: np.ndarray
+    start_yaw_rad: float
+    waypoints_xyz: np.ndarray
+    goal_radius_m: float
+    time_limit_s: float
+    cruise_speed_mps: float = 3.0
+    condition: str = "sunny"
+    description: str = ""
+
+    @property
+    def goal_xyz(self) -> np.ndarray:
+        return self.waypoints_xyz[-1]
+
+    @property
+    def path_length_m(self) -> float:
+        """Straight-line length start -> waypoints -> goal, m."""
+        pts = np.vstack([self.start_xyz[None], self.waypoints_xyz])
+        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def parse_mission(data: Any, source: str = "mission") -> MissionSpec:
+    """Turn a parsed YAML mapping of ``type: mission`` into a :class:`MissionSpec`."""
+    root = _Reader(data, "")
+    root.where = source
+    root.text("type", choices=("mission",))
+    name = root.text("name")
+    scene = root.text("scene")
+    start = root.sub("start")
+    start_xyz = start.vector("position_m", 3)
+    start_yaw = math.radians(start.number("yaw_deg", 0.0))
+    start.finish()
+    items = root.raw("waypoints")
+    if not isinstance(items, list) or not items:
+        raise ConfigError(f"{source}.waypoints must be a non-empty list of [x, y, z] positions")
+    wps = []
+    for i, item in enumerate(items):
+        if not isinstance(item, (list, tuple)) or len(item) != 3:
+            raise ConfigError(f"{source}.waypoints[{i}] must be [x, y, z] in metres, got {item!r}")
+        wps.append([_as_number(v, f"{source}.waypoints[{i}][{j}]") for j, v in enumerate(item)])
+    spec = MissionSpec(
+        name=name, scene=scene, start_xyz=start_xyz, start_yaw_rad=start_yaw, waypoints_xyz=np.array(wps),
+        goal_radius_m=root.number("goal_radius_m", positive=True),
+        time_limit_s=root.number("time_limit_s", positive=True),
+        cruise_speed_mps=root.number("cruise_speed_mps", 3.0, positive=True),
+        condition=root.text("condition", "sunny"),
+        description=root.text("description", ""),
+    )
+    root.finish()
+    if spec.time_limit_s * spec.cruise_speed_mps < spec.path_length_m:
+        raise ConfigError(f"{source}: time_limit_s {spec.time_limit_s:g} is too short to fly "
+                          f"{spec.path_length_m:.1f} m at {spec.cruise_speed_mps:g} m/s")
+    return spec
+
+
+def load_mission(path_or_name: str | Path) -> MissionSpec:
+    """Read a mission from a YAML file, or by name from ``flights/missions/`` (e.g. ``ci_small_hop``)."""
+    path = Path(path_or_name)
+    if path.suffix == "" and len(path.parts) == 1:
+        path = FLIGHTS_DIR / "missions" / f"{path_or_name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"mission {path} not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    return parse_mission(data, source=str(path))

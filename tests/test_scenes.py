@@ -1,0 +1,263 @@
+"""Scenes and the quadrotor model: every scene x condition x season compiles and simulates
+without MuJoCo warnings, procedural scenes are reproducible from their seed, the class table
+covers every geom, and the drone's mass, cameras, hover and rotor spin directions are right."""
+
+from __future__ import annotations
+
+import re
+
+import mujoco
+import numpy as np
+import pytest
+
+from simvo import geometry as geo
+from simvo.errors import ConfigError
+from simvo.sim.drone import HOVER_THRUST_N, MOTOR_NAMES, drone_from_model
+from simvo.sim.scene import (CLASS_IDS, CLASS_NAMES, CONDITION_DIGIT, CONDITIONS, SCENE_NAMES, SCENES_DIR, SEASONS,
+                             build_scene, configure_onboard_rendering)
+
+_CACHE: dict = {}
+
+
+def scene(name="ci_small", condition="sunny", season="summer", seed=0):
+    key = (name, condition, season, seed)
+    if key not in _CACHE:
+        _CACHE[key] = build_scene(name, condition, season, seed=seed, render_size=(64, 64))
+    return _CACHE[key]
+
+
+def hover(model, seconds: float) -> mujoco.MjData:
+    """Start from the ``hover`` keyframe and step open loop."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("hover").id)
+    for _ in range(int(round(seconds / model.opt.timestep))):
+        mujoco.mj_step(model, data)
+    return data
+
+
+def warnings_of(data) -> dict[str, int]:
+    return {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(data.warning) if w.number}
+
+
+# ----------------------------------------------------------------------------- scenes
+
+
+@pytest.mark.parametrize("condition", CONDITIONS)
+@pytest.mark.parametrize("name", SCENE_NAMES)
+def test_every_scene_and_condition_simulates_one_second_without_warnings(name, condition):
+    b = scene(name, condition)
+    data = hover(b.model, 1.0)
+    assert warnings_of(data) == {}
+    assert data.ncon == 0  # the spawn is clear
+    assert np.linalg.norm(data.qpos[:3] - b.spawn_pose.position_xyz) < 0.01
+
+
+@pytest.mark.parametrize("season", SEASONS)
+@pytest.mark.parametrize("name", SCENE_NAMES)
+def test_every_scene_and_season_simulates_one_second_without_warnings(name, season):
+    b = scene(name, "cloudy", season)
+    data = hover(b.model, 1.0)
+    assert warnings_of(data) == {}
+    assert np.linalg.norm(data.qpos[:3] - b.spawn_pose.position_xyz) < 0.01
+
+
+def test_conditions_set_light_sky_and_fog():
+    m = {c: scene("ci_small", c).model for c in CONDITIONS}
+    extent = m["sunny"].stat.extent
+    assert extent == pytest.approx(100.0)
+    fogend_m = {c: m[c].vis.map.fogend * extent for c in CONDITIONS}
+    assert fogend_m["foggy"] == pytest.approx(120.0, rel=1e-6)
+    assert fogend_m["foggy"] < fogend_m["cloudy"] < fogend_m["sunset"] < fogend_m["sunny"]
+    sun_elevation_deg = {c: np.degrees(np.arcsin(-m[c].light("sun").dir[2] / np.linalg.norm(m[c].light("sun").dir)))
+                         for c in CONDITIONS}
+    assert sun_elevation_deg["sunset"] < 10 < 50 < sun_elevation_deg["sunny"]
+    assert m["sunset"].light("sun").diffuse[0] > 1.5 * m["sunset"].light("sun").diffuse[2]  # orange
+    assert bool(m["sunny"].light("sun").castshadow) and not bool(m["cloudy"].light("sun").castshadow)
+    skies = {c: m[c].tex_data[m[c].tex_adr[m[c].texture("sky").id]:][:3].tolist() for c in CONDITIONS}
+    assert len({tuple(v) for v in skies.values()}) == 4
+    assert CONDITION_DIGIT == {"sunny": 0, "sunset": 1, "foggy": 2, "cloudy": 3}
+
+
+def test_seasons_change_the_palettes():
+    rgba = {s: {n: scene("ci_small", "sunny", s).model.material(n).rgba.copy() for n in ("ground", "crown_0")}
+            for s in SEASONS}
+    assert rgba["winter"]["ground"][:3].min() > 0.9  # snow
+    assert rgba["fall"]["crown_0"][0] > rgba["fall"]["crown_0"][1] > rgba["summer"]["crown_0"][2]  # orange leaves
+    assert rgba["summer"]["crown_0"][1] > rgba["summer"]["crown_0"][0]  # green leaves
+    assert len({tuple(v["crown_0"]) for v in rgba.values()}) == 4
+
+
+def test_every_geom_has_a_class_and_the_table_matches_the_mjcf():
+    for name in SCENE_NAMES:
+        b = scene(name)
+        m = b.model
+        assert b.class_id_of_geom.shape == (m.ngeom,)
+        assert b.class_names == CLASS_NAMES and CLASS_IDS["sky"] == 0
+        drone = drone_from_model(m)
+        assert np.all(b.class_id_of_geom[drone.geom_ids] == CLASS_IDS["drone"])
+        others = np.setdiff1d(np.arange(m.ngeom), drone.geom_ids)
+        assert np.all((b.class_id_of_geom[others] >= 1) & (b.class_id_of_geom[others] < CLASS_IDS["drone"]))
+    # classes.xml states the ids by class name
+    text = (SCENES_DIR / "common" / "classes.xml").read_text()
+    for cls, user in re.findall(r'<default class="(\w+)"><geom user="(\d+)"/>', text):
+        assert CLASS_IDS[cls] == int(user)
+    m = scene("outdoor").model
+    ids = scene("outdoor").class_id_of_geom
+    assert ids[m.geom("terrain").id] == CLASS_IDS["ground"]
+    assert ids[m.geom("tree_0000_crown").id] == CLASS_IDS["tree"]
+    assert ids[m.geom("rock_000").id] == CLASS_IDS["rock"]
+    assert ids[m.geom("house_00_roof").id] == CLASS_IDS["building"]
+    assert {CLASS_NAMES[i] for i in np.unique(scene("urban").class_id_of_geom)} >= {"ground", "road", "building", "tree"}
+
+
+def test_class_image_maps_background_to_sky():
+    b = scene("ci_small")
+    g = b.model.geom("box_a").id
+    img = b.class_image(np.array([[-1, g], [b.model.geom("ground").id, -1]]))
+    assert img.tolist() == [[0, CLASS_IDS["obstacle"]], [CLASS_IDS["ground"], 0]]
+
+
+@pytest.mark.parametrize("name", ["outdoor", "urban"])
+def test_procedural_scenes_are_reproducible_from_the_seed(name):
+    a = build_scene(name, seed=3, render_size=(32, 32))
+    b = build_scene(name, seed=3, render_size=(32, 32))
+    c = build_scene(name, seed=4, render_size=(32, 32))
+    assert a.mjcf_xml == b.mjcf_xml
+    assert a.mjcf_xml != c.mjcf_xml
+    assert a.model.ngeom == b.model.ngeom
+
+
+def test_ci_small_is_static_and_cheap_to_render():
+    assert build_scene("ci_small", seed=1).mjcf_xml == build_scene("ci_small", seed=2).mjcf_xml
+    m = build_scene("ci_small", render_size=(320, 200)).model
+    assert (m.vis.global_.offwidth, m.vis.global_.offheight) == (320, 200)
+    assert m.vis.quality.shadowsize == 0 and m.vis.quality.offsamples == 0
+    assert build_scene("ci_small", shadow_size=1024).model.vis.quality.shadowsize == 1024
+
+
+def test_bad_build_arguments_raise_config_error():
+    for kwargs in ({"name": "moon"}, {"condition": "rainy"}, {"season": "monsoon"}, {"render_size": (0, 64)},
+                   {"render_size": "big"}):
+        with pytest.raises(ConfigError):
+            build_scene(**kwargs)
+
+
+def test_outdoor_ground_height_matches_the_rendered_terrain():
+    b = scene("outdoor")
+    m = b.model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    terrain = m.geom("terrain").id
+    rng = np.random.default_rng(0)
+    checked = 0
+    geomid = np.array([-1], dtype=np.int32)
+    for x, y in rng.uniform(-400, 400, size=(60, 2)):
+        dist = mujoco.mj_ray(m, d, np.array([x, y, 500.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
+        if geomid[0] != terrain:
+            continue  # a tree or rock is in the way
+        assert 500.0 - dist == pytest.approx(float(b.ground_height_m(x, y)), abs=0.15)
+        checked += 1
+    assert checked > 30
+    assert b.ground_height_m(0.0, 0.0) == pytest.approx(0.0, abs=1e-6)  # the clearing
+    assert b.bounds.contains(b.spawn_pose.position_xyz)
+
+
+def test_onboard_rendering_flags():
+    b = scene("ci_small")
+    scn = mujoco.MjvScene(b.model, maxgeom=100)
+    opt = mujoco.MjvOption()
+    configure_onboard_rendering(scn, opt)
+    assert scn.flags[mujoco.mjtRndFlag.mjRND_FOG] == 1
+    assert opt.geomgroup[2] == 0 and opt.geomgroup[3] == 0 and opt.geomgroup[0] == 1
+    assert set(b.model.geom_group[drone_from_model(b.model).geom_ids]) <= {2, 3}
+    assert set(b.model.geom_group[b.class_id_of_geom != CLASS_IDS["drone"]]) == {0}
+
+
+# ----------------------------------------------------------------------------- the quadrotor
+
+
+def drone_scene() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_path(str(SCENES_DIR / "drone" / "scene.xml"))
+
+
+def test_drone_mass_inertia_and_rotors():
+    m = drone_scene()
+    drone = drone_from_model(m)
+    assert drone.mass_kg == pytest.approx(1.325)
+    # 0.725 kg box 0.18 x 0.12 x 0.06 m + 4 x 0.15 kg at (+-0.14, +-0.18, 0) m (README)
+    box = 0.725 / 12 * np.array([0.12**2 + 0.06**2, 0.18**2 + 0.06**2, 0.18**2 + 0.12**2])
+    rotors = 4 * 0.15 * np.array([0.18**2, 0.14**2, 0.14**2 + 0.18**2])
+    np.testing.assert_allclose(drone.inertia_kgm2, box + rotors, rtol=1e-6)
+    np.testing.assert_allclose(np.abs(drone.rotor_xy_m), [[0.14, 0.18]] * 4)
+    np.testing.assert_allclose(drone.thrust_range_n, [[0.0, 13.0]] * 4)
+    assert HOVER_THRUST_N == pytest.approx(3.2496, abs=1e-4)
+    # diagonally opposite rotors spin the same way: equal reaction-torque signs on each diagonal
+    k = dict(zip(MOTOR_NAMES, drone.yaw_torque_per_thrust_m))
+    assert k["thrust_fr"] == k["thrust_rl"] == pytest.approx(-0.0201)
+    assert k["thrust_fl"] == k["thrust_rr"] == pytest.approx(0.0201)
+    f = np.array([1.0, 2.0, 3.0, 4.0])
+    wrench = drone.mixer @ f
+    np.testing.assert_allclose(drone.thrusts_from_wrench(wrench[0], wrench[1:]), f)
+    assert np.allclose(m.site("imu").pos, 0.0) and m.site("imu").bodyid == drone.body_id
+
+
+def test_drone_hover_keyframe_holds_position_for_two_seconds():
+    for model in (drone_scene(), scene("ci_small").model):
+        start = model.key("hover").qpos[:3].copy()
+        data = hover(model, 2.0)
+        assert np.linalg.norm(data.qpos[:3] - start) < 0.03
+        assert np.linalg.norm(data.qvel) < 0.02
+        assert warnings_of(data) == {}
+
+
+def _spin(delta_n: dict[str, float], seconds: float = 0.5):
+    m = drone_scene()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("hover").id)
+    drone = drone_from_model(m)
+    for name, delta in delta_n.items():
+        d.ctrl[drone.actuator_ids[MOTOR_NAMES.index(name)]] += delta
+    for _ in range(int(seconds / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+    return d.qvel[3:6].copy(), d.qpos[3:7].copy()
+
+
+def test_raising_the_cw_rotors_yaws_the_body_counter_clockwise():
+    # front-left and rear-right spin clockwise seen from above: their drag torque on the air is
+    # clockwise, so the reaction on the body is counter-clockwise (+z in the z-up world)
+    rate, quat = _spin({"thrust_fl": 0.3, "thrust_rr": 0.3, "thrust_fr": -0.3, "thrust_rl": -0.3})
+    yaw = geo.rotmat_to_euler_yxz(geo.quat_to_rotmat(quat))  # pure yaw: only the z angle moves
+    expected_rate = 4 * 0.3 * 0.0201 / 0.0340275 * 0.5  # tau_z / I_zz * t
+    assert rate[2] == pytest.approx(expected_rate, rel=0.02)
+    assert abs(rate[0]) < 1e-6 and abs(rate[1]) < 1e-6
+    assert yaw[2] > 0
+
+
+def test_roll_and_pitch_commands_do_not_couple_into_yaw():
+    roll_rate, _ = _spin({"thrust_fl": 0.1, "thrust_rl": 0.1, "thrust_fr": -0.1, "thrust_rr": -0.1}, 0.3)
+    assert roll_rate[0] > 0.3  # left side up: positive roll about the FLU x axis
+    assert abs(roll_rate[2]) < 1e-6
+    pitch_rate, _ = _spin({"thrust_fl": -0.1, "thrust_fr": -0.1, "thrust_rl": 0.1, "thrust_rr": 0.1}, 0.3)
+    assert pitch_rate[1] > 0.3  # rear up: nose down, positive pitch about the FLU y axis
+    assert abs(pitch_rate[2]) < 1e-6
+
+
+def test_cameras_follow_mid_air_layout():
+    m = drone_scene()
+    drone = drone_from_model(m)
+    for name in ("color_left", "color_right", "color_down"):
+        cam = m.camera(name)
+        assert cam.bodyid == drone.body_id and cam.fovy == pytest.approx(90.0)
+    R = {n: geo.quat_to_rotmat(m.camera(n).quat) for n in ("color_left", "color_right", "color_down")}
+    # MuJoCo cameras look along -z with +y up; axes expressed in the FLU body
+    np.testing.assert_allclose(-R["color_left"][:, 2], [1, 0, 0], atol=1e-12)  # forward
+    np.testing.assert_allclose(R["color_left"][:, 1], [0, 0, 1], atol=1e-12)  # image up = body up
+    np.testing.assert_allclose(R["color_left"][:, 0], [0, -1, 0], atol=1e-12)  # image right = body right
+    np.testing.assert_allclose(R["color_right"], R["color_left"], atol=1e-12)
+    np.testing.assert_allclose(m.camera("color_right").pos, [0, -1, 0])  # 1 m to the right (FLU -y)
+    np.testing.assert_allclose(m.camera("color_left").pos, [0, 0, 0])
+    np.testing.assert_allclose(-R["color_down"][:, 2], [0, 0, -1], atol=1e-12)  # looks down
+    np.testing.assert_allclose(R["color_down"][:, 1], [1, 0, 0], atol=1e-12)  # image top = forward
+    # in OpenCV axes (x right, y down, z forward) color_left matches geometry.R_BODY_CAM via FRD
+    R_frd_cv = geo.R_FRD_FLU @ R["color_left"] @ geo.R_CV_GL
+    np.testing.assert_allclose(R_frd_cv, geo.R_BODY_CAM, atol=1e-12)
