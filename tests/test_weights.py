@@ -16,7 +16,8 @@ from simvo.models import build_model, load_preset
 from simvo.models.flownet import CONV_NAMES, CONV_SPECS, FlowNetEncoder, scaled_widths
 from simvo.models.weights import load_flownet_encoder, load_pretrained
 
-PRESET = load_preset("small").replace(image_width_px=64, image_height_px=64, attention_layers=3)
+# the authors' published layout: no attention residual (the small preset turns one on)
+PRESET = load_preset("small").replace(image_width_px=64, image_height_px=64, attention_layers=3, attention_residual=False)
 
 
 def _conv_block(c_in, c_out, k, s, p_drop):
