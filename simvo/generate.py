@@ -264,7 +264,8 @@ class ImageFolders:
 
 
 def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame: int, K: np.ndarray,
-                       baseline_m: float) -> None:
+                       baseline_m: float, writer) -> None:
+    """Render one frame's views; encoding and writing go to ``writer`` (an AsyncWriter) threads."""
     from simvo.io import images
     from simvo.sensors import camera
 
@@ -273,27 +274,29 @@ def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame
     left = renderer.render(data, "color_left", color=True, depth=need_left_depth,
                            segmentation="segmentation" in wanted)
     name = f"{frame:06d}"
-    images.write_color_jpeg(view_dirs["color_left"] / f"{name}.JPEG", left.color_rgb)
+    writer.submit(images.write_color_jpeg, view_dirs["color_left"] / f"{name}.JPEG", left.color_rgb)
     if "depth" in wanted:
-        images.write_depth_png(view_dirs["depth"] / f"{name}.PNG", left.depth_m)
+        writer.submit(images.write_depth_png, view_dirs["depth"] / f"{name}.PNG", left.depth_m)
     if "segmentation" in wanted:
-        images.write_label_png(view_dirs["segmentation"] / f"{name}.PNG", bundle.class_image(left.geom_id))
+        writer.submit(images.write_label_png, view_dirs["segmentation"] / f"{name}.PNG", bundle.class_image(left.geom_id))
     if "normals" in wanted:
-        images.write_normals_png(view_dirs["normals"] / f"{name}.PNG", camera.normals_from_depth(left.depth_m, K))
+        writer.submit(lambda p, d: images.write_normals_png(p, camera.normals_from_depth(d, K)),
+                      view_dirs["normals"] / f"{name}.PNG", left.depth_m)
     if "stereo_disparity" in wanted:
-        images.write_disparity_png(view_dirs["stereo_disparity"] / f"{name}.PNG",
-                                   camera.disparity_from_depth(left.depth_m, K[0, 0], baseline_m))
+        writer.submit(lambda p, d: images.write_disparity_png(p, camera.disparity_from_depth(d, K[0, 0], baseline_m)),
+                      view_dirs["stereo_disparity"] / f"{name}.PNG", left.depth_m)
     if wanted & {"color_right", "stereo_occlusion"}:
         right = renderer.render(data, "color_right", color="color_right" in wanted,
                                 depth="stereo_occlusion" in wanted)
         if "color_right" in wanted:
-            images.write_color_jpeg(view_dirs["color_right"] / f"{name}.JPEG", right.color_rgb)
+            writer.submit(images.write_color_jpeg, view_dirs["color_right"] / f"{name}.JPEG", right.color_rgb)
         if "stereo_occlusion" in wanted:
-            occ = camera.stereo_occlusion(left.depth_m, right.depth_m, K[0, 0], baseline_m)
-            images.write_label_png(view_dirs["stereo_occlusion"] / f"{name}.PNG", occ)
+            writer.submit(lambda p, dl, dr: images.write_label_png(
+                p, camera.stereo_occlusion(dl, dr, K[0, 0], baseline_m)),
+                view_dirs["stereo_occlusion"] / f"{name}.PNG", left.depth_m, right.depth_m)
     if "color_down" in wanted:
         down = renderer.render(data, "color_down", color=True, depth=False)
-        images.write_color_jpeg(view_dirs["color_down"] / f"{name}.JPEG", down.color_rgb)
+        writer.submit(images.write_color_jpeg, view_dirs["color_down"] / f"{name}.JPEG", down.color_rgb)
 
 
 def camera_local_positions(model) -> dict[str, np.ndarray]:
@@ -318,6 +321,7 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
 
     from simvo import geometry as geo
     from simvo.io import midair
+    from simvo.io.async_writer import AsyncWriter
     from simvo.sim.render import OffscreenRenderer
 
     t0 = time.perf_counter()
@@ -334,13 +338,14 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
 
     folders = ImageFolders(climate_dir, job.trajectory, job.views)
     with folders as tmp_dirs, OffscreenRenderer(model, W, W) as renderer:
-        for frame, row in enumerate(flight.frame_rows):
-            data.qpos[:] = flight.record.qpos[row]
-            data.qvel[:] = 0.0
-            mujoco.mj_forward(model, data)
-            _write_frame_views(renderer, bundle, data, tmp_dirs, frame, K, baseline_m)
-            if progress is not None:
-                progress(1)
+        with AsyncWriter() as writer:
+            for frame, row in enumerate(flight.frame_rows):
+                data.qpos[:] = flight.record.qpos[row]
+                data.qvel[:] = 0.0
+                mujoco.mj_forward(model, data)
+                _write_frame_views(renderer, bundle, data, tmp_dirs, frame, K, baseline_m, writer)
+                if progress is not None:
+                    progress(1)
         folders.commit()
     n_frames = len(flight.frame_rows)
     rec = build_trajectory_record(flight.gt, flight.imu, flight.gps, name=job.trajectory, views=job.views,

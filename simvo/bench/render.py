@@ -58,18 +58,21 @@ def bench_simvo(bundle, qpos: np.ndarray, size_px: int, out_dir: Path) -> float:
 
     from simvo.sim.render import OffscreenRenderer
 
+    from simvo.io.async_writer import AsyncWriter
+
     data = mujoco.MjData(bundle.model)
     with OffscreenRenderer(bundle.model, size_px, size_px) as r:
         data.qpos[:] = qpos[0]
         mujoco.mj_forward(bundle.model, data)
         r.render(data, "color_left")  # warm-up
         t0 = time.perf_counter()
-        for i, q in enumerate(qpos):
-            data.qpos[:] = q
-            mujoco.mj_forward(bundle.model, data)
-            v = r.render(data, "color_left", color=True, depth=True)
-            images.write_color_jpeg(out_dir / f"{i:06d}.JPEG", v.color_rgb)
-            images.write_depth_png(out_dir / f"{i:06d}.PNG", v.depth_m)
+        with AsyncWriter() as writer:  # as simvo generate writes: encoding overlaps the next render
+            for i, q in enumerate(qpos):
+                data.qpos[:] = q
+                mujoco.mj_forward(bundle.model, data)
+                v = r.render(data, "color_left", color=True, depth=True)
+                writer.submit(images.write_color_jpeg, out_dir / f"{i:06d}.JPEG", v.color_rgb)
+                writer.submit(images.write_depth_png, out_dir / f"{i:06d}.PNG", v.depth_m)
         return len(qpos) / (time.perf_counter() - t0)
 
 
@@ -146,15 +149,18 @@ def bench_pybullet(cid: int, cam_poses: np.ndarray, size_px: int, out_dir: Path)
         return p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), T[:3, 1].tolist())
 
     p.getCameraImage(size_px, size_px, view_matrix(cam_poses[0]), proj, renderer=p.ER_TINY_RENDERER, physicsClientId=cid)
+    from simvo.io.async_writer import AsyncWriter
+
     t0 = time.perf_counter()
-    for i, T in enumerate(cam_poses):
-        w, h, rgba, zbuf, _ = p.getCameraImage(size_px, size_px, view_matrix(T), proj, renderer=p.ER_TINY_RENDERER,
-                                               physicsClientId=cid)
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3]
-        z = np.asarray(zbuf, dtype=np.float32).reshape(h, w)
-        depth = far * near / (far - (far - near) * z)
-        images.write_color_jpeg(out_dir / f"{i:06d}.JPEG", np.ascontiguousarray(rgb))
-        images.write_depth_png(out_dir / f"{i:06d}.PNG", depth)
+    with AsyncWriter() as writer:  # the same file writing as the simvo side
+        for i, T in enumerate(cam_poses):
+            w, h, rgba, zbuf, _ = p.getCameraImage(size_px, size_px, view_matrix(T), proj,
+                                                   renderer=p.ER_TINY_RENDERER, physicsClientId=cid)
+            rgb = np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3])
+            z = np.asarray(zbuf, dtype=np.float32).reshape(h, w)
+            depth = far * near / (far - (far - near) * z)
+            writer.submit(images.write_color_jpeg, out_dir / f"{i:06d}.JPEG", rgb)
+            writer.submit(images.write_depth_png, out_dir / f"{i:06d}.PNG", depth)
     return len(cam_poses) / (time.perf_counter() - t0)
 
 
