@@ -259,3 +259,16 @@ def test_cli_default_error_is_one_line(tmp_path, capsys):
     code = main(["generate", "--out", str(tmp_path), "--flight", "no_such_flight", "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("simvo: error:") and "not found" in err[0]
+
+
+def test_rendering_works_without_mujoco_gl_set():
+    """The README's command runs with no MUJOCO_GL in the environment: importing simvo picks EGL."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    code = ("import simvo.generate, mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); "
+            "r = mujoco.Renderer(m, 8, 8); r.render(); print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-500:]

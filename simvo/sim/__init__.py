@@ -10,11 +10,8 @@ radians. Conversion to Mid-Air's NED/FRD happens in the writer (``simvo.geometry
 from __future__ import annotations
 
 import importlib
-import os
 
-# Off-screen rendering needs a GL backend chosen before mujoco is imported; EGL works headless
-# (on Mesa's llvmpipe without a GPU). A user's own MUJOCO_GL wins.
-os.environ.setdefault("MUJOCO_GL", "egl")
+import simvo  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 
 _EXPORTS = {
     "build_scene": "scene", "SceneBundle": "scene", "SpawnPose": "scene", "SceneBounds": "scene",
