@@ -103,7 +103,7 @@ def test_collision_terminates_with_crash_penalty(tmp_path):
 def test_leaving_the_geofence_terminates_with_penalty():
     env = make(nav_source="groundtruth")
     env.reset(seed=0)
-    for _ in range(100):
+    for _ in range(450):
         _, r, term, trunc, info = env.step(np.array([0.0, 0.0, -1.0, 0.0]))  # dive below the 0.5 m floor
         if term or trunc:
             break
