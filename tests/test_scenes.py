@@ -12,6 +12,7 @@ import pytest
 
 from simvo import geometry as geo
 from simvo.errors import ConfigError
+from simvo.sim import batching
 from simvo.sim.drone import HOVER_THRUST_N, MOTOR_NAMES, drone_from_model
 from simvo.sim.scene import (CLASS_IDS, CLASS_NAMES, CONDITION_DIGIT, CONDITIONS, SCENE_NAMES, SCENES_DIR, SEASONS,
                              build_scene, configure_onboard_rendering)
@@ -261,3 +262,170 @@ def test_cameras_follow_mid_air_layout():
     # in OpenCV axes (x right, y down, z forward) color_left matches geometry.R_BODY_CAM via FRD
     R_frd_cv = geo.R_FRD_FLU @ R["color_left"] @ geo.R_CV_GL
     np.testing.assert_allclose(R_frd_cv, geo.R_BODY_CAM, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- batched visuals
+
+_UNBATCHED: dict = {}
+
+
+def unbatched(name: str):
+    """The same scene drawn geom by geom (no merged visual meshes), cached."""
+    if name not in _UNBATCHED:
+        _UNBATCHED[name] = build_scene(name, render_size=(64, 64), batch_visuals=False)
+    return _UNBATCHED[name]
+
+
+def _drawn_geoms(model: mujoco.MjModel) -> int:
+    """Geoms an onboard camera draws (mjv_updateScene skips hidden groups)."""
+    scn = mujoco.MjvScene(model, maxgeom=20000)
+    opt = mujoco.MjvOption()
+    configure_onboard_rendering(scn, opt)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = mujoco.MjvCamera()
+    cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, model.camera("color_left").id
+    mujoco.mjv_updateScene(model, data, opt, None, cam, mujoco.mjtCatBit.mjCAT_ALL, scn)
+    return scn.ngeom
+
+
+@pytest.mark.parametrize("name", ["outdoor", "urban"])
+def test_batching_keeps_every_collision_geom_and_hides_it_from_cameras(name):
+    a, b = unbatched(name).model, scene(name).model
+    names = [a.geom(i).name for i in range(a.ngeom)]
+    ids = np.array([b.geom(n).id for n in names])
+    for field in ("geom_type", "geom_size", "geom_pos", "geom_quat", "geom_contype", "geom_conaffinity",
+                  "geom_condim", "geom_friction", "geom_user", "geom_dataid", "geom_matid"):
+        np.testing.assert_array_equal(getattr(b, field)[ids], getattr(a, field), err_msg=field)
+    hidden = b.geom_group[ids] == batching.COLLISION_ONLY_GROUP
+    assert set(b.geom_group[ids][~hidden]) <= {0, 2, 3}
+    assert hidden.sum() > (0.9 * a.ngeom if name == "outdoor" else 0.8 * a.ngeom)
+    # the visual meshes: no contacts, no mass, a scene class, drawn group
+    extra = np.setdiff1d(np.arange(b.ngeom), ids)
+    assert extra.size and np.all(b.geom_type[extra] == mujoco.mjtGeom.mjGEOM_MESH)
+    assert np.all((b.geom_contype[extra] == 0) & (b.geom_conaffinity[extra] == 0))
+    assert np.all(b.geom_group[extra] == batching.VISUAL_BATCH_GROUP) and np.all(b.geom_bodyid[extra] == 0)
+    cls = scene(name).class_id_of_geom[extra]
+    assert np.all((cls >= 1) & (cls < CLASS_IDS["drone"]))
+    # every hidden geom's material and class is drawn by a visual mesh
+    kinds = {(b.material(b.geom_matid[g]).name.removesuffix("__uv"), int(b.geom_user[g, 0])) for g in extra}
+    assert {(a.material(a.geom_matid[g]).name, int(a.geom_user[g, 0])) for g in np.flatnonzero(hidden)} <= kinds
+    assert _drawn_geoms(b) < _drawn_geoms(a) / (20 if name == "outdoor" else 3)
+
+
+def test_batched_scene_recompiles_from_its_mjcf_and_assets():
+    b = scene("outdoor")
+    m = mujoco.MjModel.from_xml_string(b.mjcf_xml, b.assets)
+    counts = ("ngeom", "nmesh", "nmeshvert", "nmeshface")
+    assert [getattr(m, c) for c in counts] == [getattr(b.model, c) for c in counts]
+    again = build_scene("outdoor", seed=0, render_size=(64, 64))
+    assert again.mjcf_xml == b.mjcf_xml
+    assert all(again.assets[k] == v for k, v in b.assets.items() if k.startswith("batch/"))
+
+
+def _views(name: str) -> list[tuple[np.ndarray, float, float]]:
+    """(position, yaw, pitch-down) of test views: the spawn, and one near a forest or down a street."""
+    if name == "outdoor":
+        m = unbatched(name).model
+        trunks = np.array([m.geom_pos[i] for i in range(m.ngeom) if m.geom(i).name.endswith("_trunk")])
+        t = trunks[np.argmin(np.hypot(trunks[:, 0] - 120, trunks[:, 1] - 80))]
+        p = t + np.array([-30.0, -10.0, 0.0])
+        p[2] = float(unbatched(name).ground_height_m(p[0], p[1])) + 8.0
+        return [(unbatched(name).spawn_pose.position_xyz, 0.0, 0.0),
+                (p, float(np.arctan2(t[1] - p[1], t[0] - p[0])), 0.15)]
+    return [(np.array([0.0, 0.0, 15.0]), 0.0, 0.0), (np.array([-44.0, 88.0, 12.0]), -np.pi / 2, 0.05),
+            (np.array([-150.0, -150.0, 110.0]), np.pi / 4, 0.55)]
+
+
+def _render_views(bundle, views) -> list:
+    from simvo.sim.render import OffscreenRenderer
+
+    drone = drone_from_model(bundle.model)
+    data = mujoco.MjData(bundle.model)
+    out = []
+    with OffscreenRenderer(bundle.model, 64, 64) as r:
+        for pos, yaw, pitch in views:
+            R = geo.quat_to_rotmat([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]) @ \
+                geo.quat_to_rotmat([np.cos(pitch / 2), 0, np.sin(pitch / 2), 0])
+            q = np.empty(4)
+            mujoco.mju_mat2Quat(q, R.ravel())
+            data.qpos[drone.qpos_adr:drone.qpos_adr + 7] = np.concatenate([pos, q])
+            mujoco.mj_forward(bundle.model, data)
+            v = r.render(data, "color_left", segmentation=True)
+            out.append((v.color_rgb.astype(float), v.depth_m, bundle.class_image(v.geom_id)))
+    return out
+
+
+@pytest.mark.parametrize("name", ["outdoor", "urban"])
+def test_batched_renders_match_the_geom_by_geom_renders(name):
+    views = _views(name)
+    before, after = _render_views(unbatched(name), views), _render_views(scene(name), views)
+    seen = set()
+    for (c0, d0, s0), (c1, d1, s1) in zip(before, after):
+        assert (s0 == s1).mean() > 0.99  # segmentation classes where the unbatched scene has them
+        np.testing.assert_allclose(d1, d0, rtol=1e-3)  # same surfaces, to float precision
+        assert np.abs(c1 - c0).mean() < 3.0  # colour: texture filtering differs, nothing else
+        seen |= {CLASS_NAMES[i] for i in np.unique(s0)}
+    expected = {"ground", "tree", "rock", "building"} if name == "outdoor" else {"sky", "road", "building", "ground"}
+    assert seen >= expected
+
+
+def test_flying_into_a_batched_tree_is_a_collision():
+    from simvo.sim.drone import DroneState
+    from simvo.sim.physics import DroneSim
+    from simvo.sim.planner import Setpoint
+
+    b = scene("outdoor")
+    m = b.model
+    trunks = [i for i in range(m.ngeom) if m.geom(i).name.endswith("_trunk")]
+    xy = m.geom_pos[trunks, :2]
+    gap = np.sort(np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1)), axis=1)[:, 1]
+    slope = np.abs(b.ground_height_m(xy[:, 0] - 1.5, xy[:, 1]) - b.ground_height_m(xy[:, 0], xy[:, 1]))
+    k = int(np.argmax(np.where(slope < 0.1, gap, 0)))  # an isolated tree on flat ground
+    assert m.geom_group[trunks[k]] == batching.COLLISION_ONLY_GROUP
+    x, y = xy[k]
+    z = float(b.ground_height_m(x, y)) + 0.9  # under every crown
+    sim = DroneSim(m, raise_on_collision=False)
+    sim.reset(DroneState.at_rest([x - 1.5, y, z]))
+    for _ in range(250):
+        sim.step_control(Setpoint.hover([x + 1.0, y, z]))
+        if sim.collision is not None:
+            break
+    assert sim.collision is not None and sim.collision.scene_geom == m.geom(trunks[k]).name
+    assert sim.collision.scene_class == "tree"
+
+
+def test_batch_templates_are_closed_outward_and_match_mujocos_tessellation():
+    for tmpl, volume, ntri in ((batching.sphere_template(14, 8), 4 / 3 * np.pi, 2 * 14 + 4 * 14 * 3),
+                               (batching.box_template(4), 8.0, 6 * 16 * 2),
+                               (batching.cylinder_template(14), 2 * np.pi, 14 * 4)):
+        tri = tmpl.xyz[tmpl.faces]
+        face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        assert len(tmpl.faces) == ntri
+        # divergence theorem: a closed, consistently outward surface encloses its volume
+        enclosed = np.einsum("fi,fi->", tri[:, 0], face_n) / 6
+        assert enclosed == pytest.approx(volume, rel=0.1)
+        np.testing.assert_allclose(np.linalg.norm(tmpl.normal, axis=1), 1.0, atol=1e-9)
+        assert np.all(np.einsum("fki,fi->fk", tmpl.normal[tmpl.faces], face_n) > 0)
+    assert len(batching.cylinder_template(14, capped=False).faces) == 28
+
+
+def test_cube_texture_coordinates_follow_opengl_face_selection():
+    # +x face: s = (-z/x + 1) / 2, t = (-y/x + 1) / 2; -z face: s = (-x/|z| + 1) / 2, t = (-y/|z| + 1) / 2
+    tri = np.array([[[1.0, 0.5, -0.25]] * 3, [[0.2, -0.4, -1.0]] * 3])
+    uv = batching._cube_uv(tri)
+    np.testing.assert_allclose(uv[0, 0], [0.625, 0.25])
+    np.testing.assert_allclose(uv[1, 0], [0.4, 0.7])
+
+
+def test_batching_does_not_change_the_physics():
+    from simvo.sim import render
+    from simvo.sim.scene import HIDDEN_GEOM_GROUPS
+
+    a, b = hover(unbatched("outdoor").model, 0.5), hover(scene("outdoor").model, 0.5)
+    np.testing.assert_array_equal(b.qpos, a.qpos)
+    np.testing.assert_array_equal(b.qvel, a.qvel)
+    assert render.HIDDEN_GEOM_GROUPS == HIDDEN_GEOM_GROUPS == (2, 3, batching.COLLISION_ONLY_GROUP)
+    opt = mujoco.MjvOption()
+    configure_onboard_rendering(mujoco.MjvScene(scene("outdoor").model, maxgeom=10), opt)
+    assert opt.geomgroup[batching.COLLISION_ONLY_GROUP] == 0 and opt.geomgroup[batching.VISUAL_BATCH_GROUP] == 1

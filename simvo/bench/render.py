@@ -81,6 +81,7 @@ def pybullet_scene(bundle):
     import mujoco
     import pybullet as p
 
+    from simvo.sim.batching import VISUAL_BATCH_GROUP
     from simvo.sim.render import DRONE_GEOM_GROUPS
 
     model = bundle.model
@@ -90,8 +91,8 @@ def pybullet_scene(bundle):
     notes = set()
     GT = mujoco.mjtGeom
     for g in range(model.ngeom):
-        if model.geom_group[g] in DRONE_GEOM_GROUPS:  # the drone's own geoms (hidden from its cameras)
-            continue
+        if model.geom_group[g] in DRONE_GEOM_GROUPS or model.geom_group[g] == VISUAL_BATCH_GROUP:
+            continue  # the drone's own geoms, and the merged visual meshes (group 4 holds the real shapes)
         typ = model.geom_type[g]
         size = model.geom_size[g]
         rgba = model.geom_rgba[g].copy()

@@ -1,11 +1,13 @@
 """Seeded procedural parts of the scenes: terrain heightfield, forest, rocks, houses, city blocks.
 
 numpy/scipy only: each builder takes a ``numpy.random.Generator`` and returns a :class:`Layout`
-holding MJCF fragments (``<asset>`` and ``<worldbody>`` children) plus the numbers the flight
-planner needs (spawn pose, flyable bounds, ground height, obstacle ceiling). The fragments
-reference the default classes of ``scenes/common/classes.xml`` (one per segmentation kind) and
-the materials of ``scenes/common/`` and ``scenes/common/seasons/``; the scene builder
-(:mod:`simvo.sim.scene`) wraps them around the static MJCF of each scene folder.
+holding MJCF fragments (``<asset>`` and ``<worldbody>`` children), the static geoms as
+:class:`GeomSpec` records (the scene builder writes them and merges their visuals, see
+:mod:`simvo.sim.batching`) and the numbers the flight planner needs (spawn pose, flyable
+bounds, ground height, obstacle ceiling). The fragments and geoms reference the default
+classes of ``scenes/common/classes.xml`` (one per segmentation kind) and the materials of
+``scenes/common/`` and ``scenes/common/seasons/``; the scene builder (:mod:`simvo.sim.scene`)
+wraps them around the static MJCF of each scene folder.
 
 Frames: MuJoCo z-up world (x north, y west, z up), metres, radians. Every number is printed
 with a fixed format so that one seed gives byte-identical XML.
@@ -26,19 +28,63 @@ def _fmt(values) -> str:
     return " ".join([f"{float(v):.3f}" for v in values])
 
 
-def geom_xml(name: str, cls: str, gtype: str, pos, size=None, *, material: str | None = None,
-             quat=None, mesh: str | None = None) -> str:
-    """One ``<geom>`` element of a scene kind class (ground, tree, rock, building, road, obstacle)."""
-    attrs = [f'name="{name}"', f'class="{cls}"', f'type="{gtype}"', f'pos="{_fmt(pos)}"']
-    if size is not None:
-        attrs.append(f'size="{_fmt(size)}"')
-    if quat is not None:
-        attrs.append(f'quat="{" ".join(f"{float(q):.5f}" for q in quat)}"')
-    if mesh is not None:
-        attrs.append(f'mesh="{mesh}"')
-    if material is not None:
-        attrs.append(f'material="{material}"')
-    return "<geom " + " ".join(attrs) + "/>"
+def _rounded(values, digits: int) -> tuple[float, ...]:
+    """Values as printed with ``digits`` decimals (``round`` is correctly rounded, like formatting)."""
+    return tuple(round(float(v), digits) for v in np.atleast_1d(values))
+
+
+@dataclass(frozen=True)
+class GeomSpec:
+    """One static scene geom, as written to the MJCF (numbers already rounded as printed).
+
+    Attributes:
+        name: geom name.
+        cls: default class of ``scenes/common/classes.xml`` (ground, tree, rock, building, road,
+            obstacle), which sets the segmentation class id (geom ``user[0]``).
+        gtype: MuJoCo geom type (``box``, ``cylinder``, ``ellipsoid``, ``sphere``, ``mesh``, ``plane``).
+        pos: (3,) position in the z-up world, metres (mm precision).
+        size: MuJoCo size parameters in metres (mm precision), or None (meshes).
+        quat: (4,) orientation w, x, y, z (5 decimals as printed, not normalised), or None.
+        mesh: mesh asset name for ``mesh`` geoms.
+        material: material name, or None.
+        capped: False for a cylinder whose end caps can never be seen (a trunk: the bottom below
+            the ground, the top inside the crown), which merged visual meshes may then omit.
+            Not written to the MJCF: the geom itself is unchanged.
+    """
+
+    name: str
+    cls: str
+    gtype: str
+    pos: tuple[float, ...]
+    size: tuple[float, ...] | None = None
+    quat: tuple[float, ...] | None = None
+    mesh: str | None = None
+    material: str | None = None
+    capped: bool = True
+
+    @classmethod
+    def make(cls, name: str, kind: str, gtype: str, pos, size=None, *, material: str | None = None,
+             quat=None, mesh: str | None = None, capped: bool = True) -> "GeomSpec":
+        """A geom of scene kind ``kind``, rounded to the printed precision (mm, 5-digit quaternions)."""
+        return cls(name=name, cls=kind, gtype=gtype, pos=_rounded(pos, 3),
+                   size=None if size is None else _rounded(size, 3),
+                   quat=None if quat is None else _rounded(quat, 5), mesh=mesh, material=material,
+                   capped=capped)
+
+    def xml(self, group: int | None = None) -> str:
+        """The ``<geom>`` element; ``group`` overrides the class's geom group (e.g. hidden collision geoms)."""
+        attrs = [f'name="{self.name}"', f'class="{self.cls}"', f'type="{self.gtype}"', f'pos="{_fmt(self.pos)}"']
+        if self.size is not None:
+            attrs.append(f'size="{_fmt(self.size)}"')
+        if self.quat is not None:
+            attrs.append(f'quat="{" ".join(f"{q:.5f}" for q in self.quat)}"')
+        if self.mesh is not None:
+            attrs.append(f'mesh="{self.mesh}"')
+        if self.material is not None:
+            attrs.append(f'material="{self.material}"')
+        if group is not None:
+            attrs.append(f'group="{int(group)}"')
+        return "<geom " + " ".join(attrs) + "/>"
 
 
 def _quat_z(yaw_rad: float) -> np.ndarray:
@@ -117,7 +163,10 @@ class Layout:
 
     Attributes:
         asset_xml: children of an extra ``<asset>`` element (hfields), may be empty.
-        world_xml: children of an extra ``<worldbody>`` element (procedural geoms).
+        world_xml: children of an extra ``<worldbody>`` element written before ``geoms``
+            (the terrain hfield geom).
+        geoms: the static procedural geoms (trees, rocks, houses, streets, buildings) as
+            :class:`GeomSpec`; the scene builder writes them and may batch their visuals.
         spawn_xyz: safe start position of a flight, z-up world.
         spawn_yaw_rad: heading at the spawn (about z-up, 0 = north).
         bounds_min_xyz / bounds_max_xyz: box the flights must stay in.
@@ -135,6 +184,7 @@ class Layout:
     ground_z_m: float = 0.0
     asset_xml: list[str] = field(default_factory=list)
     world_xml: list[str] = field(default_factory=list)
+    geoms: list[GeomSpec] = field(default_factory=list)
 
     def ground_height_m(self, x_m, y_m) -> np.ndarray:
         """Ground height (m) at world x, y (arrays broadcast)."""
@@ -143,10 +193,10 @@ class Layout:
         return self.heightmap.height_at(x_m, y_m)
 
 
-def tree_xml(name: str, base_xyz, rng: np.random.Generator, *, conifer: bool) -> tuple[list[str], float]:
+def tree_geoms(name: str, base_xyz, rng: np.random.Generator, *, conifer: bool) -> tuple[list[GeomSpec], float]:
     """A tree (cylinder trunk + cone or ellipsoid crown) standing on ``base_xyz``.
 
-    Returns the geom XML strings and the tree's height above its base in metres. Conifer
+    Returns the geoms and the tree's height above its base in metres. Conifer
     crowns use the cone meshes of ``scenes/common/trees.xml``; broadleaf crowns are ellipsoids.
     """
     x, y, z = (float(v) for v in base_xyz)
@@ -156,22 +206,23 @@ def tree_xml(name: str, base_xyz, rng: np.random.Generator, *, conifer: bool) ->
         trunk_r = rng.uniform(0.15, 0.3)
         crown_base = rng.uniform(1.2, 3.0)
         trunk_top = crown_base + 0.4 * height_m
-        parts = [geom_xml(f"{name}_trunk", "tree", "cylinder",
-                          [x, y, z + (trunk_top - sink_m) / 2], [trunk_r, (trunk_top + sink_m) / 2],
-                          material="bark"),
-                 geom_xml(f"{name}_crown", "tree", "mesh", [x, y, z + crown_base], mesh=variant,
-                          quat=_quat_z(rng.uniform(0, 2 * np.pi)), material="conifer")]
+        parts = [GeomSpec.make(f"{name}_trunk", "tree", "cylinder",
+                               [x, y, z + (trunk_top - sink_m) / 2], [trunk_r, (trunk_top + sink_m) / 2],
+                               material="bark", capped=False),  # top at 0.4 of the crown's height
+                 GeomSpec.make(f"{name}_crown", "tree", "mesh", [x, y, z + crown_base], mesh=variant,
+                               quat=_quat_z(rng.uniform(0, 2 * np.pi)), material="conifer")]
         return parts, crown_base + height_m
     trunk_r = rng.uniform(0.18, 0.4)
     trunk_h = rng.uniform(2.0, 4.0)
     rx, ry, rz = rng.uniform(1.8, 3.8), rng.uniform(1.8, 3.8), rng.uniform(1.8, 3.4)
     crown_z = trunk_h + 0.7 * rz
-    parts = [geom_xml(f"{name}_trunk", "tree", "cylinder",
-                      [x, y, z + (trunk_h + 0.5 * rz - sink_m) / 2],
-                      [trunk_r, (trunk_h + 0.5 * rz + sink_m) / 2], material="bark"),
-             geom_xml(f"{name}_crown", "tree", "ellipsoid", [x, y, z + crown_z], [rx, ry, rz],
-                      quat=_quat_z(rng.uniform(0, 2 * np.pi)),
-                      material=f"crown_{int(rng.integers(3))}")]
+    parts = [GeomSpec.make(f"{name}_trunk", "tree", "cylinder",
+                           [x, y, z + (trunk_h + 0.5 * rz - sink_m) / 2],
+                           [trunk_r, (trunk_h + 0.5 * rz + sink_m) / 2], material="bark",
+                           capped=False),  # top 0.2 rz under the crown's centre
+             GeomSpec.make(f"{name}_crown", "tree", "ellipsoid", [x, y, z + crown_z], [rx, ry, rz],
+                           quat=_quat_z(rng.uniform(0, 2 * np.pi)),
+                           material=f"crown_{int(rng.integers(3))}")]
     return parts, crown_z + rz
 
 
@@ -180,19 +231,20 @@ CONIFER_CROWNS = (("conifer_s", 1.4, 4.5), ("conifer_m", 2.0, 6.5), ("conifer_l"
                   ("conifer_xl", 3.3, 11.0), ("conifer_slim", 1.6, 7.5), ("conifer_wide", 3.0, 6.0))
 
 
-def house_xml(name: str, center_xy, ground_z_m: float, rng: np.random.Generator) -> tuple[list[str], float, float]:
+def house_geoms(name: str, center_xy, ground_z_m: float,
+                rng: np.random.Generator) -> tuple[list[GeomSpec], float, float]:
     """A house: walls box + gable roof (a box turned 45 deg about its ridge).
 
-    Returns (geom XML, footprint radius m, height above ground m).
+    Returns (geoms, footprint radius m, height above ground m).
     """
     x, y = (float(v) for v in center_xy)
     length, width = rng.uniform(8.0, 16.0), rng.uniform(6.0, 10.0)
     wall_h = rng.uniform(3.0, 7.0)
     yaw = rng.uniform(0, np.pi)
     sink_m = 1.0
-    walls = geom_xml(f"{name}_walls", "building", "box", [x, y, ground_z_m + (wall_h - sink_m) / 2],
-                     [length / 2, width / 2, (wall_h + sink_m) / 2], quat=_quat_z(yaw),
-                     material=("facade_plaster", "facade_brick")[int(rng.integers(2))])
+    walls = GeomSpec.make(f"{name}_walls", "building", "box", [x, y, ground_z_m + (wall_h - sink_m) / 2],
+                          [length / 2, width / 2, (wall_h + sink_m) / 2], quat=_quat_z(yaw),
+                          material=("facade_plaster", "facade_brick")[int(rng.integers(2))])
     half_diag = width / 2 / np.sqrt(2.0) * 1.05
     q_yaw = _quat_z(yaw)
     q_ridge = np.array([np.cos(np.pi / 8), np.sin(np.pi / 8), 0.0, 0.0])  # 45 deg about body x
@@ -200,8 +252,8 @@ def house_xml(name: str, center_xy, ground_z_m: float, rng: np.random.Generator)
     w2, x2, y2, z2 = q_ridge
     quat = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-    roof = geom_xml(f"{name}_roof", "building", "box", [x, y, ground_z_m + wall_h],
-                    [length / 2 + 0.4, half_diag, half_diag], quat=quat, material="roof")
+    roof = GeomSpec.make(f"{name}_roof", "building", "box", [x, y, ground_z_m + wall_h],
+                         [length / 2 + 0.4, half_diag, half_diag], quat=quat, material="roof")
     return [walls, roof], 0.5 * np.hypot(length, width), wall_h + half_diag * np.sqrt(2.0)
 
 
@@ -248,8 +300,8 @@ def build_outdoor(rng: np.random.Generator) -> Layout:
         if not free(x, y, 12.0):
             continue
         zs = terrain.height_at(x + np.array([-8, 8, -8, 8, 0]), y + np.array([-8, -8, 8, 8, 0]))
-        parts, radius_m, _ = house_xml(f"house_{houses:02d}", (x, y), float(zs.min()), rng)
-        layout.world_xml += parts
+        parts, radius_m, _ = house_geoms(f"house_{houses:02d}", (x, y), float(zs.min()), rng)
+        layout.geoms += parts
         occupied.append((x, y, radius_m + 4.0))
         houses += 1
 
@@ -268,8 +320,8 @@ def build_outdoor(rng: np.random.Generator) -> Layout:
     tz = terrain.height_at(tx, ty)
     conifer = rng.random(tx.size) < 0.6
     for i in range(tx.size):
-        parts, _ = tree_xml(f"tree_{i:04d}", (tx[i], ty[i], tz[i]), rng, conifer=bool(conifer[i]))
-        layout.world_xml += parts
+        parts, _ = tree_geoms(f"tree_{i:04d}", (tx[i], ty[i], tz[i]), rng, conifer=bool(conifer[i]))
+        layout.geoms += parts
 
     for i in range(120):
         x, y = rng.uniform(-half_m + 10, half_m - 10, 2)
@@ -277,8 +329,8 @@ def build_outdoor(rng: np.random.Generator) -> Layout:
             continue
         radii = rng.uniform(0.4, 2.4, 3) * np.array([1.0, 1.0, 0.6])
         z = float(terrain.height_at(x, y)) + 0.2 * radii[2]
-        layout.world_xml.append(geom_xml(f"rock_{i:03d}", "rock", "ellipsoid", [x, y, z], radii,
-                                         quat=_random_quat(rng), material="rock"))
+        layout.geoms.append(GeomSpec.make(f"rock_{i:03d}", "rock", "ellipsoid", [x, y, z], radii,
+                                          quat=_random_quat(rng), material="rock"))
     return layout
 
 
@@ -299,29 +351,30 @@ def build_urban(rng: np.random.Generator) -> Layout:
     layout = Layout(spawn_xyz=(0.0, 0.0, 15.0), spawn_yaw_rad=0.0,
                     bounds_min_xyz=(-extent_m, -extent_m, 2.0), bounds_max_xyz=(extent_m, extent_m, 160.0),
                     obstacle_ceiling_agl_m=75.0)
-    w = layout.world_xml
-    w.append(geom_xml("ground", "ground", "plane", [0, 0, 0], [extent_m + 60, extent_m + 60, 1.0],
-                      material="grass"))
+    w = layout.geoms
+    w.append(GeomSpec.make("ground", "ground", "plane", [0, 0, 0], [extent_m + 60, extent_m + 60, 1.0],
+                           material="grass"))
     for i, c in enumerate(lines):
         length = 2 * extent_m
-        w.append(geom_xml(f"street_x_{i}", "road", "box", [0, c, 0.01], [length / 2, asphalt_m / 2, 0.02],
-                          material="asphalt"))
-        w.append(geom_xml(f"street_y_{i}", "road", "box", [c, 0, 0.012], [asphalt_m / 2, length / 2, 0.02],
-                          material="asphalt"))
+        w.append(GeomSpec.make(f"street_x_{i}", "road", "box", [0, c, 0.01], [length / 2, asphalt_m / 2, 0.02],
+                               material="asphalt"))
+        w.append(GeomSpec.make(f"street_y_{i}", "road", "box", [c, 0, 0.012], [asphalt_m / 2, length / 2, 0.02],
+                               material="asphalt"))
     facades = ("facade_concrete", "facade_brick", "facade_glass", "facade_plaster")
     block_m = pitch_m - street_m
     for bi, bx in enumerate(lines[:-1] + pitch_m / 2):
         for bj, by in enumerate(lines[:-1] + pitch_m / 2):
             name = f"block_{bi}{bj}"
             inner = block_m + (street_m - asphalt_m)  # block with its sidewalks
-            w.append(geom_xml(f"{name}_sidewalk", "road", "box", [bx, by, 0.06], [inner / 2, inner / 2, 0.06],
-                              material="sidewalk"))
+            w.append(GeomSpec.make(f"{name}_sidewalk", "road", "box", [bx, by, 0.06], [inner / 2, inner / 2, 0.06],
+                                   material="sidewalk"))
             if rng.random() < 0.1:
-                w.append(geom_xml(f"{name}_park", "ground", "box", [bx, by, 0.13], [block_m / 2 - 1, block_m / 2 - 1, 0.02],
-                                  material="grass"))
+                w.append(GeomSpec.make(f"{name}_park", "ground", "box", [bx, by, 0.13],
+                                       [block_m / 2 - 1, block_m / 2 - 1, 0.02],
+                                       material="grass"))
                 for k in range(int(rng.integers(6, 12))):
                     tx, ty = bx + rng.uniform(-28, 28), by + rng.uniform(-28, 28)
-                    parts, _ = tree_xml(f"{name}_tree_{k:02d}", (tx, ty, 0.14), rng, conifer=bool(rng.random() < 0.3))
+                    parts, _ = tree_geoms(f"{name}_tree_{k:02d}", (tx, ty, 0.14), rng, conifer=bool(rng.random() < 0.3))
                     w.extend(parts)
                 continue
             downtown = np.exp(-(np.hypot(bx, by) / 260.0) ** 2)
@@ -333,15 +386,15 @@ def build_urban(rng: np.random.Generator) -> Layout:
                 if rng.random() < 0.08:
                     height *= 1.4  # a tower
                 height = min(height, 70.0)
-                w.append(geom_xml(f"{name}_bldg_{k}", "building", "box", [lx, ly, height / 2],
-                                  [hx, hy, height / 2], material=facades[int(rng.integers(len(facades)))]))
-                w.append(geom_xml(f"{name}_bldg_{k}_roof", "building", "box", [lx, ly, height + 0.15],
-                                  [hx + 0.3, hy + 0.3, 0.15], material="roof_flat"))
+                w.append(GeomSpec.make(f"{name}_bldg_{k}", "building", "box", [lx, ly, height / 2],
+                                       [hx, hy, height / 2], material=facades[int(rng.integers(len(facades)))]))
+                w.append(GeomSpec.make(f"{name}_bldg_{k}_roof", "building", "box", [lx, ly, height + 0.15],
+                                       [hx + 0.3, hy + 0.3, 0.15], material="roof_flat"))
                 if rng.random() < 0.5:  # rooftop plant room
                     rx, ry = hx * rng.uniform(0.2, 0.4), hy * rng.uniform(0.2, 0.4)
-                    w.append(geom_xml(f"{name}_bldg_{k}_top", "building", "box",
-                                      [lx + rng.uniform(-0.4, 0.4) * hx, ly + rng.uniform(-0.4, 0.4) * hy, height + 1.8],
-                                      [rx, ry, 1.5], material="facade_concrete"))
+                    top_xyz = [lx + rng.uniform(-0.4, 0.4) * hx, ly + rng.uniform(-0.4, 0.4) * hy, height + 1.8]
+                    w.append(GeomSpec.make(f"{name}_bldg_{k}_top", "building", "box", top_xyz,
+                                           [rx, ry, 1.5], material="facade_concrete"))
     return layout
 
 

@@ -22,6 +22,9 @@ from simvo.errors import ConfigError
 #: Geom groups of the drone's own geoms (visual 2, collision 3): hidden from its onboard cameras,
 #: which sit at the body origin inside them (a Mid-Air camera never sees the drone).
 DRONE_GEOM_GROUPS = (2, 3)
+#: Geom groups not drawn by default: the drone's, and group 4, the scene geoms kept for physics
+#: only because merged visual meshes draw them (simvo.sim.batching.COLLISION_ONLY_GROUP).
+HIDDEN_GEOM_GROUPS = (*DRONE_GEOM_GROUPS, 4)
 
 
 @dataclass
@@ -47,12 +50,13 @@ class OffscreenRenderer:
             ``width`` x ``height``.
         width, height: image size in pixels.
         max_geom: capacity of the abstract scene.
-        hidden_geom_groups: geom groups not drawn (default: the drone's own geoms).
+        hidden_geom_groups: geom groups not drawn (default: the drone's own geoms and the
+            physics-only scene geoms of batched scenes, :data:`HIDDEN_GEOM_GROUPS`).
         fog: draw the model's fog (MuJoCo's default is off; simvo's conditions use it).
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 20000,
-                 hidden_geom_groups: tuple[int, ...] = DRONE_GEOM_GROUPS, fog: bool = True):
+                 hidden_geom_groups: tuple[int, ...] = HIDDEN_GEOM_GROUPS, fog: bool = True):
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise ConfigError(
                 f"render size {width}x{height} exceeds the model's offscreen buffer "

@@ -14,10 +14,16 @@ A scene is composed from MJCF files under ``scenes/`` (included, not copied):
 The offscreen buffer size, shadow map size and multisampling are build parameters. Frames:
 MuJoCo z-up world (x north, y west, z up) and FLU body, metres, radians.
 
+Draw calls: MuJoCo draws each geom with its own call, which dominates render time on llvmpipe
+for thousands of geoms. ``outdoor`` and ``urban`` therefore draw their procedural geoms through
+visual-only meshes merged per material, class and tile (:mod:`simvo.sim.batching`, group 1);
+the geoms themselves stay for physics in group 4, hidden from cameras (``batch_visuals``).
+
 Rendering notes for the renderer (which is not built here): conditions use fog, which MuJoCo
-draws only when ``scene.flags[mjRND_FOG]`` is set, and onboard cameras sit inside the drone's
-geoms (groups 2 and 3), which must be hidden: :func:`configure_onboard_rendering` does both.
-Segmentation renders give geom ids, -1 for the sky: :meth:`SceneBundle.class_image` maps them.
+draws only when ``scene.flags[mjRND_FOG]`` is set, onboard cameras sit inside the drone's
+geoms (groups 2 and 3), which must be hidden, and batched geoms (group 4) must stay hidden:
+:func:`configure_onboard_rendering` does all three. Segmentation renders give geom ids, -1 for
+the sky: :meth:`SceneBundle.class_image` maps them (a batched mesh carries its geoms' class).
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import mujoco
 import numpy as np
 
 from simvo.errors import ConfigError
-from simvo.sim import procedural
+from simvo.sim import batching, procedural
 from simvo.sim.drone import HOVER_THRUST_N, drone_from_model
 from simvo.sim.textures import texture_assets
 
@@ -55,6 +61,9 @@ SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
 
 #: Geom groups of the quadrotor: visual 2, collision 3 (scene geoms use group 0).
 DRONE_GEOM_GROUPS = (2, 3)
+#: Geom groups onboard cameras must not draw: the drone's and the batched scene geoms (their
+#: visual-only meshes, group 1, draw them). Same as :data:`simvo.sim.render.HIDDEN_GEOM_GROUPS`.
+HIDDEN_GEOM_GROUPS = (*DRONE_GEOM_GROUPS, batching.COLLISION_ONLY_GROUP)
 
 
 @dataclass(frozen=True)
@@ -133,10 +142,11 @@ def configure_onboard_rendering(scene: mujoco.MjvScene, option: mujoco.MjvOption
     """Set the flags an onboard-camera render of a simvo scene needs.
 
     Turns fog on (every condition uses it; MuJoCo's default is off) and hides the quadrotor's
-    geom groups, since its cameras sit at the body origin inside them.
+    geom groups, since its cameras sit at the body origin inside them, and the batched scene
+    geoms, which their merged visual meshes already draw (:data:`HIDDEN_GEOM_GROUPS`).
     """
     scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = 1
-    for group in DRONE_GEOM_GROUPS:
+    for group in HIDDEN_GEOM_GROUPS:
         option.geomgroup[group] = 0
 
 
@@ -146,6 +156,7 @@ class _Recipe:
     shadow_size: int
     offsamples: int
     slices: tuple[int, int]  # <quality numslices numstacks>: tessellation of round geoms
+    batch: bool  # draw the procedural geoms through merged visual meshes (simvo.sim.batching)
 
 
 def _ci_small_layout(rng: np.random.Generator) -> procedural.Layout:
@@ -159,10 +170,14 @@ def _ci_small_layout(rng: np.random.Generator) -> procedural.Layout:
 _RECIPES: dict[str, _Recipe] = {
     # llvmpipe renders are dominated by shadows and multisampling (FACTS 4): CI scene has none.
     # Thousands of trees: coarser tessellation halves outdoor render time on llvmpipe.
-    "ci_small": _Recipe(_ci_small_layout, shadow_size=0, offsamples=0, slices=(20, 12)),
-    "outdoor": _Recipe(procedural.build_outdoor, shadow_size=2048, offsamples=4, slices=(14, 8)),
-    "urban": _Recipe(procedural.build_urban, shadow_size=2048, offsamples=4, slices=(20, 12)),
+    # ci_small has 47 static geoms (nothing procedural to batch); outdoor ~7000, urban ~470.
+    "ci_small": _Recipe(_ci_small_layout, shadow_size=0, offsamples=0, slices=(20, 12), batch=False),
+    "outdoor": _Recipe(procedural.build_outdoor, shadow_size=2048, offsamples=4, slices=(14, 8), batch=True),
+    "urban": _Recipe(procedural.build_urban, shadow_size=2048, offsamples=4, slices=(20, 12), batch=True),
 }
+
+#: <quality numquads>: subdivisions per box face (MuJoCo's default, written out for the batches).
+_NUMQUADS = 4
 
 _COMMON_INCLUDES = ("common/visual.xml", "common/classes.xml", "common/materials.xml", "common/trees.xml")
 
@@ -185,7 +200,8 @@ def _read_assets(names: list[str]) -> dict[str, bytes]:
 
 def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = "summer", seed: int = 0,
                 render_size: tuple[int, int] = (256, 256), *, shadow_size: int | None = None,
-                offsamples: int | None = None) -> SceneBundle:
+                offsamples: int | None = None, batch_visuals: bool | None = None,
+                batch_tile_m: float = batching.DEFAULT_TILE_M) -> SceneBundle:
     """Compose, compile and describe one scene.
 
     Args:
@@ -198,6 +214,11 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
         shadow_size: shadow map size in pixels (0 = no shadows); default per scene
             (ci_small 0, others 2048).
         offsamples: multisamples of the offscreen buffer; default per scene (ci_small 0, others 4).
+        batch_visuals: draw the procedural geoms through visual-only meshes merged per
+            material, class and ``batch_tile_m`` tile (:mod:`simvo.sim.batching`); the geoms
+            stay for physics in hidden group 4. Default per scene (outdoor and urban on,
+            ci_small off). Physics is the same either way; images agree to texture filtering.
+        batch_tile_m: tile edge of the merged meshes in metres.
 
     Returns:
         The :class:`SceneBundle`.
@@ -218,11 +239,24 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
     samples = recipe.offsamples if offsamples is None else int(offsamples)
     if shadow < 0 or samples < 0:
         raise ConfigError(f"shadow_size and offsamples must be >= 0, got {shadow} and {samples}")
+    batch = recipe.batch if batch_visuals is None else bool(batch_visuals)
+    if not batch_tile_m > 0:
+        raise ConfigError(f"batch_tile_m must be positive, got {batch_tile_m!r}")
 
     layout = recipe.builder(np.random.default_rng(seed))
     includes = [*_COMMON_INCLUDES, f"common/seasons/{season}.xml", f"common/conditions/{condition}.xml",
                 "drone/drone.xml", f"{name}/{name}.xml"]
     assets = {**_read_assets(includes), **texture_assets()}
+    visuals = batching.VisualBatches()
+    if batch:
+        tessellation = batching.Tessellation(slices=recipe.slices[0], stacks=recipe.slices[1], quads=_NUMQUADS)
+        visuals = batching.batch_static_geoms(layout.geoms, assets, tessellation, tile_m=batch_tile_m)
+        assets.update(visuals.assets)
+    hidden = batching.COLLISION_ONLY_GROUP
+    world_xml = [*layout.world_xml,
+                 *(g.xml(group=hidden if g.name in visuals.batched_names else None) for g in layout.geoms),
+                 *visuals.world_xml]
+    asset_xml = [*layout.asset_xml, *visuals.asset_xml]
     spawn = np.array(layout.spawn_xyz, dtype=float)
     qpos = np.concatenate([spawn, [np.cos(layout.spawn_yaw_rad / 2), 0, 0, np.sin(layout.spawn_yaw_rad / 2)]])
     lines = [f'<mujoco model="simvo_{name}">',
@@ -232,11 +266,11 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
              *(f'  <include file="{inc}"/>' for inc in includes),
              f'  <visual><global offwidth="{width}" offheight="{height}"/>'
              f'<quality shadowsize="{shadow}" offsamples="{samples}" numslices="{recipe.slices[0]}" '
-             f'numstacks="{recipe.slices[1]}"/></visual>']
-    if layout.asset_xml:
-        lines += ["  <asset>", *("    " + a for a in layout.asset_xml), "  </asset>"]
-    if layout.world_xml:
-        lines += ["  <worldbody>", *("    " + g for g in layout.world_xml), "  </worldbody>"]
+             f'numstacks="{recipe.slices[1]}" numquads="{_NUMQUADS}"/></visual>']
+    if asset_xml:
+        lines += ["  <asset>", *("    " + a for a in asset_xml), "  </asset>"]
+    if world_xml:
+        lines += ["  <worldbody>", *("    " + g for g in world_xml), "  </worldbody>"]
     hover = " ".join(f"{HOVER_THRUST_N:.6f}" for _ in range(4))
     lines += ["  <keyframe>",
               f'    <key name="hover" qpos="{" ".join(f"{v:.6f}" for v in qpos)}" ctrl="{hover}"/>',
