@@ -109,3 +109,27 @@ def test_leaving_the_geofence_terminates_with_penalty():
             break
     assert term and info["collision"] is None and info["reward_terms"]["geofence"] == -env.weights["geofence"]
     env.close()
+
+
+def test_vo_closes_the_loop_with_the_ci_checkpoint():
+    """The engine's estimate is the navigation state: it differs from the truth and is reported.
+
+    Measured on ci_small_hop with model/ci/selfattention_small.pt (seed 0): the drone does *not*
+    reach the goal yet; VO drifts about 46% of the distance flown and the flight ends at the
+    geofence after about 13 s (see model/ci/README.md). This test pins the plumbing, not success.
+    """
+    from simvo.regression import CHECKPOINTS
+
+    env = make(nav_source="vo", checkpoint=str(CHECKPOINTS["SelfAttentionVO"]), resolution_px=128)
+    obs, info = env.reset(seed=0)
+    np.testing.assert_allclose(info["est_position"], info["true_position"], atol=1e-9)  # known take-off pose
+    errors = []
+    for _ in range(60):
+        a = waypoint_policy(obs, cruise_speed_mps=2.5, max_speed_mps=5, max_climb_mps=2, max_yaw_rate_rad_s=1)
+        obs, r, term, trunc, info = env.step(a)
+        errors.append(info["vo_error_m"])
+        if term or trunc:
+            break
+    env.close()
+    assert np.all(np.isfinite(errors)) and max(errors) > 0.01  # the estimate is VO, not the truth
+    np.testing.assert_allclose(obs["position"], info["est_position"])

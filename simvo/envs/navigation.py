@@ -99,13 +99,40 @@ class NoisySource:
         return self._T_est.copy()
 
 
+class EngineTracker:
+    """The streaming engine fed with RGB frames; ``push`` returns the newest frame's pose.
+
+    Runs :class:`simvo.stream.engine.StreamingEngine` with ``emit="provisional"``, so every frame
+    has an estimate at once (the partial window's, composed onto the last final pose) instead of
+    waiting for its window to complete (up to 14 frames at window 30 / overlap 15): a controller
+    cannot wait half a second for its position. Frames are preprocessed exactly as ``simvo
+    evaluate`` does (resize + the checkpoint's normalisation).
+    """
+
+    def __init__(self, checkpoint, *, window: int = 30, overlap: int = 15, precision: str = "fp32"):
+        from simvo.evaluate import load_models
+        from simvo.stream.engine import StreamingEngine
+        from simvo.stream.precision import PrecisionConfig
+
+        (loaded,) = load_models([checkpoint], "cpu")
+        self._preprocess = loaded.preprocess
+        self.engine = StreamingEngine(loaded.model, window=window, overlap=overlap, emit="provisional",
+                                      precision=PrecisionConfig(precision))
+        self._t = 0
+
+    def push(self, frame_rgb: np.ndarray) -> np.ndarray:
+        poses = self.engine.push(self._preprocess(frame_rgb), self._t / 25.0)
+        self._t += 1
+        newest = max(poses, key=lambda p: p.index)
+        return np.asarray(newest.T_world_cam, dtype=np.float64)
+
+
 class VOSource:
     """The streaming VO engine's composed pose, anchored at the known take-off pose.
 
     Args:
-        engine_factory: builds a fresh engine per episode; the engine must offer
-            ``push(frame_rgb) -> T_cam0_cam (4, 4)`` returning its current estimate of the newest
-            frame (provisional within a window, as the live stream's ``--emit provisional``).
+        engine_factory: builds a fresh engine per episode (an :class:`EngineTracker`): its
+            ``push(frame_rgb) -> (4, 4)`` is the camera-to-first-camera pose of the newest frame.
     """
 
     def __init__(self, engine_factory):

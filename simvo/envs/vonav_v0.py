@@ -173,11 +173,10 @@ class VONavEnv(gym.Env):
             return GroundTruthSource()
         if self.nav_source == "noisy":
             return NoisySource(*self._noisy)
-        from simvo.stream.engine import StreamingEngine
+        from simvo.envs.navigation import EngineTracker
 
         window, overlap, precision = self._vo
-        return VOSource(lambda: StreamingEngine.from_checkpoint(self.checkpoint, window=window, overlap=overlap,
-                                                                precision=precision, emit="provisional"))
+        return VOSource(lambda: EngineTracker(self.checkpoint, window=window, overlap=overlap, precision=precision))
 
     def _render(self) -> np.ndarray:
         return self.renderer.render(self.sim.data, "color_left", color=True, depth=False).color_rgb
