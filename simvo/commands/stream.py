@@ -1,0 +1,157 @@
+"""``simvo stream``: real-time VO on a video file, image folder, Mid-Air trajectory, camera or network stream.
+
+A thin layer over :mod:`simvo.stream` (sources, the cached engine, sinks, the reader loop).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from simvo.commands.metrics import _positive_float, _positive_int
+
+NAME = "stream"
+HELP = "real-time VO on a video file, image folder, Mid-Air trajectory, camera or network stream -> JSON lines"
+DESCRIPTION = (
+    "Read SOURCE frame by frame (a video file; an image folder; a Mid-Air climate folder with --trajectory, or "
+    "<climate>/trajectory_XXXX; a camera index; or a udp:// rtsp:// http(s):// HLS stream), run the checkpoint's "
+    "model with the paper's overlapping sliding window - the same windows and poses as 'simvo evaluate', each "
+    "frame pair encoded once - and write one JSON line per frame (index, timestamp_s, position_xyz, quat_wxyz in "
+    "the first camera's KITTI frame, the motion pose6 [theta_y, theta_x, theta_z, t_x, t_y, t_z]) to --out. Final "
+    "poses come when the window owning them completes: in batches of window-overlap frames (15 with 30/15, up to "
+    "14 frames = 0.56 s late at 25 fps); --emit provisional adds an immediate per-frame estimate. Live fps and "
+    "latency go to stderr. A stalled network stream is reopened up to --retries times, then the run ends cleanly "
+    "with every pose so far written (exit 0); a source that cannot be opened at all is an error."
+)
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return v
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {v}")
+    return v
+
+
+def add_arguments(parser) -> None:
+    from simvo.stream.precision import PRECISIONS
+    from simvo.stream.runner import DROP_POLICIES
+
+    parser.add_argument("source", metavar="SOURCE",
+                        help="video file, image folder, Mid-Air climate folder (+ --trajectory) or "
+                             "<climate>/trajectory_XXXX, camera index (0), or udp:// rtsp:// http(s):// URL")
+    parser.add_argument("--checkpoint", type=Path, required=True, default=argparse.SUPPRESS, metavar="CKPT",
+                        help="simvo checkpoint (simvo train)")
+    parser.add_argument("--trajectory", default=None, metavar="NAME",
+                        help="Mid-Air trajectory inside a climate folder (trajectory_0000)")
+    parser.add_argument("--out", default="-", metavar="FILE|udp://HOST:PORT|-",
+                        help="where the JSON lines go: a file, a UDP address or - for stdout")
+    parser.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd", help="also write a rerun recording")
+    parser.add_argument("--window", type=_positive_int, default=30, metavar="FRAMES", help="sliding-window length")
+    parser.add_argument("--overlap", type=_positive_int, default=15, metavar="FRAMES",
+                        help="frames shared by consecutive windows (1 .. window-1)")
+    parser.add_argument("--emit", choices=("final", "provisional"), default="final",
+                        help="final: only final poses (identical to simvo evaluate); provisional: also an immediate "
+                             "estimate of every new frame from its partial window (final=false), one extra head pass "
+                             "per frame")
+    parser.add_argument("--precision", choices=PRECISIONS, default="fp32",
+                        help="fp32 (exact); bf16 autocast (fast only on CPUs with native bf16); int8 dynamic "
+                             "quantisation of the Linear/LSTM layers")
+    parser.add_argument("--channels-last", action="store_true", help="NHWC encoder weights and inputs")
+    parser.add_argument("--compile", action="store_true", help="torch.compile the encoder (slow first frame)")
+    parser.add_argument("--pair-batch", type=_positive_int, default=8, metavar="N",
+                        help="most frame pairs per encoder call when frames are already waiting (inference is "
+                             "behind, e.g. a file); a stream that inference keeps up with is encoded pair by pair. "
+                             "Poses do not depend on it; --compile uses 1")
+    parser.add_argument("--max-frames", type=_positive_int, default=None, metavar="N", help="stop after N frames")
+    parser.add_argument("--drop-policy", choices=DROP_POLICIES, default="auto",
+                        help="when inference falls behind: none (wait; default for files/folders), oldest (keep the "
+                             "latest frames; default for cameras and network streams), newest; auto picks")
+    parser.add_argument("--queue", type=_positive_int, default=16, metavar="FRAMES",
+                        help="frames buffered between the reader thread and inference")
+    parser.add_argument("--timeout", type=_positive_float, default=5.0, metavar="S",
+                        help="network/camera: seconds without a frame before the stream counts as stalled")
+    parser.add_argument("--retries", type=_nonnegative_int, default=3, metavar="N",
+                        help="network/camera: reconnect attempts after a stall before the run ends")
+    parser.add_argument("--fps", type=_positive_float, default=25.0, metavar="HZ",
+                        help="frame rate of an image folder (timestamps); videos and streams carry their own")
+    parser.add_argument("--stats-interval", type=_nonnegative_float, default=2.0, metavar="S",
+                        help="seconds between live fps/latency lines on stderr (0: none)")
+    parser.add_argument("--threads", type=_positive_int, default=None, metavar="N", help="torch CPU threads")
+    parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, auto")
+
+
+def passive_openmp() -> None:
+    """Let idle OpenMP workers sleep instead of spinning (before torch is imported; an explicit
+    ``OMP_WAIT_POLICY`` wins). The reader thread and other processes then get the cores: on a
+    shared 2-core machine spinning workers made tiny models ~70x slower."""
+    import os
+
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
+def run(args) -> int:
+    passive_openmp()
+    import torch
+
+    from simvo.data.transforms import resize_rgb
+    from simvo.evaluate import resolve_device
+    from simvo.stream.engine import StreamingEngine, emission_note
+    from simvo.stream.precision import PrecisionConfig, precision_warnings
+    from simvo.stream.runner import run_stream
+    from simvo.stream.sinks import RerunSink, open_pose_sink
+    from simvo.stream.sources import open_source
+    from simvo.training.checkpoints import load_model
+
+    def log(msg: str) -> None:
+        print(f"simvo stream: {msg}", file=sys.stderr, flush=True)
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    from simvo.inference import check_window
+
+    check_window(args.window, args.overlap)
+    cfg = PrecisionConfig(args.precision, channels_last=args.channels_last, compile=args.compile)
+    source = open_source(args.source, trajectory=args.trajectory, rate_hz=args.fps, timeout_s=args.timeout,
+                         retries=args.retries, log=log)
+    device = resolve_device(args.device)
+    model, meta = load_model(args.checkpoint, device=device)
+    w, h = meta.preset.input_size_wh
+    norm = meta.normalization
+
+    def preprocess(rgb):
+        return norm.apply_uint8(resize_rgb(rgb, w, h))
+
+    engine = StreamingEngine(model, window=args.window, overlap=args.overlap, emit=args.emit, precision=cfg,
+                             pair_batch=args.pair_batch)
+    sinks = [open_pose_sink(args.out)]
+    if args.rerun is not None:
+        sinks.append(RerunSink(args.rerun, recording_name=source.description))
+    log(f"{source.description} -> {sinks[0].description}; {type(model).__name__} ({meta.preset.name}, {w}x{h}), "
+        f"window {args.window} / overlap {args.overlap}, {cfg.describe()}, emit {args.emit}")
+    log(emission_note(args.window, args.overlap, source.rate_hz or 25.0))
+    for note in precision_warnings(cfg):
+        log(f"note: {note}")
+    try:
+        summary = run_stream(source, engine, sinks, preprocess=preprocess, drop_policy=args.drop_policy,
+                             queue_size=args.queue, max_frames=args.max_frames, stats_interval_s=args.stats_interval,
+                             log=log)
+    finally:
+        for sink in sinks:
+            sink.close()
+    log(summary.line())
+    return 130 if summary.interrupted else 0

@@ -1,0 +1,28 @@
+"""Real-time inference on video streams: sources, the cached streaming engine, pose sinks.
+
+``simvo stream SOURCE --checkpoint CKPT`` reads frames from a video file, an image folder, a
+Mid-Air trajectory, a camera or a network stream (:mod:`.sources`), runs the streaming engine
+(:mod:`.engine`, the offline sliding window frame by frame with every pair encoded once, with the
+speed options of :mod:`.precision`) and writes one JSON line per frame (:mod:`.sinks`); the
+loop between them, with its reader thread and drop policy, is :mod:`.runner`.
+
+The names below are imported on first use, so that ``import simvo.stream.sources`` (and building
+the CLI parser) does not import torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "FramePose": "engine", "ProjectedLSTM": "engine", "RecomputeEngine": "engine", "StreamingEngine": "engine",
+    "emission_note": "engine", "PRECISIONS": "precision", "PrecisionConfig": "precision",
+    "open_source": "sources", "open_pose_sink": "sinks", "run_stream": "runner",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"simvo.stream.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'simvo.stream' has no attribute {name!r}")

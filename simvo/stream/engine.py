@@ -1,0 +1,447 @@
+"""The streaming engine: the offline sliding window, frame by frame, with every pair encoded once.
+
+Semantics are those of :mod:`simvo.inference.sliding_window` (normative): windows of ``W``
+frames overlapping by ``O`` (stride ``S = W - O``), each an independent forward pass from a zero
+recurrent state; window 0 contributes all its motions, every later window only the motions no
+earlier window predicted; absolute poses by eq. 2 in float64. The poses equal the offline
+result on the same frames (up to float32 round-off, < 1e-5).
+
+Emission and latency
+--------------------
+A motion is final when the window that owns it completes. Frame 0's identity pose is emitted
+at once; window 0 completes at frame ``W - 1`` and emits frames ``1 .. W-1``; window ``k >= 1``
+completes at frame ``k S + W - 1`` and emits its last ``S`` frames. With W = 30 / O = 15 the
+final poses come in batches of 15: a frame waits up to 14 frames (0.56 s at 25 fps; 29 frames,
+1.16 s, in the first window), 7 on average, plus compute time. A live stream that ends runs
+its last, shorter window in :meth:`WindowedStream.finish`, exactly as the offline plan does.
+
+``emit="provisional"`` also emits, for every frame that does not complete a window, a
+provisional pose (``final=False``) from the partial window ``[k S, t]`` composed onto the last
+final pose; the final pose of that frame follows when its window completes. This costs one
+head pass per frame.
+
+What is cached (``StreamingEngine``)
+------------------------------------
+In ``eval()`` mode the encoder is a fixed function of its frame pair, so each pair is encoded
+once when its second frame arrives. The first LSTM layer's input term ``W_ih x + b_ih + b_hh``
+(for both directions of SelfAttentionVO's bidirectional LSTM) depends only on the pair too and
+is computed once per pair, in one batch per window (the paper's 30,720 x 8,000 matrix is read
+once per window, not once per pair; in fp32 through oneDNN, see
+:func:`simvo.stream.precision.prepare_projection`). Only the recurrences, LSTM layers 2.., attention and the
+regression head run again per window, through the model's own :meth:`~simvo.models.VOModel.head`
+with its ``rnn`` swapped for :class:`ProjectedLSTM`. ``RecomputeEngine`` is the paper's method
+(the whole model on every window), kept as the benchmark baseline and as a second reference.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from torch import nn
+
+from simvo import geometry as geo
+from simvo.errors import ConfigError, TrajectoryError
+from simvo.inference.sliding_window import DEFAULT_OVERLAP_FRAMES, DEFAULT_WINDOW_FRAMES, check_window
+from simvo.stream.precision import PrecisionConfig, prepare_encoder, prepare_projection, quantize_int8
+
+EmitMode = Literal["final", "provisional"]
+
+
+@dataclass(frozen=True)
+class FramePose:
+    """One emitted pose.
+
+    Attributes:
+        index: frame index in the stream (0-based, counting frames pushed to the engine).
+        timestamp_s: the frame's timestamp as pushed (seconds).
+        T_world_cam: (4, 4) float64 camera-to-world pose, world = the first camera's frame
+            (KITTI axes: x right, y down, z forward).
+        pose6: (6,) float64 motion ``T_{index-1,index}`` as ``[theta_y, theta_x, theta_z, t_x, t_y,
+            t_z]`` (y-x'-z'' radians, metres, in the earlier camera's frame); None for frame 0.
+        final: False for a provisional pose (``emit="provisional"``), which a final one follows.
+        tag: whatever the caller passed to :meth:`WindowedStream.push` with this frame.
+    """
+
+    index: int
+    timestamp_s: float
+    T_world_cam: np.ndarray
+    pose6: np.ndarray | None
+    final: bool = True
+    tag: Any = None
+
+
+def emission_note(window: int, overlap: int, rate_hz: float | None = 25.0) -> str:
+    """One sentence stating the latency of final poses for a window and overlap."""
+    stride = window - overlap
+    at = (lambda n: f" ({n / rate_hz:.2f} s at {rate_hz:g} fps)") if rate_hz else (lambda n: "")
+    return (f"final poses come in batches of {stride} frames (window {window}, overlap {overlap}): a frame waits up "
+            f"to {stride - 1} frames{at(stride - 1)} for its window, {window - 1}{at(window - 1)} in the first "
+            "window, plus compute; --emit provisional adds a per-frame estimate")
+
+
+# ----------------------------------------------------------------------------- LSTM layer 1 from projections
+
+
+class ProjectedLSTM(nn.Module):
+    """An ``nn.LSTM`` (batch_first) split after its first layer's input projection.
+
+    ``forward(project(x))`` equals ``lstm(x)[0]``: :meth:`project` computes, per time step and
+    independently of the others, ``W_ih^(0) x + b_ih^(0) + b_hh^(0)`` for every direction; the
+    forward pass runs layer 1's recurrence from those projections (PyTorch's gate order i, f,
+    g, o; ``c' = sig(f) c + sig(i) tanh(g)``, ``h' = sig(o) tanh(c')``; the reverse direction
+    runs from the last step to the first), then layers 2.. as an ``nn.LSTM``.
+
+    The weights are shared with ``lstm`` (not copied); the layer-1 recurrent matrices are
+    stacked once, ``(ndir, H, 4H)``.
+
+    Args:
+        lstm: a batch_first ``nn.LSTM`` without ``proj_size``.
+    """
+
+    def __init__(self, lstm: nn.LSTM):
+        super().__init__()
+        if not isinstance(lstm, nn.LSTM) or not lstm.batch_first or getattr(lstm, "proj_size", 0):
+            raise ConfigError("ProjectedLSTM needs a batch_first nn.LSTM without proj_size")
+        self.hidden_size = h = lstm.hidden_size
+        self.num_directions = nd = 2 if lstm.bidirectional else 1
+        self.input_size = lstm.input_size
+        suffixes = ["", "_reverse"][:nd]
+        self.input_projection = nn.ModuleList()
+        for sfx in suffixes:
+            w_ih = getattr(lstm, f"weight_ih_l0{sfx}")
+            lin = nn.Linear(lstm.input_size, 4 * h, bias=True, device="meta")  # no allocation: weights below
+            lin.weight = w_ih  # shared, not copied
+            with torch.no_grad():
+                b = torch.zeros(4 * h, dtype=w_ih.dtype, device=w_ih.device)
+                if lstm.bias:
+                    b = getattr(lstm, f"bias_ih_l0{sfx}") + getattr(lstm, f"bias_hh_l0{sfx}")
+            lin.bias = nn.Parameter(b.detach().clone(), requires_grad=False)
+            self.input_projection.append(lin)
+        w_hh = torch.stack([getattr(lstm, f"weight_hh_l0{sfx}").detach() for sfx in suffixes])  # (nd, 4H, H)
+        self.register_buffer("weight_hh_t", w_hh.transpose(1, 2).contiguous())  # (nd, H, 4H)
+        self.rest: nn.LSTM | None = None
+        if lstm.num_layers > 1:
+            rest = nn.LSTM(nd * h, h, num_layers=lstm.num_layers - 1, bias=lstm.bias, batch_first=True,
+                           dropout=lstm.dropout, bidirectional=lstm.bidirectional, device="meta")
+            for name in list(rest._flat_weights_names):
+                kind, layer = name.split("_l")  # "weight_ih", "0_reverse"
+                num, _, rev = layer.partition("_")
+                src = f"{kind}_l{int(num) + 1}{'_' + rev if rev else ''}"
+                setattr(rest, name, getattr(lstm, src))  # RNNBase.__setattr__ keeps _flat_weights in sync
+            self.rest = rest
+
+    @property
+    def projection_size(self) -> int:
+        """Length of one step's projection: ``ndir * 4H``."""
+        return self.num_directions * 4 * self.hidden_size
+
+    def project(self, x: torch.Tensor) -> torch.Tensor:
+        """Layer-1 input terms: (..., D) -> (..., ndir * 4H), directions concatenated (forward first)."""
+        return torch.cat([lin(x) for lin in self.input_projection], dim=-1)
+
+    def recurrence(self, proj: torch.Tensor) -> torch.Tensor:
+        """Layer 1 from projections: (B, T, ndir * 4H) -> (B, T, ndir * H), zero initial state."""
+        if proj.ndim != 3 or proj.shape[-1] != self.projection_size:
+            raise ValueError(f"projections must be (B, T, {self.projection_size}), got {tuple(proj.shape)}")
+        b, t, _ = proj.shape
+        nd, h = self.num_directions, self.hidden_size
+        p = proj.reshape(b, t, nd, 4 * h).permute(2, 0, 1, 3)  # (nd, B, T, 4H)
+        if nd == 2:
+            p = torch.stack([p[0], p[1].flip(1)])  # the reverse direction walks time backwards
+        w = self.weight_hh_t.to(p.dtype) if self.weight_hh_t.dtype != p.dtype else self.weight_hh_t
+        hs = p.new_zeros(nd, b, h)
+        cs = p.new_zeros(nd, b, h)
+        out = p.new_empty(nd, b, t, h)
+        for s in range(t):
+            gates = torch.baddbmm(p[:, :, s], hs, w)  # (nd, B, 4H)
+            i, f, g, o = gates.chunk(4, dim=-1)
+            cs = torch.sigmoid(f) * cs + torch.sigmoid(i) * torch.tanh(g)
+            hs = torch.sigmoid(o) * torch.tanh(cs)
+            out[:, :, s] = hs
+        if nd == 2:
+            return torch.cat([out[0], out[1].flip(1)], dim=-1)
+        return out[0]
+
+    def forward(self, proj: torch.Tensor):
+        """(B, T, ndir * 4H) projections -> (output (B, T, ndir * H), None), like ``nn.LSTM``'s first return.
+
+        The recurrences always run in float32 (autocast is switched off here: oneDNN has no
+        bfloat16 LSTM on CPUs without native bf16, and the gates' state is where round-off grows).
+        """
+        with torch.autocast(proj.device.type, enabled=False):
+            x = self.recurrence(proj.float())
+            if self.rest is not None:
+                x, _ = self.rest(x)
+        return x, None
+
+
+def head_from_projections(model: nn.Module, rnn: ProjectedLSTM) -> nn.Module:
+    """A view of ``model`` whose :meth:`head` takes layer-1 projections instead of pair features.
+
+    A shallow copy of the model with its own module table, ``rnn`` replaced and no encoder; every
+    other submodule and parameter is the model's own, so the head code that runs is the model's.
+    """
+    if not isinstance(getattr(model, "rnn", None), nn.LSTM) or not hasattr(model, "head"):
+        raise ConfigError(f"{type(model).__name__}: the streaming engine needs a VO model whose head starts with "
+                          "an nn.LSTM named 'rnn' (SelfAttentionVO, DeepVO)")
+    view = copy.copy(model)
+    view._modules = OrderedDict((k, v) for k, v in model._modules.items() if k != "encoder")
+    view._modules["rnn"] = rnn
+    return view
+
+
+def _device_of(model: nn.Module) -> torch.device:
+    for p in model.parameters():
+        return p.device
+    return torch.device("cpu")
+
+
+# ----------------------------------------------------------------------------- window bookkeeping
+
+
+class WindowedStream:
+    """Frame-by-frame sliding-window bookkeeping shared by the engines (module docstring).
+
+    Subclasses implement ``_add_frame(t, frame)``, ``_predict(start, stop) -> (stop-start-1, 6)``
+    and ``_evict(first_needed)``.
+    """
+
+    def __init__(self, model: nn.Module, *, window: int = DEFAULT_WINDOW_FRAMES,
+                 overlap: int = DEFAULT_OVERLAP_FRAMES, emit: EmitMode = "final"):
+        check_window(window, overlap)
+        if emit not in ("final", "provisional"):
+            raise ConfigError(f"emit must be 'final' or 'provisional', got {emit!r}")
+        self.model = model.eval()
+        self.window, self.overlap, self.stride = int(window), int(overlap), int(window - overlap)
+        self.emit = emit
+        self.device = _device_of(model)
+        preset = getattr(model, "preset", None)
+        self.frame_hw = (preset.image_height_px, preset.image_width_px) if preset is not None else None
+        self.frames_pushed = 0
+        self.windows_run = 0
+        self.timings_s = {"encode": 0.0, "project": 0.0, "head": 0.0}
+        self._k = 0                 # index of the open window
+        self._prev_stop: int | None = None  # stop of the last completed window
+        self._T_last = np.eye(4)    # pose of the last final frame
+        self._last_final = -1
+        self._meta: dict[int, tuple[float, Any]] = {}
+        self._more_queued = False
+        self._finished = False
+
+    # -- API
+    def push(self, frame: torch.Tensor, timestamp_s: float, tag: Any = None, *,
+             more_queued: bool = False) -> list[FramePose]:
+        """Add the next frame, a (3, H, W) float32 normalised tensor; returns the poses that became ready.
+
+        ``more_queued=True`` tells the engine that further frames are already waiting, so it may
+        defer encoding this pair to encode several in one batch (never past a window's end).
+        """
+        if self._finished:
+            raise TrajectoryError("push() after finish(): start a new engine for a new stream")
+        if frame.ndim != 3 or frame.shape[0] != 3 or (self.frame_hw and tuple(frame.shape[1:]) != self.frame_hw):
+            want = f"(3, {self.frame_hw[0]}, {self.frame_hw[1]})" if self.frame_hw else "(3, H, W)"
+            raise ValueError(f"frames must be {want} normalised tensors, got {tuple(frame.shape)}")
+        t = self.frames_pushed
+        self.frames_pushed += 1
+        self._meta[t] = (float(timestamp_s), tag)
+        self._more_queued = bool(more_queued)
+        with torch.inference_mode():
+            self._add_frame(t, frame.to(device=self.device, dtype=torch.float32))
+            out: list[FramePose] = []
+            if t == 0:
+                out.append(self._pose(0, self._T_last, None, True))
+                self._last_final = 0
+            start = self._k * self.stride
+            if t == start + self.window - 1:
+                out += self._complete(start, t + 1)
+            elif self.emit == "provisional" and t >= 1:
+                out.append(self._provisional(start, t + 1))
+        return out
+
+    def finish(self) -> list[FramePose]:
+        """End of stream: run the last, shorter window if its frames are not final yet."""
+        out: list[FramePose] = []
+        if not self._finished and self.frames_pushed >= 2 and (self._prev_stop or 0) < self.frames_pushed:
+            with torch.inference_mode():
+                out = self._complete(self._k * self.stride, self.frames_pushed)
+        self._finished = True
+        return out
+
+    @property
+    def frames_final(self) -> int:
+        """How many frames have a final pose."""
+        return self._last_final + 1
+
+    # -- internals
+    def _pose(self, index: int, T: np.ndarray, pose6, final: bool) -> FramePose:
+        ts, tag = self._meta[index]
+        if final:
+            del self._meta[index]
+        return FramePose(index, ts, T.copy(), None if pose6 is None else np.array(pose6, dtype=np.float64), final, tag)
+
+    def _keep_from(self, start: int) -> int:
+        return start if self._prev_stop is None else self._prev_stop - 1
+
+    def _complete(self, start: int, stop: int) -> list[FramePose]:
+        keep_from = self._keep_from(start)
+        assert keep_from == self._last_final, (keep_from, self._last_final)
+        keep = self._predict(start, stop)[keep_from - start:]
+        self.windows_run += 1
+        T = geo.compose_relative_motions(geo.pose6_yxz_to_se3(keep), self._T_last)  # eq. 2
+        out = [self._pose(keep_from + 1 + i, T[i + 1], keep[i], True) for i in range(keep.shape[0])]
+        self._T_last, self._last_final, self._prev_stop = T[-1], stop - 1, stop
+        self._k += 1
+        self._evict(self._k * self.stride)
+        return out
+
+    def _provisional(self, start: int, stop: int) -> FramePose:
+        keep = self._predict(start, stop)[self._keep_from(start) - start:]
+        T = geo.compose_relative_motions(geo.pose6_yxz_to_se3(keep), self._T_last)
+        return self._pose(stop - 1, T[-1], keep[-1], False)
+
+    def _add_frame(self, t: int, frame: torch.Tensor) -> None:
+        raise NotImplementedError
+
+    def _predict(self, start: int, stop: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def _evict(self, first_needed: int) -> None:
+        raise NotImplementedError
+
+    @staticmethod
+    def _checked(pred: torch.Tensor, n_motions: int) -> np.ndarray:
+        if tuple(pred.shape) != (1, n_motions, 6):
+            raise ValueError(f"model returned {tuple(pred.shape)}, expected (1, {n_motions}, 6)")
+        out = pred[0].detach().to("cpu", torch.float64).numpy()
+        if not np.all(np.isfinite(out)):
+            raise TrajectoryError("the model predicted NaN or infinite motions")
+        return out
+
+
+class RecomputeEngine(WindowedStream):
+    """The paper's method: the whole model runs on every window (each pair is encoded about twice).
+
+    fp32 and eager; the baseline of ``simvo bench stream`` and a second reference in the tests.
+    """
+
+    def __init__(self, model: nn.Module, **kwargs):
+        super().__init__(model, **kwargs)
+        self._frames: dict[int, torch.Tensor] = {}
+
+    def _add_frame(self, t, frame):
+        self._frames[t] = frame
+
+    def _predict(self, start, stop):
+        t0 = time.perf_counter()
+        x = torch.stack([self._frames[i] for i in range(start, stop)]).unsqueeze(0)
+        out = self._checked(self.model(x), stop - start - 1)
+        self.timings_s["head"] += time.perf_counter() - t0
+        return out
+
+    def _evict(self, first_needed):
+        for i in [i for i in self._frames if i < first_needed]:
+            del self._frames[i]
+
+
+class StreamingEngine(WindowedStream):
+    """The cached engine (module docstring): same poses as offline, each pair encoded once.
+
+    Args:
+        model: a VO model (``encoder``, ``rnn`` an ``nn.LSTM``, ``head``), put in eval mode.
+        window, overlap: as ``simvo evaluate`` (paper 30 / 15).
+        emit: "final" (default, identical to offline) or "provisional" (module docstring).
+        precision: a :class:`~simvo.stream.precision.PrecisionConfig` or a precision name.
+        pair_batch: most pairs per encoder call. A pair is encoded as soon as its frame arrives
+            unless :meth:`push` is told that more frames are queued (the stream is behind), in
+            which case up to this many are encoded together (small encoders run ~1.5x faster
+            per pair in batches; the paper's is batch-insensitive). Pending pairs are always
+            encoded before a window is predicted, so the poses do not depend on it.
+    """
+
+    def __init__(self, model: nn.Module, *, window: int = DEFAULT_WINDOW_FRAMES,
+                 overlap: int = DEFAULT_OVERLAP_FRAMES, emit: EmitMode = "final",
+                 precision: PrecisionConfig | str = "fp32", pair_batch: int = 8):
+        super().__init__(model, window=window, overlap=overlap, emit=emit)
+        self.precision = PrecisionConfig(precision) if isinstance(precision, str) else precision
+        if self.precision.precision == "int8" and self.device.type != "cpu":
+            raise ConfigError("int8 (dynamic quantisation) runs on the CPU only")
+        if int(pair_batch) < 1:
+            raise ConfigError(f"pair_batch must be at least 1, got {pair_batch}")
+        # a compiled encoder is specialised to one batch size: keep it at one pair per call
+        self.pair_batch = 1 if self.precision.compile else int(pair_batch)
+        example = None
+        if self.precision.compile:
+            if self.frame_hw is None:
+                raise ConfigError("compile needs a model with a preset (its input size)")
+            example = torch.zeros(1, 6, *self.frame_hw, device=self.device)
+        self._encode = prepare_encoder(model.encoder, self.precision, example)
+        rnn = ProjectedLSTM(model.rnn)
+        head = head_from_projections(model, rnn)
+        if self.precision.precision == "int8":
+            # new module objects, the same tensors: quantising them in place leaves `model` untouched
+            shared = {id(t): t for t in [*model.parameters(), *model.buffers(), *rnn.buffers(),
+                                         *(lin.bias for lin in rnn.input_projection)]}
+            head = quantize_int8(copy.deepcopy(head, memo=shared))
+        self.head_model = head.eval()
+        self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision)
+        self._frames: dict[int, torch.Tensor] = {}   # frames still needed to form a pair
+        self._pending: list[int] = []                # pairs (by first frame) not encoded yet
+        self._features: dict[int, torch.Tensor] = {}  # pair -> (D,) encoder features, not projected yet
+        self._proj: dict[int, torch.Tensor] = {}     # pair -> (ndir * 4H,) layer-1 input terms
+        self.pairs_encoded = 0
+
+    def _add_frame(self, t, frame):
+        self._frames[t] = frame
+        if t >= 1:
+            self._pending.append(t - 1)
+            if not self._more_queued or len(self._pending) >= self.pair_batch:
+                self._encode_pending()
+
+    def _encode_pending(self) -> None:
+        if not self._pending:
+            return
+        t0 = time.perf_counter()
+        pairs = torch.stack([torch.cat((self._frames[i], self._frames[i + 1])) for i in self._pending])
+        with self.precision.autocast():
+            feats = self._encode(pairs)
+        for i, f in zip(self._pending, feats):
+            self._features[i] = f
+        self.pairs_encoded += len(self._pending)
+        last = self._pending[-1] + 1
+        for i in [i for i in self._frames if i < last]:  # the newest frame starts the next pair
+            del self._frames[i]
+        self._pending = []
+        self.timings_s["encode"] += time.perf_counter() - t0
+
+    def _project(self, pairs: list[int]) -> None:
+        todo = [i for i in pairs if i not in self._proj]
+        if not todo:
+            return
+        t0 = time.perf_counter()
+        with self.precision.autocast():
+            proj = self._project_fn(torch.stack([self._features.pop(i) for i in todo])).float()
+        for i, p in zip(todo, proj):
+            self._proj[i] = p
+        self.timings_s["project"] += time.perf_counter() - t0
+
+    def _predict(self, start, stop):
+        self._encode_pending()
+        pairs = list(range(start, stop - 1))
+        self._project(pairs)
+        t0 = time.perf_counter()
+        with self.precision.autocast():
+            pred = self.head_model.head(torch.stack([self._proj[i] for i in pairs]).unsqueeze(0)).float()
+        out = self._checked(pred, len(pairs))
+        self.timings_s["head"] += time.perf_counter() - t0
+        return out
+
+    def _evict(self, first_needed):
+        for cache in (self._features, self._proj):
+            for i in [i for i in cache if i < first_needed]:
+                del cache[i]

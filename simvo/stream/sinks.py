@@ -1,0 +1,179 @@
+"""Where ``simvo stream`` writes poses: JSON lines to stdout, a file or a UDP address; a rerun recording.
+
+One JSON object per line and per emitted pose (:func:`pose_record`)::
+
+    {"index": 17, "source_index": 17, "timestamp_s": 0.68, "final": true,
+     "position_xyz": [x, y, z], "quat_wxyz": [w, x, y, z],
+     "pose6": [theta_y, theta_x, theta_z, t_x, t_y, t_z], "latency_s": 0.41}
+
+``position_xyz`` / ``quat_wxyz``: camera-to-world pose of the frame, world = the first camera's
+frame in the KITTI convention (x right, y down, z forward; metres; unit quaternion, w >= 0).
+``pose6``: the frame-to-frame motion ``T_{index-1,index}`` the network predicted (y-x'-z''
+radians, metres, in the earlier camera's frame), ``null`` for frame 0. ``index`` counts the frames
+the engine processed, ``source_index`` the source's own frame number (they differ once frames are
+dropped). ``final`` is false for provisional poses (``--emit provisional``); the final line for
+that index follows. ``latency_s``: from the frame being read to its line being written.
+
+Files and stdout are flushed after every line, so a killed run keeps every pose written so far;
+UDP sends one datagram per line (lines are small: about 300 bytes).
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol, TextIO
+
+import numpy as np
+
+from simvo import geometry as geo
+from simvo.errors import ConfigError
+
+if TYPE_CHECKING:  # the engine imports torch; sinks do not need it
+    from simvo.stream.engine import FramePose
+
+
+def pose_record(pose: FramePose, **extra) -> dict:
+    """The JSON-ready dict of one pose (module docstring); ``extra`` keys are added."""
+    T = pose.T_world_cam
+    rec = {
+        "index": int(pose.index),
+        **{k: v for k, v in extra.items() if k == "source_index"},
+        "timestamp_s": round(float(pose.timestamp_s), 6),
+        "final": bool(pose.final),
+        "position_xyz": [float(v) for v in T[:3, 3]],
+        "quat_wxyz": [float(v) for v in geo.rotmat_to_quat(T[:3, :3])],
+        "pose6": None if pose.pose6 is None else [float(v) for v in pose.pose6],
+    }
+    rec.update({k: v for k, v in extra.items() if k != "source_index"})
+    return rec
+
+
+class PoseSink(Protocol):
+    def write(self, record: dict, pose: FramePose) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class JsonLinesSink:
+    """JSON lines to a text stream (stdout) or a file, flushed per line."""
+
+    def __init__(self, target: str | Path | TextIO):
+        if hasattr(target, "write"):
+            self._f, self._own = target, False
+            self.description = getattr(target, "name", "stream")
+        elif str(target) == "-":
+            self._f, self._own, self.description = sys.stdout, False, "stdout"
+        else:
+            path = Path(target)
+            if path.is_dir():
+                raise ConfigError(f"--out {path} is a folder; give a file name, '-' or udp://host:port")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._f, self._own, self.description = open(path, "w", encoding="utf-8", buffering=1), True, str(path)
+        self.lines = 0
+
+    def write(self, record: dict, pose: FramePose | None = None) -> None:
+        self._f.write(json.dumps(record, separators=(",", ":")) + "\n")
+        self._f.flush()
+        self.lines += 1
+
+    def close(self) -> None:
+        if self._own:
+            self._f.close()
+
+
+def parse_udp_address(text: str) -> tuple[str, int]:
+    """``udp://host:port`` -> (host, port)."""
+    rest = text.split("://", 1)[1] if "://" in text else text
+    host, sep, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ConfigError(f"expected udp://host:port, got {text!r}")
+    return host, int(port)
+
+
+class UdpJsonSink:
+    """One JSON line per UDP datagram to ``udp://host:port`` (send errors are counted, not fatal)."""
+
+    def __init__(self, address: str):
+        self.host, self.port = parse_udp_address(address)
+        try:
+            info = socket.getaddrinfo(self.host, self.port, type=socket.SOCK_DGRAM)[0]
+        except socket.gaierror as exc:
+            raise ConfigError(f"cannot resolve {self.host}: {exc}") from None
+        self._sock = socket.socket(info[0], socket.SOCK_DGRAM)
+        self._addr = info[4]
+        self.description = f"udp://{self.host}:{self.port}"
+        self.lines = 0
+        self.send_errors = 0
+
+    def write(self, record: dict, pose: FramePose | None = None) -> None:
+        try:
+            self._sock.sendto((json.dumps(record, separators=(",", ":")) + "\n").encode(), self._addr)
+            self.lines += 1
+        except OSError:  # nobody listening (ICMP refused) or a full buffer: poses are fire-and-forget
+            self.send_errors += 1
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+class RerunSink:
+    """A rerun recording (``.rrd``) of the streamed trajectory, world = first camera (``ViewCoordinates.RDF``).
+
+    Entities: ``world/camera`` (``Transform3D`` per final pose), ``world/position`` (``Points3D``),
+    ``world/provisional`` (provisional positions), and ``world/path`` (``LineStrips3D`` of every
+    final position so far, logged once per batch of final poses). Timelines: ``frame`` (index)
+    and ``time`` (timestamp_s).
+    """
+
+    def __init__(self, path: str | Path, recording_name: str = ""):
+        import rerun as rr
+
+        self._rr = rr
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._rec = rr.RecordingStream("simvo_stream")
+        self._rec.save(str(self.path))
+        if recording_name:
+            self._rec.send_recording_name(recording_name)
+        self._rec.log("world", rr.ViewCoordinates.RDF, static=True)
+        self._positions: list[np.ndarray] = []
+        self._since_path = 0
+        self.description = str(self.path)
+
+    def write(self, record: dict, pose: FramePose) -> None:
+        rr, rec = self._rr, self._rec
+        rec.set_time("frame", sequence=int(pose.index))
+        rec.set_time("time", duration=float(pose.timestamp_s))
+        p = pose.T_world_cam[:3, 3]
+        if not pose.final:
+            rec.log("world/provisional", rr.Points3D([p], colors=[(255, 127, 14)], radii=[0.05]))
+            return
+        q = record["quat_wxyz"]
+        rec.log("world/camera", rr.Transform3D(translation=p, quaternion=rr.Quaternion(xyzw=[q[1], q[2], q[3], q[0]])))
+        rec.log("world/position", rr.Points3D([p], colors=[(31, 119, 180)], radii=[0.06]))
+        self._positions.append(p.copy())
+        self._since_path += 1
+
+    def flush_path(self) -> None:
+        """Log the path so far (called after each batch of poses)."""
+        if self._since_path and len(self._positions) >= 2:
+            self._rec.log("world/path", self._rr.LineStrips3D([np.stack(self._positions)], colors=[(31, 119, 180)],
+                                                             radii=[0.02]))
+            self._since_path = 0
+
+    def close(self) -> None:
+        self.flush_path()
+        self._rec.flush()
+        self._rec.disconnect()
+
+
+def open_pose_sink(out: str | Path) -> JsonLinesSink | UdpJsonSink:
+    """``-`` (stdout), ``udp://host:port`` or a file path."""
+    text = str(out)
+    if text.lower().startswith("udp://"):
+        return UdpJsonSink(text)
+    return JsonLinesSink(text)
