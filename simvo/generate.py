@@ -231,8 +231,7 @@ def build_trajectory_record(gt, imu_r, gps_r, *, name: str, views: Sequence[str]
         angular_velocity_world=gt.angular_velocity_world[:g_rows],
         imu=midair.ImuRecord(imu_r.accelerometer[:g_rows], imu_r.gyroscope[:g_rows],
                              imu_r.acc_init_bias_est, imu_r.gyr_init_bias_est),
-        gps=midair.GpsRecord(gps_r.position, gps_r.velocity, gps_r.GDOP, gps_r.HDOP, gps_r.PDOP, gps_r.VDOP,
-                             gps_r.no_vis_sats),
+        gps=gps_r,
         camera_paths={v: [midair.image_relpath(v, name, i) for i in range(n_frames)] for v in views},
         camera_local_positions={v: local_positions.get(v if v.startswith("color") else "color_left", np.zeros(3))
                                 for v in views},

@@ -18,25 +18,12 @@ Our model (parameters stated, not fitted to any file):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+
+from simvo.io.midair import GpsRecord
 
 GPS_RATE_HZ = 1.0
 MIN_SATELLITES_FOR_FIX = 4
-
-
-@dataclass
-class GpsReadings:
-    """position, velocity (N, 3); GDOP, HDOP, PDOP, VDOP (N, 1) float64; no_vis_sats (N, 1) int32."""
-
-    position: np.ndarray
-    velocity: np.ndarray
-    GDOP: np.ndarray
-    HDOP: np.ndarray
-    PDOP: np.ndarray
-    VDOP: np.ndarray
-    no_vis_sats: np.ndarray
 
 
 def gps_rows(num_gt_rows: int, gt_rate_hz: float) -> np.ndarray:
@@ -46,8 +33,8 @@ def gps_rows(num_gt_rows: int, gt_rate_hz: float) -> np.ndarray:
 
 
 def simulate_gps(position_ned: np.ndarray, velocity_ned: np.ndarray, gt_rate_hz: float,
-                 rng: np.random.Generator) -> GpsReadings:
-    """GPS readings at 1 Hz for ground truth (G, 3) sampled at ``gt_rate_hz``."""
+                 rng: np.random.Generator) -> GpsRecord:
+    """GPS readings at 1 Hz for ground truth (G, 3) sampled at ``gt_rate_hz``, as the Mid-Air record."""
     rows = gps_rows(len(position_ned), gt_rate_hz)
     n = len(rows)
     sats = np.empty(n, dtype=np.int32)
@@ -77,4 +64,4 @@ def simulate_gps(position_ned: np.ndarray, velocity_ned: np.ndarray, gt_rate_hz:
     col = lambda x: np.where(no_fix, np.nan, x).reshape(-1, 1)  # noqa: E731
     pos[no_fix] = np.nan
     vel[no_fix] = np.nan
-    return GpsReadings(pos, vel, col(gdop), col(hdop), col(pdop), col(vdop), sats.reshape(-1, 1))
+    return GpsRecord(pos, vel, col(gdop), col(hdop), col(pdop), col(vdop), sats.reshape(-1, 1))
