@@ -1,4 +1,4 @@
-"""A 1 Hz GPS receiver model in Mid-Air's layout (numpy only).
+"""A 1 Hz GPS receiver model in Mid-Air's layout (numpy; returns the Mid-Air GpsRecord).
 
 The real file's GPS rows sit at t = 0, 1, 2, ... s (ground-truth rows 0, 100, 200, ...). Its
 position is the local NED position plus a bias of metres (largest vertically) and slowly
