@@ -144,15 +144,10 @@ def plan_recipe(path, out_root, shard: tuple[int, int] = (0, 1)) -> list[Job]:
 
     Each split is written under ``<out_root>/<split>/``; see ``model/ci/recipe.yaml``.
     """
-    import yaml
+    from simvo.config import read_yaml
 
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"recipe {path} not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    data = read_yaml(path, "recipe")
     if not isinstance(data, dict) or not isinstance(data.get("splits"), dict) or not data["splits"]:
         raise ConfigError(f"{path}: a recipe needs a 'splits' mapping")
     unknown = set(data) - {"name", "scene", "resolution_px", "views", "splits", "description"}

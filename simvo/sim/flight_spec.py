@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any, Literal, Union
 
 import numpy as np
-import yaml
 
+from simvo.config import read_yaml
 from simvo.errors import ConfigError
 
 #: The repository's flights/ folder (presets).
@@ -309,13 +309,8 @@ def load_flight_spec(path_or_name: str | Path) -> FlightSpec:
     path = Path(path_or_name)
     if path.suffix == "" and len(path.parts) == 1:
         path = FLIGHTS_DIR / f"{path_or_name}.yaml"
-    if not path.is_file():
-        presets = sorted(p.stem for p in FLIGHTS_DIR.glob("*.yaml")) if FLIGHTS_DIR.is_dir() else []
-        raise ConfigError(f"flight spec {path} not found" + (f"; presets: {', '.join(presets)}" if presets else ""))
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    presets = sorted(p.stem for p in FLIGHTS_DIR.glob("*.yaml")) if FLIGHTS_DIR.is_dir() else []
+    data = read_yaml(path, "flight spec", f"; presets: {', '.join(presets)}" if presets else "")
     return parse_flight_spec(data, source=str(path))
 
 
@@ -396,10 +391,4 @@ def load_mission(path_or_name: str | Path) -> MissionSpec:
     path = Path(path_or_name)
     if path.suffix == "" and len(path.parts) == 1:
         path = FLIGHTS_DIR / "missions" / f"{path_or_name}.yaml"
-    if not path.is_file():
-        raise ConfigError(f"mission {path} not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
-    return parse_mission(data, source=str(path))
+    return parse_mission(read_yaml(path, "mission"), source=str(path))
