@@ -183,8 +183,11 @@ def bench_render(scenes=("ci_small", "outdoor"), sizes=(64, 128, 256, 512, 1024)
             except ImportError:
                 with_pybullet = False
         for size in sizes:
+            # as `simvo generate --resolution size` does: an offscreen buffer of the image's size
+            # (clearing a larger buffer costs about 15% at 64 px)
+            sized = build_scene(scene, condition="sunny", season="summer", seed=0, render_size=(size, size))
             with tempfile.TemporaryDirectory() as tmp:
-                fps = bench_simvo(bundle, qpos, size, Path(tmp))
+                fps = bench_simvo(sized, qpos, size, Path(tmp))
             row = {"scene": scene, "size_px": size, "simvo_fps": fps, "simvo_rtf": fps / 25.0}
             if cid is not None:
                 with tempfile.TemporaryDirectory() as tmp:
