@@ -11,13 +11,7 @@ from simvo.models.flownet import CONV_SPECS, FlowNetEncoder, conv_output_hw
 from simvo.models.loss import pose_loss, segment_losses
 from simvo.models.presets import available_presets
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """One intra-op thread: on a shared 2-core machine, OpenMP spinning makes 2 threads up to 8x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 KINDS = ("selfattention", "deepvo")

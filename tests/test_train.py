@@ -18,13 +18,7 @@ from simvo.data.synthetic import write_textured_plane_climate
 from simvo.errors import ConfigError
 from simvo.training import TrainConfig, load_model, read_checkpoint, train
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """One intra-op thread: on a shared 2-core machine, OpenMP spinning makes 2 threads up to 8x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 TINY_PRESET = """\
