@@ -76,6 +76,13 @@ def test_ground_truth_navigation_reaches_the_goal(tmp_path):
     assert t.num_gt_rows == 4 * (t.num_frames - 1) + 1 and t.num_frames == report.steps + 1
 
 
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_ground_truth_mission_succeeds_from_jittered_starts(seed):
+    """"Always succeeds": from take-off points up to 0.5 m off per axis (drawn from the seed)."""
+    report = fly_mission("ci_small_hop", nav_source="groundtruth", resolution_px=32, seed=seed, start_jitter_m=0.5)
+    assert report.success and report.reason == "goal" and report.final_true_error_m <= 1.5
+
+
 CRASH_MISSION = """
 name: crash_test
 type: mission
@@ -111,25 +118,29 @@ def test_leaving_the_geofence_terminates_with_penalty():
     env.close()
 
 
-def test_vo_closes_the_loop_with_the_ci_checkpoint():
-    """The engine's estimate is the navigation state: it differs from the truth and is reported.
+#: The GPS-free CI mission flown on VO with model/ci/selfattention_small.pt (seed 0, 128 px), measured
+#: on the 2-core AMD EPYC dev machine on 2026-12-12 with `simvo fly --checkpoint
+#: model/ci/selfattention_small.pt` (1 and 2 torch threads): the flight ends at the geofence after
+#: 13.2 s, 10.55-10.57 m from the goal, with the VO position 14.7-14.8 m off after 31.9 m flown
+#: (46% of the distance). The same flight on model/ci/deepvo_small.pt ends 18.4 m from the goal
+#: with 325% drift, so these bounds fail for a VO as poor as that. Bounds: measured + ~20%.
+VO_MISSION_FINAL_ERROR_BOUND_M = 12.5
+VO_MISSION_DRIFT_BOUND = 0.55
 
-    Measured on ci_small_hop with model/ci/selfattention_small.pt (seed 0): the drone does *not*
-    reach the goal yet; VO drifts about 46% of the distance flown and the flight ends at the
-    geofence after about 13 s (see model/ci/README.md). This test pins the plumbing, not success.
+
+def test_gps_free_mission_on_vo_ends_within_the_measured_radius():
+    """The CI mission on the small CI checkpoint ends within the radius measured for it (above).
+
+    The checkpoint is a regression reference, not usable odometry (model/ci/README.md): it does not
+    reach the goal. This test fails when a change to the renderer, scene, engine or checkpoint makes
+    closed-loop VO navigation worse than measured; tighten the bounds when a better checkpoint lands.
     """
     from simvo.regression import CHECKPOINTS
 
-    env = make(nav_source="vo", checkpoint=str(CHECKPOINTS["SelfAttentionVO"]), resolution_px=128)
-    obs, info = env.reset(seed=0)
-    np.testing.assert_allclose(info["est_position"], info["true_position"], atol=1e-9)  # known take-off pose
-    errors = []
-    for _ in range(60):
-        a = waypoint_policy(obs, cruise_speed_mps=2.5, max_speed_mps=5, max_climb_mps=2, max_yaw_rate_rad_s=1)
-        obs, r, term, trunc, info = env.step(a)
-        errors.append(info["vo_error_m"])
-        if term or trunc:
-            break
-    env.close()
-    assert np.all(np.isfinite(errors)) and max(errors) > 0.01  # the estimate is VO, not the truth
-    np.testing.assert_allclose(obs["position"], info["est_position"])
+    report = fly_mission("ci_small_hop", nav_source="vo", checkpoint=str(CHECKPOINTS["SelfAttentionVO"]),
+                         resolution_px=128, seed=0)
+    assert report.reason in {"goal", "geofence", "time limit"}  # not a crash
+    assert np.all(np.isfinite(report.est_xyz)) and report.final_nav_error_m > 0.01  # the estimate is VO
+    np.testing.assert_allclose(report.est_xyz[0], report.true_xyz[0], atol=1e-9)  # known take-off pose
+    assert report.final_true_error_m <= VO_MISSION_FINAL_ERROR_BOUND_M
+    assert report.nav_error_per_distance <= VO_MISSION_DRIFT_BOUND
