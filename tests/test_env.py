@@ -120,10 +120,11 @@ def test_leaving_the_geofence_terminates_with_penalty():
 
 #: The GPS-free CI mission flown on VO with model/ci/selfattention_small.pt (seed 0, 128 px), measured
 #: on the 2-core AMD EPYC dev machine on 2026-12-12 with `simvo fly --checkpoint
-#: model/ci/selfattention_small.pt` (1 and 2 torch threads): the flight ends at the geofence after
-#: 13.2 s, 10.55-10.57 m from the goal, with the VO position 14.7-14.8 m off after 31.9 m flown
-#: (46% of the distance). The same flight on model/ci/deepvo_small.pt ends 18.4 m from the goal
-#: with 325% drift, so these bounds fail for a VO as poor as that. Bounds: measured + ~20%.
+#: model/ci/selfattention_small.pt` (1 and 2 torch threads, ci_small drawn geom by geom and through
+#: merged meshes): the flight ends at the geofence after 13.2 s, 10.50-10.61 m from the goal, with
+#: the VO position 14.7-15.0 m off after 31.9 m flown (46-47% of the distance). The same flight on
+#: model/ci/deepvo_small.pt ends 18.4-19.1 m from the goal with 325-336% drift, so these bounds
+#: fail for a VO as poor as that. Bounds: the measured worst + ~20%.
 VO_MISSION_FINAL_ERROR_BOUND_M = 12.5
 VO_MISSION_DRIFT_BOUND = 0.55
 

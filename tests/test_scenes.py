@@ -171,7 +171,9 @@ def test_onboard_rendering_flags():
     assert scn.flags[mujoco.mjtRndFlag.mjRND_FOG] == 1
     assert opt.geomgroup[2] == 0 and opt.geomgroup[3] == 0 and opt.geomgroup[0] == 1
     assert set(b.model.geom_group[drone_from_model(b.model).geom_ids]) <= {2, 3}
-    assert set(b.model.geom_group[b.class_id_of_geom != CLASS_IDS["drone"]]) == {0}
+    # scene geoms: drawn as written (0), merged visual meshes (1) or physics-only (4), never the drone's groups
+    assert set(b.model.geom_group[b.class_id_of_geom != CLASS_IDS["drone"]]) == {0, 1, 4}
+    assert opt.geomgroup[1] == 1 and opt.geomgroup[4] == 0
 
 
 # ----------------------------------------------------------------------------- the quadrotor
@@ -289,7 +291,7 @@ def _drawn_geoms(model: mujoco.MjModel) -> int:
     return scn.ngeom
 
 
-@pytest.mark.parametrize("name", ["outdoor", "urban"])
+@pytest.mark.parametrize("name", ["ci_small", "outdoor", "urban"])
 def test_batching_keeps_every_collision_geom_and_hides_it_from_cameras(name):
     a, b = unbatched(name).model, scene(name).model
     names = [a.geom(i).name for i in range(a.ngeom)]
@@ -299,7 +301,8 @@ def test_batching_keeps_every_collision_geom_and_hides_it_from_cameras(name):
         np.testing.assert_array_equal(getattr(b, field)[ids], getattr(a, field), err_msg=field)
     hidden = b.geom_group[ids] == batching.COLLISION_ONLY_GROUP
     assert set(b.geom_group[ids][~hidden]) <= {0, 2, 3}
-    assert hidden.sum() > (0.9 * a.ngeom if name == "outdoor" else 0.8 * a.ngeom)
+    # ci_small: its 38 tree and building geoms; its checkered obstacles (builtin cube maps) stay drawn
+    assert hidden.sum() > {"outdoor": 0.9, "urban": 0.8, "ci_small": 0.55}[name] * a.ngeom
     # the visual meshes: no contacts, no mass, a scene class, drawn group
     extra = np.setdiff1d(np.arange(b.ngeom), ids)
     assert extra.size and np.all(b.geom_type[extra] == mujoco.mjtGeom.mjGEOM_MESH)
@@ -310,7 +313,7 @@ def test_batching_keeps_every_collision_geom_and_hides_it_from_cameras(name):
     # every hidden geom's material and class is drawn by a visual mesh
     kinds = {(b.material(b.geom_matid[g]).name.removesuffix("__uv"), int(b.geom_user[g, 0])) for g in extra}
     assert {(a.material(a.geom_matid[g]).name, int(a.geom_user[g, 0])) for g in np.flatnonzero(hidden)} <= kinds
-    assert _drawn_geoms(b) < _drawn_geoms(a) / (20 if name == "outdoor" else 3)
+    assert _drawn_geoms(b) < _drawn_geoms(a) / {"outdoor": 20, "urban": 3, "ci_small": 2.5}[name]
 
 
 def test_batched_scene_recompiles_from_its_mjcf_and_assets():
@@ -333,6 +336,8 @@ def _views(name: str) -> list[tuple[np.ndarray, float, float]]:
         p[2] = float(unbatched(name).ground_height_m(p[0], p[1])) + 8.0
         return [(unbatched(name).spawn_pose.position_xyz, 0.0, 0.0),
                 (p, float(np.arctan2(t[1] - p[1], t[0] - p[0])), 0.15)]
+    if name == "ci_small":  # the spawn, and towards the house and the ring trees behind it
+        return [(unbatched(name).spawn_pose.position_xyz, 0.0, 0.0), (np.array([0.0, 0.0, 6.0]), -2.4, 0.2)]
     return [(np.array([0.0, 0.0, 15.0]), 0.0, 0.0), (np.array([-44.0, 88.0, 12.0]), -np.pi / 2, 0.05),
             (np.array([-150.0, -150.0, 110.0]), np.pi / 4, 0.55)]
 
@@ -356,7 +361,7 @@ def _render_views(bundle, views) -> list:
     return out
 
 
-@pytest.mark.parametrize("name", ["outdoor", "urban"])
+@pytest.mark.parametrize("name", ["ci_small", "outdoor", "urban"])
 def test_batched_renders_match_the_geom_by_geom_renders(name):
     views = _views(name)
     before, after = _render_views(unbatched(name), views), _render_views(scene(name), views)
@@ -366,7 +371,8 @@ def test_batched_renders_match_the_geom_by_geom_renders(name):
         np.testing.assert_allclose(d1, d0, rtol=1e-3)  # same surfaces, to float precision
         assert np.abs(c1 - c0).mean() < 3.0  # colour: texture filtering differs, nothing else
         seen |= {CLASS_NAMES[i] for i in np.unique(s0)}
-    expected = {"ground", "tree", "rock", "building"} if name == "outdoor" else {"sky", "road", "building", "ground"}
+    expected = {"outdoor": {"ground", "tree", "rock", "building"}, "urban": {"sky", "road", "building", "ground"},
+                "ci_small": {"sky", "ground", "tree", "building", "obstacle"}}[name]
     assert seen >= expected
 
 
@@ -429,3 +435,21 @@ def test_batching_does_not_change_the_physics():
     opt = mujoco.MjvOption()
     configure_onboard_rendering(mujoco.MjvScene(scene("outdoor").model, maxgeom=10), opt)
     assert opt.geomgroup[batching.COLLISION_ONLY_GROUP] == 0 and opt.geomgroup[batching.VISUAL_BATCH_GROUP] == 1
+
+
+def test_static_scene_geoms_are_read_with_the_poses_mujoco_compiles():
+    """ci_small's hand-written geoms, as batching reads them, sit where MuJoCo puts them (euler included)."""
+    from simvo.sim.scene import _read_assets
+
+    specs = batching.static_geoms_from_mjcf(_read_assets(["ci_small/ci_small.xml"])["ci_small/ci_small.xml"])
+    m = unbatched("ci_small").model
+    assert len(specs) == 47 and any(g.name == "box_b" and g.quat is not None for g in specs)
+    for g in specs:
+        if g.gtype == "mesh":  # MuJoCo moves mesh geoms to the mesh's inertial frame
+            continue
+        np.testing.assert_allclose(m.geom(g.name).pos, g.pos, atol=1e-12, err_msg=g.name)
+        q = np.asarray(g.quat if g.quat is not None else (1.0, 0.0, 0.0, 0.0))
+        np.testing.assert_allclose(m.geom(g.name).quat, q / np.linalg.norm(q), atol=1e-9, err_msg=g.name)
+    hidden = batching.hide_geoms_in_mjcf(b"<mujoco><worldbody><geom name='a' class='tree'/><geom name='b'/>"
+                                         b"</worldbody></mujoco>", {"a"})
+    assert b'group="4"' in hidden and hidden.count(b"group") == 1

@@ -390,6 +390,59 @@ def _msh_bytes(xyz: np.ndarray, normal: np.ndarray, uv: np.ndarray | None, faces
     return b"".join(parts)
 
 
+# ----------------------------------------------------------------------------- static MJCF geoms
+
+#: Orientation attributes :func:`static_geoms_from_mjcf` does not convert (such geoms stay as they are).
+_UNSUPPORTED_FRAME_ATTRS = ("axisangle", "xyaxes", "zaxis", "fromto")
+
+
+def _floats(text: str | None) -> tuple[float, ...] | None:
+    return None if text is None else tuple(float(v) for v in text.split())
+
+
+def static_geoms_from_mjcf(xml: bytes) -> list[GeomSpec]:
+    """The ``<worldbody>``'s direct ``<geom>`` children of a hand-written scene file, as GeomSpecs.
+
+    So that static scenes (``scenes/ci_small``) are drawn through merged meshes like procedural
+    ones. Read: ``name``, ``class``, ``type``, ``pos``, ``size``, ``quat`` or ``euler``, ``mesh``,
+    ``material``. ``euler`` is taken in radians with MuJoCo's default sequence ``xyz`` (intrinsic:
+    R = Rx Ry Rz), as simvo's scenes compile (``<compiler angle="radian"/>``, no ``eulerseq``).
+    Geoms without a name, class or material, with an explicit ``group``, or posed by
+    ``axisangle``/``xyaxes``/``zaxis``/``fromto`` are not returned (they stay drawn as written).
+    Frame: z-up world, metres; values at full precision (not rounded as GeomSpec.make does).
+    """
+    from scipy.spatial.transform import Rotation
+
+    root = ET.fromstring(xml)
+    out: list[GeomSpec] = []
+    for body in root.iter("worldbody"):
+        for el in body.findall("geom"):
+            a = el.attrib
+            if not all(k in a for k in ("name", "class", "material")) or "group" in a:
+                continue
+            if any(k in a for k in _UNSUPPORTED_FRAME_ATTRS):
+                continue
+            quat = _floats(a.get("quat"))
+            if quat is None and "euler" in a:
+                x, y, z, w = Rotation.from_euler("XYZ", _floats(a["euler"])).as_quat()
+                quat = (float(w), float(x), float(y), float(z))
+            out.append(GeomSpec(name=a["name"], cls=a["class"], gtype=a.get("type", "sphere"),
+                                pos=_floats(a.get("pos", "0 0 0")), size=_floats(a.get("size")), quat=quat,
+                                mesh=a.get("mesh"), material=a["material"]))
+    return out
+
+
+def hide_geoms_in_mjcf(xml: bytes, names: set[str], group: int = COLLISION_ONLY_GROUP) -> bytes:
+    """The scene file with ``group="<group>"`` set on the named worldbody geoms (nothing else changed
+    but comments, which are dropped)."""
+    root = ET.fromstring(xml)
+    for body in root.iter("worldbody"):
+        for el in body.findall("geom"):
+            if el.get("name") in names:
+                el.set("group", str(int(group)))
+    return ET.tostring(root, encoding="utf-8")
+
+
 def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessellation: Tessellation,
                        tile_m: float = DEFAULT_TILE_M) -> VisualBatches:
     """Merge the drawable static geoms into visual-only meshes, one per (material, class, tile).
@@ -399,7 +452,8 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
         assets: the scene's MJCF include files (name -> bytes): material and texture definitions
             and the mesh files of :data:`MESH_FILES` are read from them.
         tessellation: the scene's ``<quality numslices numstacks numquads>``.
-        tile_m: tile edge in metres; geoms are assigned to tiles by their position's x and y.
+        tile_m: tile edge in metres; geoms are assigned to tiles (centred on multiples of
+            ``tile_m``) by their position's x and y.
 
     Returns:
         :class:`VisualBatches`; deterministic for the same inputs.
@@ -418,14 +472,15 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
         drawable = g.gtype in shapes or (g.gtype == "mesh" and g.mesh in meshes)
         if not drawable:
             continue
-        key = (mat.name, g.cls, int(np.floor(g.pos[0] / tile_m)), int(np.floor(g.pos[1] / tile_m)))
+        # tiles centred on multiples of tile_m: a scene centred on the origin is not cut in four
+        key = (mat.name, g.cls, int(np.floor(g.pos[0] / tile_m + 0.5)), int(np.floor(g.pos[1] / tile_m + 0.5)))
         groups.setdefault(key, []).append(g)
 
     out = VisualBatches()
     mesh_xml = []
     for (mat_name, cls, ix, iy), members in groups.items():
         mat = table.get(members[0].material)
-        origin = np.array([(ix + 0.5) * tile_m, (iy + 0.5) * tile_m, 0.0])
+        origin = np.array([ix * tile_m, iy * tile_m, 0.0])
         by_shape: dict[str, list[GeomSpec]] = {}
         for g in members:
             shape = g.mesh if g.gtype == "mesh" else g.gtype

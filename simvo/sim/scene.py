@@ -170,8 +170,9 @@ def _ci_small_layout(rng: np.random.Generator) -> procedural.Layout:
 _RECIPES: dict[str, _Recipe] = {
     # llvmpipe renders are dominated by shadows and multisampling (FACTS 4): CI scene has none.
     # Thousands of trees: coarser tessellation halves outdoor render time on llvmpipe.
-    # ci_small has 47 static geoms (nothing procedural to batch); outdoor ~7000, urban ~470.
-    "ci_small": _Recipe(_ci_small_layout, shadow_size=0, offsamples=0, slices=(20, 12), batch=False),
+    # Every scene's static geoms go through merged meshes: at 64 px on llvmpipe each drawn geom
+    # costs ~50 us, so even ci_small's 46 (-> 16 drawn) dominate a frame; outdoor ~7000, urban ~470.
+    "ci_small": _Recipe(_ci_small_layout, shadow_size=0, offsamples=0, slices=(20, 12), batch=True),
     "outdoor": _Recipe(procedural.build_outdoor, shadow_size=2048, offsamples=4, slices=(14, 8), batch=True),
     "urban": _Recipe(procedural.build_urban, shadow_size=2048, offsamples=4, slices=(20, 12), batch=True),
 }
@@ -216,8 +217,8 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
         offsamples: multisamples of the offscreen buffer; default per scene (ci_small 0, others 4).
         batch_visuals: draw the procedural geoms through visual-only meshes merged per
             material, class and ``batch_tile_m`` tile (:mod:`simvo.sim.batching`); the geoms
-            stay for physics in hidden group 4. Default per scene (outdoor and urban on,
-            ci_small off). Physics is the same either way; images agree to texture filtering.
+            stay for physics in hidden group 4. On by default for every scene (the scene file's own
+            static geoms included). Physics is the same either way; images agree to texture filtering.
         batch_tile_m: tile edge of the merged meshes in metres.
 
     Returns:
@@ -248,11 +249,16 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
                 "drone/drone.xml", f"{name}/{name}.xml"]
     assets = {**_read_assets(includes), **texture_assets()}
     visuals = batching.VisualBatches()
+    hidden = batching.COLLISION_ONLY_GROUP
     if batch:
         tessellation = batching.Tessellation(slices=recipe.slices[0], stacks=recipe.slices[1], quads=_NUMQUADS)
-        visuals = batching.batch_static_geoms(layout.geoms, assets, tessellation, tile_m=batch_tile_m)
+        scene_file = f"{name}/{name}.xml"  # its hand-written static geoms are batched too
+        static = batching.static_geoms_from_mjcf(assets[scene_file])
+        visuals = batching.batch_static_geoms([*layout.geoms, *static], assets, tessellation, tile_m=batch_tile_m)
         assets.update(visuals.assets)
-    hidden = batching.COLLISION_ONLY_GROUP
+        static_batched = visuals.batched_names & {g.name for g in static}
+        if static_batched:
+            assets[scene_file] = batching.hide_geoms_in_mjcf(assets[scene_file], static_batched, hidden)
     world_xml = [*layout.world_xml,
                  *(g.xml(group=hidden if g.name in visuals.batched_names else None) for g in layout.geoms),
                  *visuals.world_xml]
