@@ -85,6 +85,7 @@ class Job:
     resolution_px: int
     views: tuple[str, ...]
     out_root: str
+    quality: str = "full"  # render quality preset (simvo.sim.scene.QUALITIES)
 
     @property
     def number(self) -> int:
@@ -110,7 +111,7 @@ class JobResult:
 
 def plan_jobs(*, scene: str, flights: Sequence[str], climates: Sequence[str], count: int, seed: int,
               resolution_px: int, views: Sequence[str], out_root, shard: tuple[int, int] = (0, 1),
-              seeds: Sequence[int] | None = None) -> list[Job]:
+              seeds: Sequence[int] | None = None, quality: str = "full") -> list[Job]:
     """The deterministic job list (flights x count x climates), then this shard's share of it.
 
     Flight i (numbered across specs and counts) flies with seed ``seed + i``, or ``seeds[i]``
@@ -124,6 +125,10 @@ def plan_jobs(*, scene: str, flights: Sequence[str], climates: Sequence[str], co
         raise ConfigError(f"resolution {resolution_px} px is outside 16..4096")
     for c in climates:
         climate_condition_season(c)
+    from simvo.sim.scene import QUALITIES
+
+    if quality not in QUALITIES:
+        raise ConfigError(f"unknown quality {quality!r}; choose from {', '.join(QUALITIES)}")
     views = parse_views(views)
     jobs = []
     if seeds is not None and len(seeds) != count * len(flights):
@@ -133,7 +138,8 @@ def plan_jobs(*, scene: str, flights: Sequence[str], climates: Sequence[str], co
         for k in range(count):
             flight_seed = int(seeds[index]) if seeds is not None else seed + index
             for climate in climates:
-                jobs.append(Job(scene, flight, index, climate, flight_seed, resolution_px, views, str(out_root)))
+                jobs.append(Job(scene, flight, index, climate, flight_seed, resolution_px, views, str(out_root),
+                                quality))
             index += 1
     i, n = shard
     return jobs[i::n]
@@ -150,7 +156,7 @@ def plan_recipe(path, out_root, shard: tuple[int, int] = (0, 1)) -> list[Job]:
     data = read_yaml(path, "recipe")
     if not isinstance(data, dict) or not isinstance(data.get("splits"), dict) or not data["splits"]:
         raise ConfigError(f"{path}: a recipe needs a 'splits' mapping")
-    unknown = set(data) - {"name", "scene", "resolution_px", "views", "splits", "description"}
+    unknown = set(data) - {"name", "scene", "resolution_px", "views", "quality", "splits", "description"}
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {sorted(unknown)}")
     jobs: list[Job] = []
@@ -163,7 +169,8 @@ def plan_recipe(path, out_root, shard: tuple[int, int] = (0, 1)) -> list[Job]:
         jobs += plan_jobs(scene=data.get("scene", "ci_small"), flights=flights, climates=list(spec["climates"]),
                           count=len(seeds) // len(flights), seed=0, seeds=seeds,
                           resolution_px=int(data.get("resolution_px", 128)),
-                          views=data.get("views", list(DEFAULT_VIEWS)), out_root=Path(out_root) / str(split))
+                          views=data.get("views", list(DEFAULT_VIEWS)), out_root=Path(out_root) / str(split),
+                          quality=str(data.get("quality", "full")))
     i, n = shard
     return jobs[i::n]
 
@@ -204,7 +211,7 @@ def fly(job: Job):
 
     condition, season = climate_condition_season(job.climate)
     bundle = build_scene(job.scene, condition=condition, season=season, seed=0,
-                         render_size=(job.resolution_px, job.resolution_px))
+                         render_size=(job.resolution_px, job.resolution_px), quality=job.quality)
     spec = load_flight_spec(job.flight)
     # Mid-Air's rates are fixed: 100 Hz ground truth, 25 Hz camera (physics and control from the spec).
     record = simulate_flight(bundle, spec, gt_rate_hz=int(GT_RATE_HZ), seed=job.seed)
@@ -356,7 +363,8 @@ def _write_scene_sidecar(climate_dir: Path, job: Job, bundle) -> None:
     from simvo.io.atomic import atomic_write_text
 
     meta = {
-        "scene": job.scene, "climate": job.climate, "resolution_px": job.resolution_px, "fov_deg": 90.0,
+        "scene": job.scene, "climate": job.climate, "resolution_px": job.resolution_px, "quality": job.quality,
+        "fov_deg": 90.0,
         "camera_rate_hz": CAMERA_RATE_HZ, "groundtruth_rate_hz": GT_RATE_HZ,
         "segmentation_classes": {name: i for i, name in enumerate(bundle.class_names)},
         "generator": "simvo generate",

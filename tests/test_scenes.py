@@ -138,9 +138,17 @@ def test_ci_small_is_static_and_cheap_to_render():
 
 def test_bad_build_arguments_raise_config_error():
     for kwargs in ({"name": "moon"}, {"condition": "rainy"}, {"season": "monsoon"}, {"render_size": (0, 64)},
-                   {"render_size": "big"}):
+                   {"render_size": "big"}, {"quality": "ultra"}):
         with pytest.raises(ConfigError):
             build_scene(**kwargs)
+
+
+def test_fast_quality_drops_shadows_and_multisampling_only():
+    full, fast = scene("urban").model, build_scene("urban", render_size=(64, 64), quality="fast").model
+    assert (full.vis.quality.shadowsize, full.vis.quality.offsamples) == (2048, 4)
+    assert (fast.vis.quality.shadowsize, fast.vis.quality.offsamples) == (0, 0)
+    assert fast.ngeom == full.ngeom and np.array_equal(fast.geom_pos, full.geom_pos)
+    assert build_scene("urban", quality="fast", shadow_size=512).model.vis.quality.shadowsize == 512
 
 
 def test_outdoor_ground_height_matches_the_rendered_terrain():
@@ -313,7 +321,7 @@ def test_batching_keeps_every_collision_geom_and_hides_it_from_cameras(name):
     # every hidden geom's material and class is drawn by a visual mesh
     kinds = {(b.material(b.geom_matid[g]).name.removesuffix("__uv"), int(b.geom_user[g, 0])) for g in extra}
     assert {(a.material(a.geom_matid[g]).name, int(a.geom_user[g, 0])) for g in np.flatnonzero(hidden)} <= kinds
-    assert _drawn_geoms(b) < _drawn_geoms(a) / {"outdoor": 20, "urban": 3, "ci_small": 2.5}[name]
+    assert _drawn_geoms(b) < _drawn_geoms(a) / {"outdoor": 15, "urban": 3, "ci_small": 2.5}[name]
 
 
 def test_batched_scene_recompiles_from_its_mjcf_and_assets():
@@ -453,3 +461,31 @@ def test_static_scene_geoms_are_read_with_the_poses_mujoco_compiles():
     hidden = batching.hide_geoms_in_mjcf(b"<mujoco><worldbody><geom name='a' class='tree'/><geom name='b'/>"
                                          b"</worldbody></mujoco>", {"a"})
     assert b'group="4"' in hidden and hidden.count(b"group") == 1
+
+
+@pytest.mark.parametrize("condition", ["sunny", "sunset"])
+def test_frustum_culling_changes_no_pixel_and_skips_batches(condition):
+    """Culled renders equal full renders (shadows of unseen batches included); some batches are skipped."""
+    from simvo.sim.render import OffscreenRenderer
+
+    b = scene("outdoor", condition=condition)
+    drone = drone_from_model(b.model)
+    data = mujoco.MjData(b.model)
+    views = [(b.spawn_pose.position_xyz + [0.0, 0.0, 10.0], 0.0), (np.array([100.0, 50.0, 40.0]), 2.0),
+             (np.array([400.0, 0.0, 30.0]), 0.0), (np.array([-300.0, -300.0, 30.0]), 0.8)]
+    skipped, rgba = [], b.model.geom_rgba.copy()
+    with OffscreenRenderer(b.model, 64, 64, cull=False) as full, OffscreenRenderer(b.model, 64, 64) as culled:
+        cam = culled.camera_id("color_left")
+        for pos, yaw in views:
+            data.qpos[drone.qpos_adr:drone.qpos_adr + 7] = [*pos, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+            mujoco.mj_forward(b.model, data)
+            a, c = full.render(data, cam, segmentation=True), culled.render(data, cam, segmentation=True)
+            np.testing.assert_array_equal(c.color_rgb, a.color_rgb)
+            np.testing.assert_array_equal(c.depth_m, a.depth_m)
+            np.testing.assert_array_equal(c.geom_id, a.geom_id)
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = data.cam_xmat[cam].reshape(3, 3), data.cam_xpos[cam]
+            skipped.append(int((~culled._culler.visible(T, float(b.model.cam_fovy[cam]))).sum()))
+    assert culled._culler.enabled and culled._culler.shadow_dir is not None
+    assert max(skipped) > 0.5 * culled._culler.geom_ids.size  # looking out of the forest's edge
+    np.testing.assert_array_equal(b.model.geom_rgba, rgba)  # every hidden batch restored

@@ -165,15 +165,22 @@ def bench_pybullet(cid: int, cam_poses: np.ndarray, size_px: int, out_dir: Path)
     return len(cam_poses) / (time.perf_counter() - t0)
 
 
-def bench_render(scenes=("ci_small", "outdoor"), sizes=(64, 128, 256, 512, 1024), frames: int = 50,
-                 with_pybullet: bool = True, quick: bool = False) -> list[dict]:
-    """Rows of the render benchmark (one per scene and size)."""
+def bench_render(scenes=(("ci_small", "full"), ("outdoor", "full"), ("outdoor", "fast")),
+                 sizes=(64, 128, 256, 512, 1024), frames: int = 50, with_pybullet: bool = True,
+                 quick: bool = False) -> list[dict]:
+    """Rows of the render benchmark (one per scene, render quality and size).
+
+    ``scenes``: (scene, quality) pairs; quality is a :data:`simvo.sim.scene.QUALITIES` preset
+    (``full``: the scene's shadows and multisampling; ``fast``: neither). PyBullet draws each
+    scene once per size (it has no such settings); its figure is shared by a scene's rows.
+    """
     if quick:
         frames = 10
     from simvo.sim.scene import build_scene
 
     rows = []
-    for scene in scenes:
+    pybullet_fps: dict[tuple[str, int], float] = {}
+    for scene in dict.fromkeys(name for name, _ in scenes):
         bundle = build_scene(scene, condition="sunny", season="summer", seed=0, render_size=(max(sizes), max(sizes)))
         qpos, cam_poses = _camera_path(bundle, frames)
         cid, notes = (None, [])
@@ -182,18 +189,22 @@ def bench_render(scenes=("ci_small", "outdoor"), sizes=(64, 128, 256, 512, 1024)
                 cid, notes = pybullet_scene(bundle)
             except ImportError:
                 with_pybullet = False
-        for size in sizes:
-            # as `simvo generate --resolution size` does: an offscreen buffer of the image's size
-            # (clearing a larger buffer costs about 15% at 64 px)
-            sized = build_scene(scene, condition="sunny", season="summer", seed=0, render_size=(size, size))
-            with tempfile.TemporaryDirectory() as tmp:
-                fps = bench_simvo(sized, qpos, size, Path(tmp))
-            row = {"scene": scene, "size_px": size, "simvo_fps": fps, "simvo_rtf": fps / 25.0}
-            if cid is not None:
+        for quality in (q for name, q in scenes if name == scene):
+            for size in sizes:
+                # as `simvo generate --resolution size` does: an offscreen buffer of the image's size
+                # (clearing a larger buffer costs about 15% at 64 px)
+                sized = build_scene(scene, condition="sunny", season="summer", seed=0, render_size=(size, size),
+                                    quality=quality)
                 with tempfile.TemporaryDirectory() as tmp:
-                    pb = bench_pybullet(cid, cam_poses, size, Path(tmp))
-                row.update({"pybullet_fps": pb, "ratio": fps / pb, "pybullet_notes": "; ".join(notes) or "-"})
-            rows.append(row)
+                    fps = bench_simvo(sized, qpos, size, Path(tmp))
+                row = {"scene": scene, "quality": quality, "size_px": size, "simvo_fps": fps, "simvo_rtf": fps / 25.0}
+                if cid is not None:
+                    if (scene, size) not in pybullet_fps:
+                        with tempfile.TemporaryDirectory() as tmp:
+                            pybullet_fps[scene, size] = bench_pybullet(cid, cam_poses, size, Path(tmp))
+                    pb = pybullet_fps[scene, size]
+                    row.update({"pybullet_fps": pb, "ratio": fps / pb, "pybullet_notes": "; ".join(notes) or "-"})
+                rows.append(row)
         if cid is not None:
             import pybullet as p
 

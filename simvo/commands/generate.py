@@ -19,6 +19,8 @@ def add_arguments(p) -> None:
                    help="comma-separated Mid-Air climates: sunny,sunset,foggy,cloudy and seasons spring,fall,winter")
     p.add_argument("--seasons", default="", help="extra season climates to add (spring,fall,winter)")
     p.add_argument("--resolution", type=int, default=256, help="square image size in pixels (Mid-Air: 1024)")
+    p.add_argument("--quality", choices=("full", "fast"), default="full",
+                   help="full: the scene's shadows and multisampling (Mid-Air look); fast: neither (outdoor ~4x faster)")
     p.add_argument("--views", default=",".join(("color_left", "depth", "segmentation")),
                    help="comma-separated views, or 'all' (adds color_right, color_down, normals, stereo_disparity, stereo_occlusion)")
     p.add_argument("--seed", type=int, default=0, help="seed of flight i is seed + i (random flights, sensor noise)")
@@ -42,7 +44,7 @@ def run(args) -> int:
     else:
         jobs = plan_jobs(scene=args.scene, flights=args.flights or ["ci_small_short"], climates=climates,
                          count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
-                         out_root=args.out, shard=parse_shard(args.shard))
+                         out_root=args.out, shard=parse_shard(args.shard), quality=args.quality)
     results = generate(jobs, workers=args.workers, show_progress=not args.quiet)
     failed = [r for r in results if r.status == "failed"]
     for r in results:

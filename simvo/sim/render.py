@@ -27,6 +27,87 @@ DRONE_GEOM_GROUPS = (2, 3)
 HIDDEN_GEOM_GROUPS = (*DRONE_GEOM_GROUPS, 4)
 
 
+class FrustumCuller:
+    """Which merged visual meshes (:mod:`simvo.sim.batching`) a camera frame can skip.
+
+    MuJoCo draws every geom of the scene in every pass (shadow map, colour), whatever the camera
+    sees; on llvmpipe the outdoor scene's ~570k triangles then dominate a frame. Batches are
+    static world geoms (one per material, class and ground tile), so each gets a world bounding
+    sphere once. A frame skips a batch when its sphere lies wholly outside one plane of the
+    camera's view frustum (side, top, bottom and near planes; ``margin_m`` of slack) -- and, when
+    the model has shadows, when the sphere swept along the light down to the lowest ground point
+    (the shadow it can cast) lies outside that plane too, so no shadow that reaches the image is
+    lost. Shadows from lights other than a single directional one keep everything (no culling).
+
+    Skipped geoms are hidden for one ``mjv_updateScene`` by zeroing their ``geom_rgba`` alpha
+    (MuJoCo adds no geom whose alpha is 0) and restored at once; nothing else of the model changes.
+
+    Args:
+        model: the compiled model. aspect: image width / height.
+        margin_m: slack added to every sphere radius, metres.
+    """
+
+    def __init__(self, model: mujoco.MjModel, aspect: float, margin_m: float = 1.0):
+        from simvo.sim.batching import VISUAL_BATCH_GROUP
+
+        self.model = model
+        self.aspect = float(aspect)
+        ids = np.flatnonzero((model.geom_group == VISUAL_BATCH_GROUP) & (model.geom_bodyid == 0))
+        self.geom_ids = ids
+        R = np.array([_quat_to_mat(q) for q in model.geom_quat[ids]]).reshape(-1, 3, 3)
+        aabb = model.geom_aabb[ids]  # (n, 6): centre and half sizes in the geom frame
+        self.centres_xyz = model.geom_pos[ids] + np.einsum("nij,nj->ni", R, aabb[:, :3])
+        self.radii_m = np.linalg.norm(aabb[:, 3:], axis=1) + float(margin_m)
+        self._alpha = model.geom_rgba[ids, 3].copy()
+        self.shadow_dir = None  # unit direction the light travels, when shadows must be kept
+        self.enabled = ids.size > 0
+        if self.enabled and model.vis.quality.shadowsize > 0:
+            casting = np.flatnonzero(model.light_castshadow.astype(bool) & model.light_active.astype(bool))
+            directional = (model.light_type[casting] == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+                           if hasattr(model, "light_type") else model.light_directional[casting].astype(bool))
+            if casting.size == 1 and directional.all() and model.light_dir[casting[0], 2] < -0.05:
+                d = model.light_dir[casting[0]].astype(float)
+                self.shadow_dir = d / np.linalg.norm(d)
+                lowest = min(self.centres_xyz[:, 2].min() - self.radii_m.max(), 0.0)
+                self._sweep_m = (self.centres_xyz[:, 2] - lowest + self.radii_m) / -self.shadow_dir[2]
+            elif casting.size:
+                self.enabled = False
+
+    def visible(self, T_world_glcam: np.ndarray, fovy_deg: float) -> np.ndarray:
+        """(n,) bool: batches that may touch the image of a camera at ``T_world_glcam`` (OpenGL axes)."""
+        ty = np.tan(np.deg2rad(fovy_deg) / 2.0)
+        tx = ty * self.aspect
+        n_cam = np.array([[-1.0, 0.0, -tx], [1.0, 0.0, -tx], [0.0, -1.0, -ty], [0.0, 1.0, -ty], [0.0, 0.0, -1.0]])
+        n_cam /= np.linalg.norm(n_cam, axis=1, keepdims=True)
+        n_world = n_cam @ T_world_glcam[:3, :3].T  # (5, 3) inward normals
+        dist = (self.centres_xyz - T_world_glcam[:3, 3]) @ n_world.T  # (n, 5)
+        outside = dist < -self.radii_m[:, None]
+        if self.shadow_dir is not None:
+            swept = dist + (self._sweep_m[:, None] * (n_world @ self.shadow_dir)[None, :])
+            outside &= swept < -self.radii_m[:, None]
+        return ~outside.any(axis=1)
+
+    def hide(self, data: mujoco.MjData, camera_id: int) -> np.ndarray | None:
+        """Zero the alpha of the batches camera ``camera_id`` cannot see; returns their indices."""
+        if not self.enabled:
+            return None
+        T = np.eye(4)
+        T[:3, :3] = data.cam_xmat[camera_id].reshape(3, 3)
+        T[:3, 3] = data.cam_xpos[camera_id]
+        skipped = np.flatnonzero(~self.visible(T, float(self.model.cam_fovy[camera_id])))
+        self.model.geom_rgba[self.geom_ids[skipped], 3] = 0.0
+        return skipped
+
+    def restore(self, skipped: np.ndarray) -> None:
+        self.model.geom_rgba[self.geom_ids[skipped], 3] = self._alpha[skipped]
+
+
+def _quat_to_mat(q: np.ndarray) -> np.ndarray:
+    m = np.empty(9)
+    mujoco.mju_quat2Mat(m, np.asarray(q, dtype=np.float64))
+    return m.reshape(3, 3)
+
+
 @dataclass
 class RenderedView:
     """One camera's images. Arrays are top row first (image convention).
@@ -53,10 +134,12 @@ class OffscreenRenderer:
         hidden_geom_groups: geom groups not drawn (default: the drone's own geoms and the
             physics-only scene geoms of batched scenes, :data:`HIDDEN_GEOM_GROUPS`).
         fog: draw the model's fog (MuJoCo's default is off; simvo's conditions use it).
+        cull: skip the merged visual meshes that cannot touch the image (:class:`FrustumCuller`);
+            the pixels are the same, fewer triangles are drawn.
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 20000,
-                 hidden_geom_groups: tuple[int, ...] = HIDDEN_GEOM_GROUPS, fog: bool = True):
+                 hidden_geom_groups: tuple[int, ...] = HIDDEN_GEOM_GROUPS, fog: bool = True, cull: bool = True):
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise ConfigError(
                 f"render size {width}x{height} exceeds the model's offscreen buffer "
@@ -79,6 +162,7 @@ class OffscreenRenderer:
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
         self._zbuf = np.empty((self.height, self.width), np.float32)
+        self._culler = FrustumCuller(model, self.width / self.height) if cull else None
         extent = model.stat.extent
         self.znear_m = float(model.vis.map.znear * extent)
         self.zfar_m = float(model.vis.map.zfar * extent)
@@ -91,7 +175,13 @@ class OffscreenRenderer:
 
     def _update(self, data: mujoco.MjData, camera: str | int, segmentation: bool) -> None:
         self._cam.fixedcamid = camera if isinstance(camera, int) else self.camera_id(camera)
-        mujoco.mjv_updateScene(self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        culled = self._culler.hide(data, self._cam.fixedcamid) if self._culler is not None else None
+        try:
+            mujoco.mjv_updateScene(self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL,
+                                   self._scene)
+        finally:
+            if culled is not None:
+                self._culler.restore(culled)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = self._fog and not segmentation
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
         self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation

@@ -157,6 +157,9 @@ class _Recipe:
     offsamples: int
     slices: tuple[int, int]  # <quality numslices numstacks>: tessellation of round geoms
     batch: bool  # draw the procedural geoms through merged visual meshes (simvo.sim.batching)
+    # tile edge of the merged meshes: small enough for the renderer's frustum culling to skip
+    # most of a forest, large enough to keep draw calls few (each costs ~50 us on llvmpipe)
+    batch_tile_m: float = batching.DEFAULT_TILE_M
 
 
 def _ci_small_layout(rng: np.random.Generator) -> procedural.Layout:
@@ -173,7 +176,8 @@ _RECIPES: dict[str, _Recipe] = {
     # Every scene's static geoms go through merged meshes: at 64 px on llvmpipe each drawn geom
     # costs ~50 us, so even ci_small's 46 (-> 16 drawn) dominate a frame; outdoor ~7000, urban ~470.
     "ci_small": _Recipe(_ci_small_layout, shadow_size=0, offsamples=0, slices=(20, 12), batch=True),
-    "outdoor": _Recipe(procedural.build_outdoor, shadow_size=2048, offsamples=4, slices=(14, 8), batch=True),
+    "outdoor": _Recipe(procedural.build_outdoor, shadow_size=2048, offsamples=4, slices=(14, 8), batch=True,
+                       batch_tile_m=100.0),
     "urban": _Recipe(procedural.build_urban, shadow_size=2048, offsamples=4, slices=(20, 12), batch=True),
 }
 
@@ -199,10 +203,17 @@ def _read_assets(names: list[str]) -> dict[str, bytes]:
     return assets
 
 
+#: Render quality presets: ``full`` = each scene's own defaults (outdoor and urban: 2048 px shadow
+#: map, 4x multisampling: the Mid-Air look); ``fast`` = no shadows, no multisampling. On llvmpipe a
+#: shadow-casting light multiplies the geometry MuJoCo draws per frame (shadow map, then the lit
+#: pass again) and 4x multisampling costs as much again: outdoor at 512 px is ~4x faster in ``fast``.
+QUALITIES = ("full", "fast")
+
+
 def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = "summer", seed: int = 0,
-                render_size: tuple[int, int] = (256, 256), *, shadow_size: int | None = None,
+                render_size: tuple[int, int] = (256, 256), *, quality: str = "full", shadow_size: int | None = None,
                 offsamples: int | None = None, batch_visuals: bool | None = None,
-                batch_tile_m: float = batching.DEFAULT_TILE_M) -> SceneBundle:
+                batch_tile_m: float | None = None) -> SceneBundle:
     """Compose, compile and describe one scene.
 
     Args:
@@ -212,6 +223,7 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
         seed: seed of the procedural part (one ``numpy.random.Generator``); same seed, same XML.
         render_size: (W, H) offscreen buffer in pixels (``<global offwidth offheight>``): the
             largest image a renderer on this model may ask for.
+        quality: a :data:`QUALITIES` preset for the two settings below (they override it).
         shadow_size: shadow map size in pixels (0 = no shadows); default per scene
             (ci_small 0, others 2048).
         offsamples: multisamples of the offscreen buffer; default per scene (ci_small 0, others 4).
@@ -219,7 +231,8 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
             material, class and ``batch_tile_m`` tile (:mod:`simvo.sim.batching`); the geoms
             stay for physics in hidden group 4. On by default for every scene (the scene file's own
             static geoms included). Physics is the same either way; images agree to texture filtering.
-        batch_tile_m: tile edge of the merged meshes in metres.
+        batch_tile_m: tile edge of the merged meshes in metres; default per scene (outdoor 100,
+            others 250).
 
     Returns:
         The :class:`SceneBundle`.
@@ -236,11 +249,13 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
         raise ConfigError(f"render_size must be (width, height) in pixels, got {render_size!r}") from None
     if width <= 0 or height <= 0:
         raise ConfigError(f"render_size must be positive, got {width}x{height}")
-    shadow = recipe.shadow_size if shadow_size is None else int(shadow_size)
-    samples = recipe.offsamples if offsamples is None else int(offsamples)
+    fast = _choice(quality, QUALITIES, "quality") == "fast"
+    shadow = (0 if fast else recipe.shadow_size) if shadow_size is None else int(shadow_size)
+    samples = (0 if fast else recipe.offsamples) if offsamples is None else int(offsamples)
     if shadow < 0 or samples < 0:
         raise ConfigError(f"shadow_size and offsamples must be >= 0, got {shadow} and {samples}")
     batch = recipe.batch if batch_visuals is None else bool(batch_visuals)
+    batch_tile_m = recipe.batch_tile_m if batch_tile_m is None else batch_tile_m
     if not batch_tile_m > 0:
         raise ConfigError(f"batch_tile_m must be positive, got {batch_tile_m!r}")
 
