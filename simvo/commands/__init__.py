@@ -12,6 +12,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "view",
     "stats",
     "train",
+    "study",
     "evaluate",
     "metrics",
     "stream",
