@@ -99,6 +99,16 @@ def test_resume_after_a_kill_gives_the_unbroken_result(setup):
     assert sa.keys() == sb.keys() and all(torch.equal(sa[k]["sum"], sb[k]["sum"]) for k in sa)
     with pytest.raises(ConfigError, match="other settings"):
         train(_cfg(setup, "broken", epochs=3, resume=True, model="deepvo"))
+    with pytest.raises(ConfigError, match="optimizer"):
+        train(_cfg(setup, "broken", epochs=3, resume=True, optimizer="adam"))
+
+
+def test_adam_is_an_option_beside_the_papers_adagrad(setup):
+    result = train(_cfg(setup, "adam", epochs=1, optimizer="adam", lr=1e-3))
+    state = read_checkpoint(result.run_dir / "last.pt")
+    assert state["train_config"]["optimizer"] == "adam" and "exp_avg" in next(iter(state["optimizer_state"]["state"].values()))
+    with pytest.raises(ConfigError, match="--optimizer"):
+        _cfg(setup, "bad", optimizer="sgd")
 
 
 def _public_deepvo_file(path: Path, model) -> Path:

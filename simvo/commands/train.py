@@ -27,7 +27,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--freeze-encoder", action="store_true", help="do not train the FlowNetS encoder")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--batch-size", type=int, default=15, help="segments per (global) batch")
-    parser.add_argument("--lr", type=float, default=0.0005, help="Adagrad learning rate")
+    parser.add_argument("--lr", type=float, default=0.0005, help="learning rate")
+    parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
+                        help="adagrad: the paper's; adam: a deviation for experiments")
     parser.add_argument("--patience", type=int, default=15, help="early stopping: epochs without improvement")
     parser.add_argument("--workers", type=int, default=2, help="DataLoader worker processes")
     parser.add_argument("--cache-dir", default=None, help="resized-frame cache (default: RUNDIR/cache)")
@@ -41,7 +43,8 @@ def run(args) -> int:
 
     cfg = TrainConfig(data=args.data, val=args.val, model=args.model, preset=args.preset, epochs=args.epochs,
                       out=args.out, resume=args.resume, init=args.init, freeze_encoder=args.freeze_encoder,
-                      seed=args.seed, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
+                      seed=args.seed, batch_size=args.batch_size, lr=args.lr, optimizer=args.optimizer,
+                      patience=args.patience,
                       workers=args.workers, cache_dir=args.cache_dir, augment=not args.no_augment,
                       device=args.device, progress=not args.no_progress)
     result = train(cfg)

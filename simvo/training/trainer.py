@@ -38,7 +38,10 @@ from simvo.training.checkpoints import BEST, LAST, read_checkpoint, save_checkpo
 from simvo.training.report import plot_loss_curve, write_log_csv
 
 #: Options that must be the same when a run is resumed.
-_RESUME_FIXED = ("model", "preset", "seed", "batch_size", "min_segment_frames", "max_segment_frames", "freeze_encoder")
+_RESUME_FIXED = ("model", "preset", "seed", "batch_size", "min_segment_frames", "max_segment_frames", "freeze_encoder",
+                 "optimizer")
+#: Optimizers ``--optimizer`` offers: the paper's Adagrad, and Adam for experiments.
+OPTIMIZERS = {"adagrad": torch.optim.Adagrad, "adam": torch.optim.Adam}
 #: Frames used to compute normalisation stats when the dataset has none stored.
 _STATS_MAX_FRAMES = 2000
 
@@ -55,6 +58,7 @@ class TrainConfig:
     epochs: int = 100
     batch_size: int = 15
     lr: float = 0.0005
+    optimizer: str = "adagrad"  # the paper's; "adam" for experiments (stated wherever used)
     patience: int = 15
     seed: int = 0
     workers: int = 2
@@ -81,6 +85,8 @@ class TrainConfig:
                 raise ConfigError(f"--{key.replace('_', '-')} must be >= 1, got {getattr(self, key)}")
         if self.workers < 0:
             raise ConfigError(f"--workers must be >= 0, got {self.workers}")
+        if self.optimizer not in OPTIMIZERS:
+            raise ConfigError(f"--optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ConfigError(f"--lr must be a positive number, got {self.lr}")
 
@@ -230,7 +236,7 @@ def _train(cfg: TrainConfig, ctx: dd.DistContext) -> TrainResult:
         model.freeze_encoder()
     model.to(ctx.device)
     params = [p for p in model.parameters() if p.requires_grad]
-    optimizer = torch.optim.Adagrad(params, lr=cfg.lr)
+    optimizer = OPTIMIZERS[cfg.optimizer](params, lr=cfg.lr)
 
     train_ds, val_ds, norm, data_info = _build_data(cfg, ctx, preset)
     history: list[dict] = []
