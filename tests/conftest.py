@@ -45,3 +45,24 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+#: A tiny model preset for training tests (64 px input, FlowNetS widths / 8): seconds per epoch.
+TINY_PRESET_YAML = """\
+name: tiny
+image_width_px: 64
+image_height_px: 64
+channel_multiplier: 0.125
+rnn_hidden_size: 16
+attention_layers: 1
+attention_heads: 2
+head_hidden_size: 16
+"""
+
+
+@pytest.fixture(scope="session")
+def tiny_preset(tmp_path_factory) -> Path:
+    """Path of a YAML file holding :data:`TINY_PRESET_YAML`."""
+    path = tmp_path_factory.mktemp("presets") / "tiny.yaml"
+    path.write_text(TINY_PRESET_YAML)
+    return path

@@ -13,25 +13,15 @@ from simvo.training.study import StudyConfig, read_log, run_state
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
-TINY_PRESET = """\
-name: tiny
-image_width_px: 64
-image_height_px: 64
-channel_multiplier: 0.125
-rnn_hidden_size: 16
-attention_layers: 1
-attention_heads: 2
-head_hidden_size: 16
-"""
 
 
 @pytest.fixture(scope="module")
-def dirs(tmp_path_factory):
+def dirs(tmp_path_factory, tiny_preset):
     base = tmp_path_factory.mktemp("study")
     for split, seed, n in (("train", 1, 2), ("val", 2, 1), ("test", 3, 1)):
         write_textured_plane_climate(base / split / "Kite_training" / "sunny", num_trajectories=n, num_frames=20,
                                      size_px=48, seed=seed)
-    (base / "tiny.yaml").write_text(TINY_PRESET)
+    (base / "tiny.yaml").write_text(tiny_preset.read_text())
     return base
 
 

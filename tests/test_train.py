@@ -21,26 +21,14 @@ from simvo.training import TrainConfig, load_model, read_checkpoint, train
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-TINY_PRESET = """\
-name: tiny
-image_width_px: 64
-image_height_px: 64
-channel_multiplier: 0.125
-rnn_hidden_size: 16
-attention_layers: 1
-attention_heads: 2
-head_hidden_size: 16
-"""
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
+def setup(tmp_path_factory, tiny_preset):
     base = tmp_path_factory.mktemp("train")
     data = base / "data"
     write_textured_plane_climate(data / "Kite_training" / "sunny", num_trajectories=3, num_frames=20, size_px=48, seed=7)
-    preset = base / "tiny.yaml"
-    preset.write_text(TINY_PRESET)
-    return data, preset, base
+    return data, tiny_preset, base
 
 
 def _cfg(setup, out, **kw):

@@ -35,6 +35,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--patience", type=int, default=15, help="early stopping (the paper: 15)")
     parser.add_argument("--lengths", type=_csv(float), default=(5.0, 10.0, 15.0, 20.0, 25.0),
                         help="KITTI drift segment lengths in metres for the test metrics")
+    parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
+                        help="adagrad: the paper's; adam: a stated deviation")
+    parser.add_argument("--lr", type=float, default=0.0005, help="learning rate (the paper: Adagrad 0.0005)")
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time (each gets cores / jobs threads)")
     parser.add_argument("--workers", type=int, default=0, help="DataLoader workers per run")
     parser.add_argument("--summary-only", action="store_true", help="do not train; summarise the runs there are")
@@ -45,7 +48,8 @@ def run(args) -> int:
 
     cfg = StudyConfig(data=args.data, val=args.val, test=args.test, out=args.out, models=args.models,
                       seeds=args.seeds, preset=args.preset, epochs=args.epochs, patience=args.patience,
-                      lengths_m=args.lengths, jobs=args.jobs, extra_train_args=("--workers", str(args.workers)))
+                      lengths_m=args.lengths, jobs=args.jobs, extra_train_args=("--workers", str(args.workers), "--optimizer", args.optimizer,
+                                                          "--lr", repr(args.lr)))
     if not args.summary_only:
         run_study(cfg)
     summarize_study(cfg)
