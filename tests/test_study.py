@@ -14,7 +14,6 @@ from simvo.training.study import StudyConfig, read_log, run_state
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-
 @pytest.fixture(scope="module")
 def dirs(tmp_path_factory, tiny_preset):
     base = tmp_path_factory.mktemp("study")

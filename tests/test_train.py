@@ -21,8 +21,6 @@ from simvo.training import TrainConfig, load_model, read_checkpoint, train
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-
-
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory, tiny_preset):
     base = tmp_path_factory.mktemp("train")
