@@ -19,8 +19,9 @@ import tempfile
 from pathlib import Path
 
 from simvo.errors import ConfigError
+from simvo import resources
 
-CI_DIR = Path(__file__).resolve().parents[1] / "model" / "ci"
+CI_DIR = resources.data_dir("model") / "ci"
 RECIPE = CI_DIR / "recipe.yaml"
 GOLDENS = CI_DIR / "goldens.json"
 CHECKPOINTS = {"SelfAttentionVO": CI_DIR / "selfattention_small.pt", "DeepVO": CI_DIR / "deepvo_small.pt"}

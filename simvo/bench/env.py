@@ -9,9 +9,10 @@ seconds / wall seconds; one env step is one 25 Hz camera frame.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
-CI_CHECKPOINT = Path(__file__).resolve().parents[2] / "model" / "ci" / "selfattention_small.pt"
+from simvo.resources import data_dir
+
+CI_CHECKPOINT = data_dir("model") / "ci" / "selfattention_small.pt"
 
 
 def bench_env(quick: bool = False, resolution_px: int = 128, checkpoint: str | None = None) -> list[dict]:

@@ -16,13 +16,14 @@ from typing import Any, Literal, get_args
 import yaml
 
 from simvo.errors import ConfigError
+from simvo.resources import data_dir
 
 #: The two networks of the paper.
 ModelKind = Literal["selfattention", "deepvo"]
 MODEL_KINDS: tuple[str, ...] = get_args(ModelKind)
 
 #: ``<repo>/model/presets`` (the folder this module's presets live in).
-PRESET_DIR = Path(__file__).resolve().parents[2] / "model" / "presets"
+PRESET_DIR = data_dir("model") / "presets"
 
 
 @dataclass(frozen=True)

@@ -26,9 +26,10 @@ import numpy as np
 
 from simvo.config import read_yaml
 from simvo.errors import ConfigError
+from simvo.resources import data_dir
 
 #: The repository's flights/ folder (presets).
-FLIGHTS_DIR = Path(__file__).resolve().parents[2] / "flights"
+FLIGHTS_DIR = data_dir("flights")
 
 YawModeName = Literal["velocity", "fixed", "lookat"]
 YAW_MODES: tuple[str, ...] = ("velocity", "fixed", "lookat")

@@ -29,13 +29,13 @@ the sky: :meth:`SceneBundle.class_image` maps them (a batched mesh carries its g
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Literal, get_args
 
 import mujoco
 import numpy as np
 
 from simvo.errors import ConfigError
+from simvo.resources import data_dir
 from simvo.sim import batching, procedural
 from simvo.sim.drone import HOVER_THRUST_N, drone_from_model
 from simvo.sim.textures import texture_assets
@@ -57,7 +57,7 @@ CLASS_NAMES: tuple[str, ...] = ("sky", "ground", "road", "tree", "rock", "buildi
 CLASS_IDS: dict[str, int] = {name: i for i, name in enumerate(CLASS_NAMES)}
 
 #: Root of the MJCF scene folders (the repository's scenes/).
-SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
+SCENES_DIR = data_dir("scenes")
 
 #: Geom groups of the quadrotor: visual 2, collision 3 (scene geoms use group 0).
 DRONE_GEOM_GROUPS = (2, 3)
