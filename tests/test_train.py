@@ -89,6 +89,19 @@ def test_resume_after_a_kill_gives_the_unbroken_result(setup):
         train(_cfg(setup, "broken", epochs=3, resume=True, optimizer="adam"))
 
 
+def test_exported_checkpoint_loads_the_same_model_without_optimizer_state(setup, tmp_path):
+    from simvo.training.checkpoints import export_checkpoint
+
+    result = train(_cfg(setup, "export", epochs=1))
+    out = export_checkpoint(result.run_dir / "best.pt", tmp_path / "shipped.pt")
+    full, small = read_checkpoint(result.run_dir / "best.pt"), read_checkpoint(out)
+    assert "optimizer_state" not in small and "rng_states" not in small and small["history"] == full["history"]
+    a, _ = load_model(result.run_dir / "best.pt")
+    b, meta = load_model(out)
+    _assert_same_state(a.state_dict(), b.state_dict())
+    assert meta.epoch == 1 and out.stat().st_size < (result.run_dir / "best.pt").stat().st_size
+
+
 def test_adam_is_an_option_beside_the_papers_adagrad(setup):
     result = train(_cfg(setup, "adam", epochs=1, optimizer="adam", lr=1e-3))
     state = read_checkpoint(result.run_dir / "last.pt")

@@ -97,3 +97,16 @@ def load_model(path, device: str | torch.device = "cpu") -> tuple[VOModel, Check
                           int(ckpt.get("epoch", 0)), ckpt.get("best_val_loss"), ckpt.get("best_epoch"),
                           dict(ckpt.get("train_config", {})))
     return model, meta
+
+
+#: Keys a checkpoint keeps when exported for inference (no optimizer or RNG state: 1/3 the size).
+_EXPORT_DROP = ("optimizer_state", "rng_states")
+
+
+def export_checkpoint(src, dst) -> Path:
+    """Write ``src`` without its optimizer and RNG state to ``dst`` (a model to ship, not to resume).
+
+    Everything :func:`load_model` reads is kept, with the training config, data and history.
+    """
+    ckpt = read_checkpoint(src)
+    return save_checkpoint(dst, {k: v for k, v in ckpt.items() if k not in _EXPORT_DROP + ("format", "version")})
