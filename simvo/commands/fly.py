@@ -8,9 +8,10 @@ HELP = "fly a mission (flights/missions/) with VO as the only navigation state; 
 
 def add_arguments(p) -> None:
     p.add_argument("mission", nargs="?", default="ci_small_hop", help="mission name under flights/missions/ or a YAML path")
-    p.add_argument("--checkpoint", default=None, help="VO checkpoint (needed for --nav vo)")
-    p.add_argument("--nav", dest="nav_source", choices=("vo", "groundtruth", "noisy"), default="vo",
-                   help="navigation source: the VO engine, ground truth, or ground truth with odometry-like drift")
+    p.add_argument("--checkpoint", default=None, help="VO checkpoint (needed for --nav vo and vo_tilt)")
+    p.add_argument("--nav", dest="nav_source", choices=("vo", "vo_tilt", "groundtruth", "noisy"), default="vo",
+                   help="navigation source: the VO engine; VO with the onboard attitude estimate's roll and pitch; "
+                        "ground truth; or ground truth with odometry-like drift")
     p.add_argument("--resolution", type=int, default=128, help="onboard camera size in pixels")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="fly_out", help="folder for report.json and path.png")

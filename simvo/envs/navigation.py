@@ -21,7 +21,7 @@ import numpy as np
 
 from simvo import geometry as geo
 
-NavSource = Literal["vo", "groundtruth", "noisy"]
+NavSource = Literal["vo", "vo_tilt", "groundtruth", "noisy"]
 
 #: FLU body <- OpenCV camera (x right, y down, z forward) for the forward camera at the body origin.
 R_FLU_CAM = geo.R_FRD_FLU.T @ geo.R_BODY_CAM
@@ -147,6 +147,59 @@ class VOSource:
     def update(self, frame_rgb, T_world_cam_true) -> np.ndarray:
         P = self.engine.push(frame_rgb)
         return self._T_world_cam0 @ P
+
+
+def _tilt_of(R_world_flu: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) in radians of a body (FLU) -> z-up world rotation, ``R = Rz Ry Rx``."""
+    R = np.asarray(R_world_flu, dtype=np.float64)
+    return (float(np.arctan2(R[2, 1], R[2, 2])), float(-np.arcsin(np.clip(R[2, 0], -1.0, 1.0))),
+            float(np.arctan2(R[1, 0], R[0, 0])))
+
+
+class VOTiltAidedSource:
+    """VO aided by the onboard attitude estimator's roll and pitch (still GPS-free).
+
+    A flight stack's attitude estimator (gyroscope + accelerometer against gravity) observes roll
+    and pitch, not yaw or position; the env's controller already flies on it. This source keeps
+    the engine's yaw and its per-frame translation (in the camera frame) and takes roll and pitch
+    from that estimator, so a VO whose pitch drifts no longer turns forward flight into a climb:
+
+        T_world_cam(i) = [Rz(yaw_vo) Ry(pitch_ahrs) Rx(roll_ahrs) R_FLU_CAM,
+                          p(i-1) + R_world_cam(i-1) t_vo(i-1, i)]
+
+    The estimator is modelled as the true tilt plus a per-episode bias (``tilt_bias_rad`` std
+    per axis) and per-frame noise (``tilt_noise_rad`` std), drawn from the env's ``np_random``;
+    the defaults (0.5 deg bias, 0.2 deg noise) are a consumer-grade AHRS in steady flight.
+
+    Args:
+        engine_factory: as :class:`VOSource`.
+    """
+
+    def __init__(self, engine_factory, tilt_bias_rad: float = np.deg2rad(0.5), tilt_noise_rad: float = np.deg2rad(0.2)):
+        self._factory = engine_factory
+        self.tilt_bias_rad, self.tilt_noise_rad = float(tilt_bias_rad), float(tilt_noise_rad)
+        self.engine = None
+
+    def reset(self, T_world_cam0, frame_rgb, rng) -> None:
+        self.engine = self._factory()
+        self._rng = rng
+        self._bias = rng.normal(0.0, self.tilt_bias_rad, 2)
+        self._T = np.asarray(T_world_cam0, dtype=np.float64).copy()
+        self._R_vo = self._T[:3, :3].copy()  # VO's own composed attitude (for yaw)
+        self._P_prev = self.engine.push(frame_rgb)
+
+    def update(self, frame_rgb, T_world_cam_true) -> np.ndarray:
+        P = self.engine.push(frame_rgb)
+        rel = geo.se3_relative(self._P_prev, P)
+        self._P_prev = P
+        self._R_vo = self._R_vo @ rel[:3, :3]
+        position = self._T[:3, 3] + self._T[:3, :3] @ rel[:3, 3]
+        roll, pitch, _ = _tilt_of(np.asarray(T_world_cam_true)[:3, :3] @ R_FLU_CAM.T)
+        roll, pitch = np.array([roll, pitch]) + self._bias + self._rng.normal(0.0, self.tilt_noise_rad, 2)
+        yaw = _tilt_of(self._R_vo @ R_FLU_CAM.T)[2]
+        R_body = geo.rot_z(yaw) @ geo.rot_y(pitch) @ geo.rot_x(roll)
+        self._T = geo.se3_from_rt(R_body @ R_FLU_CAM, position)
+        return self._T.copy()
 
 
 class NavEstimator:

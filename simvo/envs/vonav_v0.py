@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from simvo import geometry as geo
 from simvo.envs.navigation import (GroundTruthSource, NavEstimator, NavState, NoisySource, VOSource,
-                                   camera_pose_from_body)
+                                   VOTiltAidedSource, camera_pose_from_body)
 from simvo.errors import ConfigError
 
 
@@ -53,6 +53,11 @@ class VONavEnv(gym.Env):
     | ``velocity`` | (3,) | estimated velocity (finite difference of estimated positions), m/s |
     | ``goal`` | (3,) | current waypoint relative to the estimated pose, heading frame (forward, left, up), m |
     | ``imu`` | (6,) | only with ``observe_imu``: specific force (m/s^2) and body rates (rad/s), FLU, noise-free |
+
+    **Navigation sources** (``nav_source``, :mod:`simvo.envs.navigation`): ``vo`` the engine's
+    composed pose; ``vo_tilt`` the engine's yaw and translation with roll and pitch from the
+    onboard attitude estimator (true tilt + 0.5 deg bias + 0.2 deg noise); ``groundtruth``;
+    ``noisy`` ground truth with odometry-like drift (``noisy_trans_frac``, ``noisy_rot_rad``).
 
     **Reward**: the sum of ``info["reward_terms"]`` (exactly, in that order): ``progress`` =
     ``w_progress`` x decrease of the *true* distance to the current waypoint; ``time`` =
@@ -122,14 +127,14 @@ class VONavEnv(gym.Env):
         check_rates(physics_rate_hz, control_rate_hz, 100, camera_rate_hz, where="VONav rates")
         if physics_rate_hz % camera_rate_hz or control_rate_hz % camera_rate_hz:
             raise ConfigError("the camera rate must divide the physics and control rates")
-        if nav_source not in ("vo", "groundtruth", "noisy"):
-            raise ConfigError(f"nav_source must be vo, groundtruth or noisy, not {nav_source!r}")
+        if nav_source not in ("vo", "vo_tilt", "groundtruth", "noisy"):
+            raise ConfigError(f"nav_source must be vo, vo_tilt, groundtruth or noisy, not {nav_source!r}")
         if action_mode not in ("velocity", "thrust_rates"):
             raise ConfigError(f"action_mode must be velocity or thrust_rates, not {action_mode!r}")
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
-        if nav_source == "vo" and not checkpoint:
-            raise ConfigError("nav_source='vo' needs a checkpoint (e.g. model/ci/selfattention_small.pt)")
+        if nav_source in ("vo", "vo_tilt") and not checkpoint:
+            raise ConfigError(f"nav_source={nav_source!r} needs a checkpoint (e.g. model/ci/selfattention_small.pt)")
 
         self.scene_name, self.condition, self.season = scene, condition, season
         self.bundle = build_scene(scene, condition=condition, season=season, seed=0,
@@ -176,7 +181,13 @@ class VONavEnv(gym.Env):
         from simvo.envs.navigation import EngineTracker
 
         window, overlap, precision = self._vo
-        return VOSource(lambda: EngineTracker(self.checkpoint, window=window, overlap=overlap, precision=precision))
+
+        def factory():
+            return EngineTracker(self.checkpoint, window=window, overlap=overlap, precision=precision)
+
+        if self.nav_source == "vo_tilt":
+            return VOTiltAidedSource(factory)
+        return VOSource(factory)
 
     def _render(self) -> np.ndarray:
         return self.renderer.render(self.sim.data, "color_left", color=True, depth=False).color_rgb
