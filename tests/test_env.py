@@ -120,16 +120,14 @@ def test_leaving_the_geofence_terminates_with_penalty():
 
 #: The GPS-free CI mission flown on VO with model/ci/selfattention_small.pt (seed 0, 128 px camera),
 #: measured on the 2-core AMD EPYC dev machine on 2026-12-12 with `simvo fly --checkpoint
-#: model/ci/selfattention_small.pt` (1 and 2 torch threads alike): the flight ends at the geofence
-#: floor after 7.9 s, 15.25 m from the goal, the VO position 22.3 m off after 21.4 m flown (104% of
-#: the distance): the estimate gains ~1 m of climb in the first 0.6 s from hover and then reads
-#: the drone's sinking as level flight, so the altitude hold flies it down (model/ci/README.md;
-#: with roll and pitch from the attitude estimator, nav_source="vo_tilt", it ends alike, 15.9 m:
-#: the error is in VO's translation, not its attitude). The same flight on
-#: model/ci/deepvo_small.pt ends 19.5 m from the goal, so these bounds fail for a VO as poor as
-#: that. Bounds: the measured figures + ~15%; tighten them when a better checkpoint lands.
+#: model/ci/selfattention_small.pt` (1 and 2 torch threads): the flight ends at the geofence floor
+#: after 12.9 s, 15.23-15.24 m from the goal, the VO position 19.0 m off after 31.2 m flown (61% of
+#: the distance): the estimate climbs steadily while the drone holds height and then sinks, so the
+#: altitude hold flies it down (model/ci/README.md). The same flight on model/ci/deepvo_small.pt
+#: ends 18.6 m from the goal with 177% drift, so these bounds fail for a VO as poor as that.
+#: Bounds: the measured figures + ~15%; tighten them when a better checkpoint lands.
 VO_MISSION_FINAL_ERROR_BOUND_M = 17.5
-VO_MISSION_DRIFT_BOUND = 1.20
+VO_MISSION_DRIFT_BOUND = 0.70
 
 
 def test_gps_free_mission_on_vo_ends_within_the_measured_radius():

@@ -2,7 +2,8 @@
 
 One episode of ``simvo/VONav-v0`` on the ``ci_small_hop`` mission with the built-in waypoint
 policy, per navigation source: ground truth (physics + rendering only) and VO (the streaming
-engine with the committed CI checkpoint, small preset), at 128 px. Real-time factor = simulated
+engine with the committed CI checkpoint, preset small_64px: the 128 px camera frames are
+resized to 64 px for the model), at 128 px. Real-time factor = simulated
 seconds / wall seconds; one env step is one 25 Hz camera frame.
 """
 
