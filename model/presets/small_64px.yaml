@@ -1,11 +1,8 @@
-# The small preset at 64x64 (for the epochs-to-best study in model/ci/README.md, where six runs
-# to early stopping must fit a CPU): otherwise identical to small.yaml. small.yaml reads:
-# A CPU-sized variant built by the same code: square 128x128 frames (Mid-Air frames are square),
-# FlowNetS widths divided by 4 (16 ... 256 channels, conv6 gives 256 x 2 x 2 = 1,024 features),
-# 128 hidden units per LSTM direction, 4 heads x 2 attention layers. Dropouts as in the paper.
-# One stated deviation: attention_residual (x + block(x)); without it SelfAttentionVO's attention
-# is uniform at initialisation and training stalls at each window's mean motion (measured; see
-# simvo/models/presets.py). The paper preset keeps the authors' architecture.
+# The small preset at 64x64: the CI checkpoints (model/ci/README.md) and the epochs-to-best study,
+# where an epoch costs ~14 s instead of 2-3 min at 128 px on 2 cores. Otherwise identical to
+# small.yaml: FlowNetS widths divided by 4 (16 ... 256 channels; at 64x64 conv6 gives 256 x 1 x 1 =
+# 256 features), 128 hidden units per LSTM direction, 4 heads x 2 attention layers, the paper's
+# dropouts, and small's one stated deviation, attention_residual (x + block(x); see small.yaml).
 name: small_64px
 image_width_px: 64
 image_height_px: 64
