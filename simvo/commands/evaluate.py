@@ -9,7 +9,8 @@ import argparse
 import math
 from pathlib import Path
 
-from simvo.commands.metrics import _max_length, _positive_int
+from simvo.commands.argtypes import lengths_m, positive_int
+from simvo.commands.metrics import _max_length
 
 NAME = "evaluate"
 HELP = "evaluate checkpoints and baselines on trajectories: KITTI drift, ATE, RPE, plots, report.md"
@@ -20,16 +21,6 @@ DESCRIPTION = (
     "estimate and the ground truth, metrics.json (KITTI drift, ATE, RPE per trajectory and means), report.md "
     "with Table 1/2 style tables, trajectory and drift plots, and with --rerun a rerun recording per trajectory."
 )
-
-
-def _lengths(text: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(float(v) for v in text.replace(" ", "").split(",") if v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated metres, got {text!r}") from None
-    if not vals or any(not (v > 0 and math.isfinite(v)) for v in vals):
-        raise argparse.ArgumentTypeError(f"segment lengths must be positive metres, got {text!r}")
-    return vals
 
 
 def _baselines(text: str) -> tuple[str, ...]:
@@ -62,19 +53,19 @@ def add_arguments(parser) -> None:
                         help="Mid-Air-format root (every climate and trajectory) or KITTI sequence folder")
     parser.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
                         help="output folder (replaced atomically at the end; must be new or an earlier evaluation)")
-    parser.add_argument("--window", type=_positive_int, default=30, metavar="FRAMES", help="sliding-window length")
-    parser.add_argument("--overlap", type=_positive_int, default=15, metavar="FRAMES",
+    parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")
+    parser.add_argument("--overlap", type=positive_int, default=15, metavar="FRAMES",
                         help="frames shared by consecutive windows (1 .. window-1)")
     parser.add_argument("--max-length", type=_max_length, default=1000.0, metavar="METRES",
                         help="truncate trajectories at this ground-truth path length (paper: 1000); 0/none disables")
-    parser.add_argument("--lengths", type=_lengths, default="100,200,300,400,500,600,700,800", metavar="M,M,...",
+    parser.add_argument("--lengths", type=lengths_m, default="100,200,300,400,500,600,700,800", metavar="M,M,...",
                         help="KITTI drift segment lengths in metres (the default is the devkit's; short synthetic "
                              "flights need e.g. 10,20,30,40,50 - the report states which were used)")
-    parser.add_argument("--step", type=_positive_int, default=argparse.SUPPRESS, metavar="FRAMES",
+    parser.add_argument("--step", type=positive_int, default=argparse.SUPPRESS, metavar="FRAMES",
                         help="frames between drift segment starts (default: one second of frames, 25 at 25 Hz)")
     parser.add_argument("--align", choices=("se3", "sim3"), default="se3",
                         help="alignment before ATE/RPE (se3 for metric-scale models; drift is never aligned)")
-    parser.add_argument("--rpe-delta", type=_positive_int, default=1, metavar="FRAMES", help="RPE frame step")
+    parser.add_argument("--rpe-delta", type=positive_int, default=1, metavar="FRAMES", help="RPE frame step")
     parser.add_argument("--baselines", type=_baselines, default="zero,classical", metavar="LIST",
                         help="comma-separated baselines: zero, classical, or none")
     parser.add_argument("--classical-scale", choices=("oracle", "sim3"), default="oracle",
@@ -89,7 +80,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rerun", action="store_true", help="write a rerun recording (.rrd) per trajectory")
     parser.add_argument("--no-plots", dest="plots", action="store_false", default=argparse.SUPPRESS,
                         help="skip the PNG figures (written by default)")
-    parser.add_argument("--batch-windows", type=_positive_int, default=8, metavar="N",
+    parser.add_argument("--batch-windows", type=positive_int, default=8, metavar="N",
                         help="windows per forward pass")
     parser.add_argument("--device", default="auto", help="torch device: auto (CUDA if available), cpu, cuda, cuda:1")
     parser.add_argument("--seed", type=int, default=0, help="seed of the input corruptions")

@@ -12,6 +12,8 @@ import json
 import math
 from pathlib import Path
 
+from simvo.commands.argtypes import positive_float, positive_int
+
 NAME = "metrics"
 HELP = "KITTI drift (t_rel, r_rel), ATE and RPE of an estimated trajectory against ground truth"
 DESCRIPTION = (
@@ -37,35 +39,15 @@ def _max_length(text: str) -> float | None:
     return value
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected at least 1, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
 def add_arguments(parser) -> None:
     parser.add_argument("gt", type=Path, metavar="GT", help="ground-truth pose file (KITTI or TUM)")
     parser.add_argument("est", type=Path, metavar="EST", help="estimated pose file, same format as GT")
     parser.add_argument("--format", choices=("auto", "kitti", "tum"), default="auto",
                         help="file format; auto picks by column count (12 = KITTI, 8 = TUM)")
-    parser.add_argument("--step", type=_positive_int, default=argparse.SUPPRESS,
+    parser.add_argument("--step", type=positive_int, default=argparse.SUPPRESS,
                         help="KITTI drift: frames between segment starts (default: one second of frames, "
                              "round(rate), i.e. 10 at 10 Hz like the devkit, 25 at 25 Hz)")
-    parser.add_argument("--rate", type=_positive_float, default=argparse.SUPPRESS,
+    parser.add_argument("--rate", type=positive_float, default=argparse.SUPPRESS,
                         help="frame rate in Hz (default: 10 for KITTI files, 1 / median time step for TUM)")
     parser.add_argument("--align", choices=("se3", "sim3", "none"), default="se3",
                         help="alignment of the estimate before ATE/RPE (Umeyama on positions). se3 suits "
@@ -74,7 +56,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-length", type=_max_length, default=1000.0, metavar="METRES",
                         help="truncate both trajectories at this ground-truth path length like the paper; "
                              "0 or 'none' disables")
-    parser.add_argument("--rpe-delta", type=_positive_int, default=1, metavar="FRAMES",
+    parser.add_argument("--rpe-delta", type=positive_int, default=1, metavar="FRAMES",
                         help="RPE: frame step between the poses of a pair (consecutive pairs, like evo_rpe)")
     parser.add_argument("--max-time-diff", type=float, default=0.01, metavar="SECONDS",
                         help="TUM: largest timestamp difference accepted when pairing poses")

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from simvo.commands.metrics import _positive_float, _positive_int
+from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_float, positive_int
 
 NAME = "stream"
 HELP = "real-time VO on a video file, image folder, Mid-Air trajectory, camera or network stream -> JSON lines"
@@ -26,26 +26,6 @@ DESCRIPTION = (
 )
 
 
-def _nonnegative_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
-    return v
-
-
-def _nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {v}")
-    return v
-
-
 def add_arguments(parser) -> None:
     from simvo.stream.precision import PRECISIONS
     from simvo.stream.runner import DROP_POLICIES
@@ -60,8 +40,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default="-", metavar="FILE|udp://HOST:PORT|-",
                         help="where the JSON lines go: a file, a UDP address or - for stdout")
     parser.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd", help="also write a rerun recording")
-    parser.add_argument("--window", type=_positive_int, default=30, metavar="FRAMES", help="sliding-window length")
-    parser.add_argument("--overlap", type=_positive_int, default=15, metavar="FRAMES",
+    parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")
+    parser.add_argument("--overlap", type=positive_int, default=15, metavar="FRAMES",
                         help="frames shared by consecutive windows (1 .. window-1)")
     parser.add_argument("--emit", choices=("final", "provisional"), default="final",
                         help="final: only final poses (identical to simvo evaluate); provisional: also an immediate "
@@ -72,25 +52,25 @@ def add_arguments(parser) -> None:
                              "quantisation of the Linear/LSTM layers")
     parser.add_argument("--channels-last", action="store_true", help="NHWC encoder weights and inputs")
     parser.add_argument("--compile", action="store_true", help="torch.compile the encoder (slow first frame)")
-    parser.add_argument("--pair-batch", type=_positive_int, default=8, metavar="N",
+    parser.add_argument("--pair-batch", type=positive_int, default=8, metavar="N",
                         help="most frame pairs per encoder call when frames are already waiting (inference is "
                              "behind, e.g. a file); a stream that inference keeps up with is encoded pair by pair. "
                              "Poses do not depend on it; --compile uses 1")
-    parser.add_argument("--max-frames", type=_positive_int, default=None, metavar="N", help="stop after N frames")
+    parser.add_argument("--max-frames", type=positive_int, default=None, metavar="N", help="stop after N frames")
     parser.add_argument("--drop-policy", choices=DROP_POLICIES, default="auto",
                         help="when inference falls behind: none (wait; default for files/folders), oldest (keep the "
                              "latest frames; default for cameras and network streams), newest; auto picks")
-    parser.add_argument("--queue", type=_positive_int, default=16, metavar="FRAMES",
+    parser.add_argument("--queue", type=positive_int, default=16, metavar="FRAMES",
                         help="frames buffered between the reader thread and inference")
-    parser.add_argument("--timeout", type=_positive_float, default=5.0, metavar="S",
+    parser.add_argument("--timeout", type=positive_float, default=5.0, metavar="S",
                         help="network/camera: seconds without a frame before the stream counts as stalled")
-    parser.add_argument("--retries", type=_nonnegative_int, default=3, metavar="N",
+    parser.add_argument("--retries", type=nonnegative_int, default=3, metavar="N",
                         help="network/camera: reconnect attempts after a stall before the run ends")
-    parser.add_argument("--fps", type=_positive_float, default=25.0, metavar="HZ",
+    parser.add_argument("--fps", type=positive_float, default=25.0, metavar="HZ",
                         help="frame rate of an image folder (timestamps); videos and streams carry their own")
-    parser.add_argument("--stats-interval", type=_nonnegative_float, default=2.0, metavar="S",
+    parser.add_argument("--stats-interval", type=nonnegative_float, default=2.0, metavar="S",
                         help="seconds between live fps/latency lines on stderr (0: none)")
-    parser.add_argument("--threads", type=_positive_int, default=None, metavar="N", help="torch CPU threads")
+    parser.add_argument("--threads", type=positive_int, default=None, metavar="N", help="torch CPU threads")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, auto")
 
 

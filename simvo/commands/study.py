@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from simvo.commands.argtypes import lengths_m
+
 NAME = "study"
 HELP = "train each model with several seeds to early stopping; table epochs-to-best and test metrics"
 DESCRIPTION = (
@@ -33,7 +35,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")
     parser.add_argument("--epochs", type=int, default=100, help="epoch cap per run")
     parser.add_argument("--patience", type=int, default=15, help="early stopping (the paper: 15)")
-    parser.add_argument("--lengths", type=_csv(float), default=(5.0, 10.0, 15.0, 20.0, 25.0),
+    parser.add_argument("--lengths", type=lengths_m, default=(5.0, 10.0, 15.0, 20.0, 25.0),
                         help="KITTI drift segment lengths in metres for the test metrics")
     parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
                         help="adagrad: the paper's; adam: a stated deviation")

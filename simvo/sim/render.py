@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from simvo import geometry as geo
 from simvo.errors import ConfigError
 
 #: Geom groups of the drone's own geoms (visual 2, collision 3): hidden from its onboard cameras,
@@ -54,7 +55,7 @@ class FrustumCuller:
         self.aspect = float(aspect)
         ids = np.flatnonzero((model.geom_group == VISUAL_BATCH_GROUP) & (model.geom_bodyid == 0))
         self.geom_ids = ids
-        R = np.array([_quat_to_mat(q) for q in model.geom_quat[ids]]).reshape(-1, 3, 3)
+        R = geo.quat_to_rotmat(model.geom_quat[ids]).reshape(-1, 3, 3)
         aabb = model.geom_aabb[ids]  # (n, 6): centre and half sizes in the geom frame
         self.centres_xyz = model.geom_pos[ids] + np.einsum("nij,nj->ni", R, aabb[:, :3])
         self.radii_m = np.linalg.norm(aabb[:, 3:], axis=1) + float(margin_m)
@@ -100,12 +101,6 @@ class FrustumCuller:
 
     def restore(self, skipped: np.ndarray) -> None:
         self.model.geom_rgba[self.geom_ids[skipped], 3] = self._alpha[skipped]
-
-
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    m = np.empty(9)
-    mujoco.mju_quat2Mat(m, np.asarray(q, dtype=np.float64))
-    return m.reshape(3, 3)
 
 
 @dataclass
