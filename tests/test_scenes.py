@@ -152,19 +152,30 @@ def test_fast_quality_drops_shadows_and_multisampling_only():
 
 
 def test_outdoor_ground_height_matches_the_rendered_terrain():
+    """The planner's ground height, the physics hfield and the drawn terrain tiles agree (rays)."""
     b = scene("outdoor")
     m = b.model
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     terrain = m.geom("terrain").id
+    tiles = {i for i in range(m.ngeom) if (m.geom(i).name.startswith("terrain_")
+                                           and batching.LOD_SUFFIX not in m.geom(i).name)}
+    assert m.geom_group[terrain] == batching.COLLISION_ONLY_GROUP and len(tiles) == 64
+    physics_only = np.array([g == batching.COLLISION_ONLY_GROUP for g in range(6)], np.uint8)
     rng = np.random.default_rng(0)
     checked = 0
     geomid = np.array([-1], dtype=np.int32)
     for x, y in rng.uniform(-400, 400, size=(60, 2)):
-        dist = mujoco.mj_ray(m, d, np.array([x, y, 500.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
+        start = np.array([x, y, 500.0])
+        down = np.array([0.0, 0.0, -1.0])
+        dist_physics = mujoco.mj_ray(m, d, start, down, physics_only, 1, -1, geomid)
         if geomid[0] != terrain:
             continue  # a tree or rock is in the way
-        assert 500.0 - dist == pytest.approx(float(b.ground_height_m(x, y)), abs=0.15)
+        hits = [h for h in (mujoco.mj_rayMesh(m, d, t, start, down) for t in tiles) if h >= 0]
+        assert len(hits) == 1  # the full-detail tiles cover the ground once
+        dist_drawn = hits[0]
+        assert 500.0 - dist_physics == pytest.approx(float(b.ground_height_m(x, y)), abs=0.15)
+        assert dist_drawn == pytest.approx(dist_physics, abs=2e-3)  # same triangles, float32 vertices
         checked += 1
     assert checked > 30
     assert b.ground_height_m(0.0, 0.0) == pytest.approx(0.0, abs=1e-6)  # the clearing
@@ -350,13 +361,14 @@ def _views(name: str) -> list[tuple[np.ndarray, float, float]]:
             (np.array([-150.0, -150.0, 110.0]), np.pi / 4, 0.55)]
 
 
-def _render_views(bundle, views) -> list:
+def _render_views(bundle, views, lod_tolerance_px=None) -> list:
+    """(colour, depth, class image) per view; full detail unless ``lod_tolerance_px`` is given."""
     from simvo.sim.render import OffscreenRenderer
 
     drone = drone_from_model(bundle.model)
     data = mujoco.MjData(bundle.model)
     out = []
-    with OffscreenRenderer(bundle.model, 64, 64) as r:
+    with OffscreenRenderer(bundle.model, 64, 64, lod_tolerance_px=lod_tolerance_px) as r:
         for pos, yaw, pitch in views:
             R = geo.quat_to_rotmat([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]) @ \
                 geo.quat_to_rotmat([np.cos(pitch / 2), 0, np.sin(pitch / 2), 0])
@@ -474,7 +486,8 @@ def test_frustum_culling_changes_no_pixel_and_skips_batches(condition):
     views = [(b.spawn_pose.position_xyz + [0.0, 0.0, 10.0], 0.0), (np.array([100.0, 50.0, 40.0]), 2.0),
              (np.array([400.0, 0.0, 30.0]), 0.0), (np.array([-300.0, -300.0, 30.0]), 0.8)]
     skipped, rgba = [], b.model.geom_rgba.copy()
-    with OffscreenRenderer(b.model, 64, 64, cull=False) as full, OffscreenRenderer(b.model, 64, 64) as culled:
+    with (OffscreenRenderer(b.model, 64, 64, cull=False) as full,
+          OffscreenRenderer(b.model, 64, 64, lod_tolerance_px=None) as culled):
         cam = culled.camera_id("color_left")
         for pos, yaw in views:
             data.qpos[drone.qpos_adr:drone.qpos_adr + 7] = [*pos, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
@@ -489,3 +502,86 @@ def test_frustum_culling_changes_no_pixel_and_skips_batches(condition):
     assert culled._culler.enabled and culled._culler.shadow_dir is not None
     assert max(skipped) > 0.5 * culled._culler.geom_ids.size  # looking out of the forest's edge
     np.testing.assert_array_equal(b.model.geom_rgba, rgba)  # every hidden batch restored
+
+
+def test_levels_of_detail_are_hidden_twins_with_their_error():
+    """Every LOD geom is written hidden (alpha 0: plain MuJoCo renderers draw full detail only), with
+    its geometric error, and has fewer triangles than the level before."""
+    m = scene("outdoor").model
+    names = [m.geom(i).name for i in range(m.ngeom)]
+    lods = [i for i, n in enumerate(names) if batching.LOD_SUFFIX in n]
+    assert len(lods) > 300
+    for i in lods:
+        base, _, level = names[i].rpartition(batching.LOD_SUFFIX)
+        finer = m.geom(base if level == "1" else f"{base}{batching.LOD_SUFFIX}{int(level) - 1}").id
+        assert m.geom_rgba[i, 3] == 0 and (m.geom_rgba[finer, 3] > 0) == (level == "1")
+        assert m.mesh_facenum[m.geom_dataid[i]] < m.mesh_facenum[m.geom_dataid[finer]]
+        assert m.geom_user[i, 0] == m.geom_user[finer, 0]  # same segmentation class
+        error = m.numeric(batching.LOD_NUMERIC_PREFIX + names[i]).data[0]
+        assert 0 <= error < 10.0  # metres; the largest: coarse terrain where the rim hills meet at a corner
+
+
+def test_unit_errors_of_coarse_tessellations():
+    assert batching._unit_error("sphere", 4, 2) == pytest.approx(1 - 1 / np.sqrt(3))  # octahedron
+    assert batching._unit_error("cylinder", 6, 2) == pytest.approx(1 - np.cos(np.pi / 6))
+    assert batching._unit_error("sphere", 14, 8) < batching._unit_error("sphere", 7, 4) < 0.5
+    assert batching._unit_error("box", 4, 2) == 0.0
+    assert batching.lod_tessellations(batching.Tessellation(14, 8, 4), 2) == [
+        batching.Tessellation(14, 8, 4), batching.Tessellation(7, 4, 1), batching.Tessellation(4, 2, 1)]
+
+
+def test_terrain_levels_report_their_largest_gap_and_carry_skirts():
+    from simvo.sim.procedural import Heightmap
+
+    rng = np.random.default_rng(3)
+    n = 33
+    x = np.linspace(-64.0, 64.0, n)
+    plane = Heightmap(heights_m=0.1 * x[None, :] + 0.05 * x[:, None], half_size_xy_m=(64.0, 64.0))
+    bumpy = Heightmap(heights_m=rng.normal(0, 1.0, (n, n)), half_size_xy_m=(64.0, 64.0))
+    mat = batching._Material("ground__uv", "2d", True, (0.04, 0.04))
+    tiles = {(hm, lvl): t for hm, m in (("plane", plane), ("bumpy", bumpy))
+             for *_, lvl, o, xyz, nrm, uv, f, err in [tuple(t) for t in batching._heightmap_tiles(m, mat, 32, 2)]
+             for t in [(o, xyz, nrm, uv, f, err)]}
+    assert tiles["plane", 1][5] == pytest.approx(0.0, abs=2e-3) and tiles["plane", 2][5] == pytest.approx(0.0, abs=2e-3)
+    h = bumpy.compiled_heights_m()
+    gap = np.abs(h[1::2, 1::2] - (h[:-1:2, :-1:2] + h[2::2, 2::2]) / 2).max()  # cell centres on the diagonal
+    assert tiles["bumpy", 1][5] >= gap - 1e-9
+    assert tiles["bumpy", 2][5] >= tiles["bumpy", 1][5] * 0.5
+    level0, level1 = tiles["bumpy", 0], tiles["bumpy", 1]
+    assert len(level0[4]) == 2 * 32 * 32
+    assert len(level1[4]) == 2 * 16 * 16 + 4 * 16 * 4  # + skirts: 4 edges x 16 segments x 2 quads x 2 windings
+    world = level1[1] + level1[0]
+    west = np.abs(world[:, 0] + 64.0) < 1e-6  # the tile's x = -64 m edge: coarse grid points and skirt
+    assert world[west, 2].min() == pytest.approx(h[::2, 0].min() - level1[5] - 0.05, abs=1e-4)
+
+
+def test_levels_of_detail_change_few_pixels_and_draw_fewer_triangles():
+    """Outdoor at 64 px, default tolerance vs full detail: far batches drawn coarser, pixels barely differ."""
+    from simvo.sim.render import DEFAULT_LOD_TOLERANCE_PX, OffscreenRenderer
+
+    b = scene("outdoor")
+    m = b.model
+    drone = drone_from_model(m)
+    data = mujoco.MjData(m)
+    views = [(b.spawn_pose.position_xyz, 0.0), (np.array([100.0, 50.0, 40.0]), 2.0),
+             (np.array([-300.0, -300.0, float(b.ground_height_m(-300.0, -300.0)) + 30.0]), 0.8)]
+    tris = np.array([m.mesh_facenum[m.geom_dataid[g]] for g in range(m.ngeom)])
+    with (OffscreenRenderer(m, 64, 64, lod_tolerance_px=None) as full,
+          OffscreenRenderer(m, 64, 64, lod_tolerance_px=DEFAULT_LOD_TOLERANCE_PX) as lod):
+        cam = lod.camera_id("color_left")
+        for pos, yaw in views:
+            data.qpos[drone.qpos_adr:drone.qpos_adr + 7] = [*pos, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+            mujoco.mj_forward(m, data)
+            a, c = full.render(data, cam, segmentation=True), lod.render(data, cam, segmentation=True)
+            # measured: 0.39-0.65 grey levels, 0.5-1.2 % of depths, 99.4 % of classes (aliasing of far crowns)
+            assert np.abs(a.color_rgb.astype(float) - c.color_rgb).mean() < 1.0  # grey levels
+            rel = np.abs(c.depth_m - a.depth_m) / a.depth_m
+            assert (rel > 0.01).mean() < 0.03
+            assert (b.class_image(c.geom_id) == b.class_image(a.geom_id)).mean() > 0.97
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = data.cam_xmat[cam].reshape(3, 3), data.cam_xpos[cam]
+            fovy = float(m.cam_fovy[cam])
+            drawn_full = tris[full._culler.geom_ids[full._culler.draw_mask(T, fovy)]].sum()
+            drawn_lod = tris[lod._culler.geom_ids[lod._culler.draw_mask(T, fovy)]].sum()
+            assert drawn_lod < 0.7 * drawn_full
+            assert lod._culler.levels[lod._culler.draw_mask(T, fovy)].max() == 2  # the coarsest level is used

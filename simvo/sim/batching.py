@@ -37,9 +37,19 @@ Fidelity: the meshes reproduce what MuJoCo draws for each geom (``src/render/cla
   coordinates by texrepeat too (and by the geom size if texuniform), so a textured batch uses
   a twin of its material (``<material>__uv``: same attributes, texrepeat 1, not texuniform).
 
-Geoms that cannot be reproduced this way stay drawn as they are: planes, height fields, meshes
-not in the templates, 2D textures on anything but boxes, materials with a builtin, multi-file
-or texuniform cube map. Frames: z-up world, metres. Vertices are stored relative to the tile
+Height fields: MuJoCo draws a whole hfield in every pass (outdoor: 131k triangles); a scene's
+terrain is drawn instead as square mesh tiles with the triangles, face normals and 2D texgen
+coordinates MuJoCo uses for the hfield (``_heightmap_tiles``), which the renderer can cull.
+
+Levels of detail: every batch (and terrain tile) gets coarser twins ``<batch>__lod<k>``
+(:func:`lod_tessellations`; terrain: every 2**k-th grid point plus edge skirts), written hidden
+(``rgba`` alpha 0, so any plain MuJoCo renderer draws full detail only) with their geometric error
+in metres as a custom numeric; :class:`~simvo.sim.render.FrustumCuller` picks one level per batch
+and frame from the error's size on screen.
+
+Geoms that cannot be reproduced this way stay drawn as they are: planes, meshes not in the
+templates, 2D textures on anything but boxes, materials with a builtin, multi-file or texuniform
+cube map. Frames: z-up world, metres. Vertices are stored relative to the tile
 centre (the geom's position) in MuJoCo's binary ``.msh`` format (int32 counts, float32
 vertices, normals and texture coordinates, int32 faces), passed as in-memory assets.
 """
@@ -54,7 +64,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from simvo.sim.procedural import GeomSpec
+from simvo.errors import ConfigError
+from simvo.sim.procedural import GeomSpec, Heightmap
 
 #: Geom group of the visual-only batched meshes (drawn by default, like group 0).
 VISUAL_BATCH_GROUP = 1
@@ -62,6 +73,12 @@ VISUAL_BATCH_GROUP = 1
 COLLISION_ONLY_GROUP = 4
 #: Default tile edge in metres: merged meshes never span more than this on the ground.
 DEFAULT_TILE_M = 250.0
+#: Coarser levels of detail written per batch (:func:`lod_tessellations`).
+DEFAULT_LOD_LEVELS = 2
+#: Name suffix of a batch's level-of-detail geom and mesh: ``<batch>__lod<k>``.
+LOD_SUFFIX = "__lod"
+#: Prefix of the custom numeric holding a level-of-detail geom's geometric error in metres.
+LOD_NUMERIC_PREFIX = "lod_error_m:"
 #: MJCF files whose ``<mesh>`` assets batched mesh geoms may reference.
 MESH_FILES = ("common/trees.xml",)
 
@@ -85,7 +102,9 @@ class VisualBatches:
         assets: ``.msh`` file name -> bytes, for ``MjModel.from_xml_string``.
         batched_names: names of the geoms now drawn by a batch (write them in
             :data:`COLLISION_ONLY_GROUP`).
-        num_triangles: triangles in all batched meshes.
+        num_triangles: triangles in all batched meshes at full detail.
+        custom_xml: ``<numeric>`` elements (children of ``<custom>``): the geometric error of
+            each level-of-detail geom.
     """
 
     asset_xml: list[str] = field(default_factory=list)
@@ -93,6 +112,7 @@ class VisualBatches:
     assets: dict[str, bytes] = field(default_factory=dict)
     batched_names: set[str] = field(default_factory=set)
     num_triangles: int = 0
+    custom_xml: list[str] = field(default_factory=list)
 
 
 # ----------------------------------------------------------------------------- templates
@@ -443,8 +463,115 @@ def hide_geoms_in_mjcf(xml: bytes, names: set[str], group: int = COLLISION_ONLY_
     return ET.tostring(root, encoding="utf-8")
 
 
+def lod_tessellations(base: Tessellation, levels: int) -> list[Tessellation]:
+    """``base`` and ``levels`` coarser tessellations: level k divides ``numslices`` and ``numstacks``
+    by 2**k (at least 4 and 2: an octahedron-like bipyramid) and draws box faces as one quad."""
+    return [base, *(Tessellation(slices=max(4, base.slices >> k), stacks=max(2, base.stacks >> k), quads=1)
+                    for k in range(1, levels + 1))]
+
+
+@functools.lru_cache(maxsize=32)
+def _unit_error(shape: str, slices: int, stacks: int) -> float:
+    """Largest distance from a unit shape's true surface to its tessellation (metres per metre of size).
+
+    Spheres: 1 - the smallest distance of a face plane from the centre; cylinders: the chord
+    sagitta 1 - cos(pi / slices); boxes and meshes are exact at every level.
+    """
+    if shape in ("sphere", "ellipsoid"):
+        t = sphere_template(slices, stacks)
+        tri = t.xyz[t.faces]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        ok = np.linalg.norm(n, axis=1) > 1e-12
+        n = n[ok] / np.linalg.norm(n[ok], axis=1, keepdims=True)
+        return float(1.0 - np.abs(np.einsum("fc,fc->f", n, tri[ok, 0])).min())
+    if shape in ("cylinder", "cylinder_open"):
+        return float(1.0 - np.cos(np.pi / slices))
+    return 0.0
+
+
+def _lod_name(name: str, level: int) -> str:
+    return name if level == 0 else f"{name}{LOD_SUFFIX}{level}"
+
+
+def _heightmap_tile(h: np.ndarray, xs: np.ndarray, ys: np.ndarray, rows: slice, cols: slice, stride: int,
+                    scl: np.ndarray):
+    """(origin, xyz, normal, uv, faces, error_m) of one terrain tile at grid ``stride`` (see
+    :func:`_heightmap_tiles`)."""
+    r0, r1, c0, c1 = rows.start, rows.stop, cols.start, cols.stop  # inclusive grid corners
+    hc = h[r0:r1 + 1:stride, c0:c1 + 1:stride]
+    gx, gy = np.meshgrid(xs[c0:c1 + 1:stride], ys[r0:r1 + 1:stride])
+    grid = np.stack([gx, gy, hc], axis=-1)  # (rows, cols, 3)
+    a, b = grid[:-1, :-1].reshape(-1, 3), grid[:-1, 1:].reshape(-1, 3)
+    c, d = grid[1:, :-1].reshape(-1, 3), grid[1:, 1:].reshape(-1, 3)
+    tri = np.concatenate([np.stack([c, a, d], 1), np.stack([a, b, d], 1)])  # (F, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    error_m = 0.0
+    if stride > 1:
+        # vertical gap between the full grid and this coarse surface at every full grid point
+        fine = h[r0:r1 + 1, c0:c1 + 1]
+        v, u = (np.mgrid[0:fine.shape[0], 0:fine.shape[1]] / stride)
+        i, j = np.minimum(v.astype(int), hc.shape[0] - 2), np.minimum(u.astype(int), hc.shape[1] - 2)
+        fv, fu = v - i, u - j
+        ha, hb, hcc, hd = hc[i, j], hc[i, j + 1], hc[i + 1, j], hc[i + 1, j + 1]
+        coarse = np.where(fu >= fv, ha + fu * (hb - ha) + fv * (hd - hb), ha + fv * (hcc - ha) + fu * (hd - hcc))
+        error_m = float(np.abs(fine - coarse).max())
+        # skirts: vertical strips hanging from the tile's edges, both windings, hide the cracks
+        # (at most error_m high) where a coarse tile meets a finer neighbour
+        depth = error_m + 0.05
+        edges = [(grid[0, :-1], grid[0, 1:], n[len(a):].reshape(grid.shape[0] - 1, -1, 3)[0]),
+                 (grid[-1, :-1], grid[-1, 1:], n[:len(a)].reshape(grid.shape[0] - 1, -1, 3)[-1]),
+                 (grid[:-1, 0], grid[1:, 0], n[:len(a)].reshape(grid.shape[0] - 1, -1, 3)[:, 0]),
+                 (grid[:-1, -1], grid[1:, -1], n[len(a):].reshape(grid.shape[0] - 1, -1, 3)[:, -1])]
+        skirt, skirt_n = [], []
+        for p, q, en in edges:
+            p2, q2 = p - [0, 0, depth], q - [0, 0, depth]
+            for t in (np.stack([p, q, q2], 1), np.stack([p, q2, p2], 1)):
+                skirt += [t, t[:, ::-1]]
+                skirt_n += [en, en]
+        tri = np.concatenate([tri, *skirt])
+        n = np.concatenate([n, *skirt_n])
+    xyz = tri.reshape(-1, 3)
+    uv = np.stack([0.5 * scl[0] * xyz[:, 0] - 0.5, -0.5 * scl[1] * xyz[:, 1] - 0.5], axis=1)
+    origin = np.round([(xs[c0] + xs[c1]) / 2, (ys[r0] + ys[r1]) / 2, 0.0], 3)  # as printed
+    faces = np.arange(len(xyz), dtype=np.int32).reshape(-1, 3)
+    return origin, xyz - origin, np.repeat(n, 3, axis=0), uv, faces, error_m
+
+
+def _heightmap_tiles(heightmap: Heightmap, mat: _Material, tile_cells: int, levels: int):
+    """Yield (ix, iy, level, origin_xyz, xyz, normal, uv, faces, error_m) of the terrain in tiles.
+
+    Level 0 has the triangles MuJoCo draws for an hfield (``mjr_uploadHField``): per cell with
+    corners a = (row r, col c), b = (r, c + 1), c' = (r + 1, c), d = (r + 1, c + 1) the triangles
+    (c', a, d) and (a, b, d), counter-clockwise from above, each with its face normal (flat
+    shading: vertices are not shared), at the heights MuJoCo compiles. Level k keeps every 2**k-th
+    grid point (same triangulation), adds skirts along the tile edges, and reports the largest
+    vertical gap to level 0 as its error. Texture coordinates are MuJoCo's 2D texgen of the
+    hfield's local x, y (``settexture``): s = sx x / 2 - 1/2 and t = -sy y / 2 - 1/2 with
+    sx, sy = texrepeat (texuniform) or texrepeat / half size. The hfield's sides and bottom are not
+    drawn (scenes hide them behind their rim).
+    """
+    h = heightmap.compiled_heights_m()
+    nrow, ncol = h.shape
+    hx, hy = heightmap.half_size_xy_m
+    xs, ys = np.linspace(-hx, hx, ncol), np.linspace(-hy, hy, nrow)
+    scl = np.array(mat.texrepeat, float)
+    if not mat.texuniform:
+        scl = scl / np.array([hx, hy])
+    for iy, r0 in enumerate(range(0, nrow - 1, tile_cells)):
+        for ix, c0 in enumerate(range(0, ncol - 1, tile_cells)):
+            r1, c1 = min(r0 + tile_cells, nrow - 1), min(c0 + tile_cells, ncol - 1)
+            for level in range(levels + 1):
+                stride = 2 ** level
+                if (r1 - r0) % stride or (c1 - c0) % stride or (r1 - r0) // stride < 2 or (c1 - c0) // stride < 2:
+                    break
+                yield (ix, iy, level, *_heightmap_tile(h, xs, ys, slice(r0, r1), slice(c0, c1), stride, scl))
+
+
 def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessellation: Tessellation,
-                       tile_m: float = DEFAULT_TILE_M) -> VisualBatches:
+                       tile_m: float = DEFAULT_TILE_M, heightmap: Heightmap | None = None,
+                       heightmap_material: str = "ground", heightmap_tile_cells: int = 32,
+                       lod_levels: int = DEFAULT_LOD_LEVELS) -> VisualBatches:
     """Merge the drawable static geoms into visual-only meshes, one per (material, class, tile).
 
     Args:
@@ -454,30 +581,70 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
         tessellation: the scene's ``<quality numslices numstacks numquads>``.
         tile_m: tile edge in metres; geoms are assigned to tiles (centred on multiples of
             ``tile_m``) by their position's x and y.
+        heightmap: the scene's terrain (its hfield geom centred on the origin), drawn as
+            ``heightmap_tile_cells`` x ``heightmap_tile_cells`` cell mesh tiles of class ``ground``
+            with ``heightmap_material`` (a 2D texture or none), named ``terrain_<ix>_<iy>``;
+            the caller hides the hfield geom itself. MuJoCo always draws a whole hfield (131k
+            triangles for outdoor's 257 x 257 grid); tiles let the renderer cull what is out of view.
+        lod_levels: coarser versions of every batch (:func:`lod_tessellations`; terrain: every
+            2**k-th grid point), named ``<batch>__lod<k>``, written hidden (``rgba`` alpha 0) with
+            their geometric error in metres as the custom numeric ``lod_error_m:<geom name>``;
+            :class:`~simvo.sim.render.FrustumCuller` draws one level per batch. A level that
+            would not have fewer triangles than the one before is not written.
 
     Returns:
         :class:`VisualBatches`; deterministic for the same inputs.
+
+    Raises:
+        ConfigError: the heightmap's material is unknown or has a cube texture.
     """
     table = _MaterialTable(assets)
+    out = VisualBatches()
+    mesh_xml: list[str] = []
+    lod_xml: list[str] = []
+
+    def emit(name: str, level: int, cls: str, material: str, origin, xyz, normal, uv, faces, error_m: float) -> None:
+        lod = _lod_name(name, level)
+        file = f"batch/{lod}.msh"
+        out.assets[file] = _msh_bytes(xyz, normal, uv, faces)
+        # shell inertia: always defined for open or overlapping surfaces (no mass in the worldbody anyway)
+        mesh_xml.append(f'<mesh name="{lod}" file="{file}" inertia="shell"/>')
+        hidden = ' rgba="0.5 0.5 0.5 0"' if level else ""
+        out.world_xml.append(f'<geom name="{lod}" class="{cls}" type="mesh" mesh="{lod}" material="{material}" '
+                             f'pos="{origin[0]:.3f} {origin[1]:.3f} 0" contype="0" conaffinity="0" '
+                             f'group="{VISUAL_BATCH_GROUP}"{hidden}/>')
+        if level:
+            lod_xml.append(f'<numeric name="{LOD_NUMERIC_PREFIX}{lod}" data="{error_m:.4f}"/>')
+        else:
+            out.num_triangles += len(faces)
+
+    if heightmap is not None:
+        mat = table.get(heightmap_material)
+        if mat is None or mat.kind == "cube":
+            raise ConfigError(f"terrain material {heightmap_material!r} is unknown or cube-textured: "
+                              "terrain tiles reproduce 2D textures only")
+        for ix, iy, level, origin, xyz, normal, uv, faces, err in _heightmap_tiles(
+                heightmap, mat, int(heightmap_tile_cells), int(lod_levels)):
+            emit(f"terrain_{ix}_{iy}", level, "ground", mat.name, origin, xyz, normal,
+                 uv if mat.kind == "2d" else None, faces, err)
+
     meshes = _mesh_templates(tuple((f, assets[f]) for f in MESH_FILES if f in assets))
-    shapes = {"sphere": sphere_template(tessellation.slices, tessellation.stacks),
-              "ellipsoid": sphere_template(tessellation.slices, tessellation.stacks),
-              "cylinder": cylinder_template(tessellation.slices), "box": box_template(tessellation.quads),
-              "cylinder_open": cylinder_template(tessellation.slices, capped=False)}
+    levels = lod_tessellations(tessellation, int(lod_levels))
+    shapes = [{"sphere": sphere_template(t.slices, t.stacks), "ellipsoid": sphere_template(t.slices, t.stacks),
+               "cylinder": cylinder_template(t.slices), "box": box_template(t.quads),
+               "cylinder_open": cylinder_template(t.slices, capped=False)} for t in levels]
     groups: dict[tuple, list[GeomSpec]] = {}
     for g in geoms:
         mat = table.get(g.material)
         if mat is None or (mat.kind == "2d" and g.gtype != "box"):
             continue  # unknown material or 2D mapping not reproduced
-        drawable = g.gtype in shapes or (g.gtype == "mesh" and g.mesh in meshes)
+        drawable = g.gtype in shapes[0] or (g.gtype == "mesh" and g.mesh in meshes)
         if not drawable:
             continue
         # tiles centred on multiples of tile_m: a scene centred on the origin is not cut in four
         key = (mat.name, g.cls, int(np.floor(g.pos[0] / tile_m + 0.5)), int(np.floor(g.pos[1] / tile_m + 0.5)))
         groups.setdefault(key, []).append(g)
 
-    out = VisualBatches()
-    mesh_xml = []
     for (mat_name, cls, ix, iy), members in groups.items():
         mat = table.get(members[0].material)
         origin = np.array([ix * tile_m, iy * tile_m, 0.0])
@@ -485,29 +652,30 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
         for g in members:
             shape = g.mesh if g.gtype == "mesh" else g.gtype
             by_shape.setdefault("cylinder_open" if shape == "cylinder" and not g.capped else shape, []).append(g)
-        xyz, normal, uv, faces, base = [], [], [], [], 0
-        for shape, same in by_shape.items():
-            mesh = meshes.get(shape) if same[0].gtype == "mesh" else None
-            tmpl = mesh.template if mesh is not None else shapes[shape]
-            v, n, t = _instances(same, tmpl, mesh, mat, origin)
-            nv = tmpl.xyz.shape[0]
-            faces.append((tmpl.faces[None] + base + nv * np.arange(len(same))[:, None, None]).reshape(-1, 3))
-            xyz.append(v.reshape(-1, 3))
-            normal.append(n.reshape(-1, 3))
-            if t is not None:
-                uv.append(t.reshape(-1, 2))
-            base += nv * len(same)
-        name = f"batch_{mat_name}_{cls}_{ix}_{iy}"
-        file = f"batch/{name}.msh"
-        all_faces = np.concatenate(faces)
-        out.assets[file] = _msh_bytes(np.concatenate(xyz), np.concatenate(normal),
-                                      np.concatenate(uv) if uv else None, all_faces)
-        # shell inertia: always defined for open or overlapping surfaces (no mass in the worldbody anyway)
-        mesh_xml.append(f'<mesh name="{name}" file="{file}" inertia="shell"/>')
-        out.world_xml.append(f'<geom name="{name}" class="{cls}" type="mesh" mesh="{name}" material="{mat_name}" '
-                             f'pos="{origin[0]:.3f} {origin[1]:.3f} 0" contype="0" conaffinity="0" '
-                             f'group="{VISUAL_BATCH_GROUP}"/>')
+        previous_faces = None
+        for level, (tess, level_shapes) in enumerate(zip(levels, shapes)):
+            xyz, normal, uv, faces, base, error_m = [], [], [], [], 0, 0.0
+            for shape, same in by_shape.items():
+                mesh = meshes.get(shape) if same[0].gtype == "mesh" else None
+                tmpl = mesh.template if mesh is not None else level_shapes[shape]
+                v, n, t = _instances(same, tmpl, mesh, mat, origin)
+                nv = tmpl.xyz.shape[0]
+                faces.append((tmpl.faces[None] + base + nv * np.arange(len(same))[:, None, None]).reshape(-1, 3))
+                xyz.append(v.reshape(-1, 3))
+                normal.append(n.reshape(-1, 3))
+                if t is not None:
+                    uv.append(t.reshape(-1, 2))
+                base += nv * len(same)
+                if level and mesh is None:
+                    size = max(float(np.max(_scale_of(g)[:2 if shape.startswith("cylinder") else 3])) for g in same)
+                    error_m = max(error_m, size * _unit_error(shape, tess.slices, tess.stacks))
+            all_faces = np.concatenate(faces)
+            if previous_faces is not None and len(all_faces) >= previous_faces:
+                break
+            previous_faces = len(all_faces)
+            emit(f"batch_{mat_name}_{cls}_{ix}_{iy}", level, cls, mat_name, origin, np.concatenate(xyz),
+                 np.concatenate(normal), np.concatenate(uv) if uv else None, all_faces, error_m)
         out.batched_names.update(g.name for g in members)
-        out.num_triangles += len(all_faces)
     out.asset_xml = table.asset_xml + mesh_xml
+    out.custom_xml = lod_xml
     return out

@@ -128,19 +128,32 @@ class Heightmap:
         coords = np.stack([row.ravel(), col.ravel()])
         return ndimage.map_coordinates(self.heights_m, coords, order=1, mode="nearest").reshape(row.shape)
 
-    def hfield_xml(self, name: str, material: str, base_depth_m: float = 5.0) -> tuple[str, str]:
-        """(asset XML, geom XML) of this terrain as a MuJoCo hfield of class ``ground``."""
+    def _elevation(self) -> tuple[float, float, np.ndarray]:
+        """(lowest height m, height span m, (nrow, ncol) elevation fractions as written to the XML)."""
         h = self.heights_m
-        lo, hi = float(h.min()), float(h.max())
-        span = max(hi - lo, 1e-3)
-        normalized = (h - lo) / span
-        elevation = " ".join(f"{v:.4f}" for v in normalized[::-1].ravel())
-        nrow, ncol = h.shape
+        lo = _rounded(h.min(), 3)[0]  # the geom's z as printed
+        span = _rounded(max(float(h.max()) - lo, 1e-3), 3)[0]
+        return lo, span, np.clip(np.round((h - lo) / span, 4), 0.0, 1.0)
+
+    def compiled_heights_m(self) -> np.ndarray:
+        """(nrow, ncol) heights of the grid points as MuJoCo compiles :meth:`hfield_xml` (the
+        elevation text has 4 decimals: up to ~1 cm from :attr:`heights_m` on a 100 m span)."""
+        lo, span, frac = self._elevation()
+        return lo + frac.astype(np.float32).astype(float) * span
+
+    def hfield_xml(self, name: str, material: str, base_depth_m: float = 5.0,
+                   group: int | None = None) -> tuple[str, str]:
+        """(asset XML, geom XML) of this terrain as a MuJoCo hfield of class ``ground``
+        (in geom ``group`` when given: batched scenes draw it through meshes and hide it)."""
+        lo, span, frac = self._elevation()
+        elevation = " ".join(f"{v:.4f}" for v in frac[::-1].ravel())
+        nrow, ncol = frac.shape
         hx, hy = self.half_size_xy_m
         asset = (f'<hfield name="{name}" nrow="{nrow}" ncol="{ncol}" '
                  f'size="{_fmt([hx, hy, span, base_depth_m])}" elevation="{elevation}"/>')
+        grp = "" if group is None else f' group="{int(group)}"'
         geom = (f'<geom name="{name}" class="ground" type="hfield" hfield="{name}" '
-                f'pos="{_fmt([0.0, 0.0, lo])}" material="{material}"/>')
+                f'pos="{_fmt([0.0, 0.0, lo])}" material="{material}"{grp}/>')
         return asset, geom
 
 
@@ -162,15 +175,17 @@ class Layout:
     """What a scene builder produces (see the module docstring); all lengths in metres.
 
     Attributes:
-        asset_xml: children of an extra ``<asset>`` element (hfields), may be empty.
-        world_xml: children of an extra ``<worldbody>`` element written before ``geoms``
-            (the terrain hfield geom).
+        asset_xml: children of an extra ``<asset>`` element, may be empty.
+        world_xml: children of an extra ``<worldbody>`` element written before ``geoms``, may be empty.
         geoms: the static procedural geoms (trees, rocks, houses, streets, buildings) as
             :class:`GeomSpec`; the scene builder writes them and may batch their visuals.
         spawn_xyz: safe start position of a flight, z-up world.
         spawn_yaw_rad: heading at the spawn (about z-up, 0 = north).
         bounds_min_xyz / bounds_max_xyz: box the flights must stay in.
-        heightmap: terrain, or None for a flat ground at ``ground_z_m``.
+        heightmap: terrain, or None for a flat ground at ``ground_z_m``. The scene builder
+            writes it as the hfield geom ``terrain`` of class ``ground`` (physics) and, when it
+            batches visuals, draws it through culled mesh tiles (:mod:`simvo.sim.batching`).
+        terrain_material: material of the terrain.
         ground_z_m: ground height of flat scenes.
         obstacle_ceiling_agl_m: height above the ground over which nothing stands.
     """
@@ -181,6 +196,7 @@ class Layout:
     bounds_max_xyz: tuple[float, float, float]
     obstacle_ceiling_agl_m: float
     heightmap: Heightmap | None = None
+    terrain_material: str = "ground"
     ground_z_m: float = 0.0
     asset_xml: list[str] = field(default_factory=list)
     world_xml: list[str] = field(default_factory=list)
@@ -281,12 +297,10 @@ def build_outdoor(rng: np.random.Generator) -> Layout:
     rim = np.clip((np.maximum(np.abs(gx), np.abs(gy)) - 360.0) / 130.0, 0.0, 1.0)
     heights += 70.0 * rim * rim * (3 - 2 * rim)  # hills along the border hide the world's edge
     terrain = Heightmap(heights_m=heights, half_size_xy_m=(half_m, half_m))
-    asset, ground = terrain.hfield_xml("terrain", material="ground")
     layout = Layout(spawn_xyz=(0.0, 0.0, 20.0), spawn_yaw_rad=0.0,
                     bounds_min_xyz=(-440.0, -440.0, float(heights.min()) + 2.0),
                     bounds_max_xyz=(460.0, 460.0, float(heights.max()) + 150.0),
-                    obstacle_ceiling_agl_m=16.0, heightmap=terrain,
-                    asset_xml=[asset], world_xml=[ground])
+                    obstacle_ceiling_agl_m=16.0, heightmap=terrain, terrain_material="ground")
 
     occupied: list[tuple[float, float, float]] = [(0.0, 0.0, 60.0)]  # (x, y, radius) kept free
 

@@ -26,10 +26,12 @@ DRONE_GEOM_GROUPS = (2, 3)
 #: Geom groups not drawn by default: the drone's, and group 4, the scene geoms kept for physics
 #: only because merged visual meshes draw them (simvo.sim.batching.COLLISION_ONLY_GROUP).
 HIDDEN_GEOM_GROUPS = (*DRONE_GEOM_GROUPS, 4)
+#: Default on-screen error of the levels of detail the renderer may draw, pixels (FrustumCuller).
+DEFAULT_LOD_TOLERANCE_PX = 0.5
 
 
 class FrustumCuller:
-    """Which merged visual meshes (:mod:`simvo.sim.batching`) a camera frame can skip.
+    """Which merged visual meshes (:mod:`simvo.sim.batching`) a camera frame draws, and at what detail.
 
     MuJoCo draws every geom of the scene in every pass (shadow map, colour), whatever the camera
     sees; on llvmpipe the outdoor scene's ~570k triangles then dominate a frame. Batches are
@@ -40,16 +42,24 @@ class FrustumCuller:
     (the shadow it can cast) lies outside that plane too, so no shadow that reaches the image is
     lost. Shadows from lights other than a single directional one keep everything (no culling).
 
-    Skipped geoms are hidden for one ``mjv_updateScene`` by zeroing their ``geom_rgba`` alpha
+    Level of detail: a batch may have coarser twins ``<batch>__lod<k>`` (written hidden, with their
+    geometric error in metres in the custom numeric ``lod_error_m:<name>``). Each frame draws, per
+    batch, the coarsest level whose error, seen from the camera at the distance of the batch's
+    sphere, spans at most ``lod_tolerance_px`` pixels (error x focal length in pixels / distance);
+    None draws full detail only. Fewer triangles far away; near batches keep full detail.
+
+    Geoms are hidden or shown for one ``mjv_updateScene`` by setting their ``geom_rgba`` alpha
     (MuJoCo adds no geom whose alpha is 0) and restored at once; nothing else of the model changes.
 
     Args:
-        model: the compiled model. aspect: image width / height.
+        model: the compiled model. aspect: image width / height. height_px: image height (pixels).
         margin_m: slack added to every sphere radius, metres.
+        lod_tolerance_px: largest on-screen geometric error of a coarser level, pixels; or None.
     """
 
-    def __init__(self, model: mujoco.MjModel, aspect: float, margin_m: float = 1.0):
-        from simvo.sim.batching import VISUAL_BATCH_GROUP
+    def __init__(self, model: mujoco.MjModel, aspect: float, margin_m: float = 1.0, height_px: int | None = None,
+                 lod_tolerance_px: float | None = None):
+        from simvo.sim.batching import LOD_NUMERIC_PREFIX, LOD_SUFFIX, VISUAL_BATCH_GROUP
 
         self.model = model
         self.aspect = float(aspect)
@@ -60,6 +70,24 @@ class FrustumCuller:
         self.centres_xyz = model.geom_pos[ids] + np.einsum("nij,nj->ni", R, aabb[:, :3])
         self.radii_m = np.linalg.norm(aabb[:, 3:], axis=1) + float(margin_m)
         self._alpha = model.geom_rgba[ids, 3].copy()
+        self._shown_alpha = np.where(self._alpha > 0, self._alpha, 1.0)
+        # level-of-detail groups: level 0 is the batch itself, level k its twin <batch>__lod<k>
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or "" for g in ids]
+        bases, self.levels = [], np.zeros(ids.size, np.int64)
+        for i, name in enumerate(names):
+            base, sep, level = name.rpartition(LOD_SUFFIX)
+            if sep and level.isdigit():
+                bases.append(base)
+                self.levels[i] = int(level)
+            else:
+                bases.append(name)
+        _, self.group_of = np.unique(np.array(bases, dtype=object).astype(str), return_inverse=True)
+        self.lod_error_m = np.zeros(ids.size)
+        for i in np.flatnonzero(self.levels):
+            nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, LOD_NUMERIC_PREFIX + names[i])
+            self.lod_error_m[i] = model.numeric_data[model.numeric_adr[nid]] if nid >= 0 else np.inf
+        self.height_px = None if height_px is None else int(height_px)
+        self.lod_tolerance_px = None if lod_tolerance_px is None else float(lod_tolerance_px)
         self.shadow_dir = None  # unit direction the light travels, when shadows must be kept
         self.enabled = ids.size > 0
         if self.enabled and model.vis.quality.shadowsize > 0:
@@ -88,19 +116,34 @@ class FrustumCuller:
             outside &= swept < -self.radii_m[:, None]
         return ~outside.any(axis=1)
 
-    def hide(self, data: mujoco.MjData, camera_id: int) -> np.ndarray | None:
-        """Zero the alpha of the batches camera ``camera_id`` cannot see; returns their indices."""
+    def detail_levels(self, T_world_glcam: np.ndarray, fovy_deg: float) -> np.ndarray:
+        """(n,) bool: the geoms at the level of detail their batch is drawn at from this camera."""
+        chosen = np.zeros(self.group_of.max() + 1 if self.group_of.size else 0, np.int64)
+        if self.lod_tolerance_px is not None and self.height_px is not None:
+            focal_px = 0.5 * self.height_px / np.tan(np.deg2rad(fovy_deg) / 2.0)
+            dist_m = np.maximum(np.linalg.norm(self.centres_xyz - T_world_glcam[:3, 3], axis=1) - self.radii_m, 1e-3)
+            fine_enough = self.lod_error_m * focal_px / dist_m <= self.lod_tolerance_px
+            np.maximum.at(chosen, self.group_of[fine_enough], self.levels[fine_enough])
+        return self.levels == chosen[self.group_of]
+
+    def draw_mask(self, T_world_glcam: np.ndarray, fovy_deg: float) -> np.ndarray:
+        """(n,) bool: the geoms drawn for a camera at ``T_world_glcam``: in view, at their batch's level."""
+        return self.visible(T_world_glcam, fovy_deg) & self.detail_levels(T_world_glcam, fovy_deg)
+
+    def hide(self, data: mujoco.MjData, camera_id: int) -> bool:
+        """Show the geoms camera ``camera_id`` draws and hide the rest (until :meth:`restore`)."""
         if not self.enabled:
-            return None
+            return False
         T = np.eye(4)
         T[:3, :3] = data.cam_xmat[camera_id].reshape(3, 3)
         T[:3, 3] = data.cam_xpos[camera_id]
-        skipped = np.flatnonzero(~self.visible(T, float(self.model.cam_fovy[camera_id])))
-        self.model.geom_rgba[self.geom_ids[skipped], 3] = 0.0
-        return skipped
+        draw = self.draw_mask(T, float(self.model.cam_fovy[camera_id]))
+        self.model.geom_rgba[self.geom_ids, 3] = np.where(draw, self._shown_alpha, 0.0)
+        return True
 
-    def restore(self, skipped: np.ndarray) -> None:
-        self.model.geom_rgba[self.geom_ids[skipped], 3] = self._alpha[skipped]
+    def restore(self, changed: bool = True) -> None:
+        if changed:
+            self.model.geom_rgba[self.geom_ids, 3] = self._alpha
 
 
 @dataclass
@@ -131,10 +174,14 @@ class OffscreenRenderer:
         fog: draw the model's fog (MuJoCo's default is off; simvo's conditions use it).
         cull: skip the merged visual meshes that cannot touch the image (:class:`FrustumCuller`);
             the pixels are the same, fewer triangles are drawn.
+        lod_tolerance_px: with ``cull``, draw each batch at the coarsest level of detail whose
+            geometric error spans at most this many pixels (:class:`FrustumCuller`); None: full
+            detail everywhere (pixel-identical to ``cull=False``).
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 20000,
-                 hidden_geom_groups: tuple[int, ...] = HIDDEN_GEOM_GROUPS, fog: bool = True, cull: bool = True):
+                 hidden_geom_groups: tuple[int, ...] = HIDDEN_GEOM_GROUPS, fog: bool = True, cull: bool = True,
+                 lod_tolerance_px: float | None = DEFAULT_LOD_TOLERANCE_PX):
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise ConfigError(
                 f"render size {width}x{height} exceeds the model's offscreen buffer "
@@ -157,7 +204,8 @@ class OffscreenRenderer:
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
         self._zbuf = np.empty((self.height, self.width), np.float32)
-        self._culler = FrustumCuller(model, self.width / self.height) if cull else None
+        self._culler = (FrustumCuller(model, self.width / self.height, height_px=self.height,
+                                      lod_tolerance_px=lod_tolerance_px) if cull else None)
         extent = model.stat.extent
         self.znear_m = float(model.vis.map.znear * extent)
         self.zfar_m = float(model.vis.map.zfar * extent)
@@ -170,13 +218,13 @@ class OffscreenRenderer:
 
     def _update(self, data: mujoco.MjData, camera: str | int, segmentation: bool) -> None:
         self._cam.fixedcamid = camera if isinstance(camera, int) else self.camera_id(camera)
-        culled = self._culler.hide(data, self._cam.fixedcamid) if self._culler is not None else None
+        culled = self._culler.hide(data, self._cam.fixedcamid) if self._culler is not None else False
         try:
             mujoco.mjv_updateScene(self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL,
                                    self._scene)
         finally:
-            if culled is not None:
-                self._culler.restore(culled)
+            if culled:
+                self._culler.restore()
         self._scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = self._fog and not segmentation
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
         self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation

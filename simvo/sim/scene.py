@@ -269,15 +269,21 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
         tessellation = batching.Tessellation(slices=recipe.slices[0], stacks=recipe.slices[1], quads=_NUMQUADS)
         scene_file = f"{name}/{name}.xml"  # its hand-written static geoms are batched too
         static = batching.static_geoms_from_mjcf(assets[scene_file])
-        visuals = batching.batch_static_geoms([*layout.geoms, *static], assets, tessellation, tile_m=batch_tile_m)
+        visuals = batching.batch_static_geoms([*layout.geoms, *static], assets, tessellation, tile_m=batch_tile_m,
+                                              heightmap=layout.heightmap, heightmap_material=layout.terrain_material)
         assets.update(visuals.assets)
         static_batched = visuals.batched_names & {g.name for g in static}
         if static_batched:
             assets[scene_file] = batching.hide_geoms_in_mjcf(assets[scene_file], static_batched, hidden)
-    world_xml = [*layout.world_xml,
+    terrain_asset, terrain_geom = [], []
+    if layout.heightmap is not None:  # physics always; drawn by its batched tiles when batching
+        a, g = layout.heightmap.hfield_xml("terrain", material=layout.terrain_material,
+                                           group=hidden if batch else None)
+        terrain_asset, terrain_geom = [a], [g]
+    world_xml = [*terrain_geom, *layout.world_xml,
                  *(g.xml(group=hidden if g.name in visuals.batched_names else None) for g in layout.geoms),
                  *visuals.world_xml]
-    asset_xml = [*layout.asset_xml, *visuals.asset_xml]
+    asset_xml = [*terrain_asset, *layout.asset_xml, *visuals.asset_xml]
     spawn = np.array(layout.spawn_xyz, dtype=float)
     qpos = np.concatenate([spawn, [np.cos(layout.spawn_yaw_rad / 2), 0, 0, np.sin(layout.spawn_yaw_rad / 2)]])
     lines = [f'<mujoco model="simvo_{name}">',
@@ -292,6 +298,8 @@ def build_scene(name: str = "ci_small", condition: str = "sunny", season: str = 
         lines += ["  <asset>", *("    " + a for a in asset_xml), "  </asset>"]
     if world_xml:
         lines += ["  <worldbody>", *("    " + g for g in world_xml), "  </worldbody>"]
+    if visuals.custom_xml:
+        lines += ["  <custom>", *("    " + c for c in visuals.custom_xml), "  </custom>"]
     hover = " ".join(f"{HOVER_THRUST_N:.6f}" for _ in range(4))
     lines += ["  <keyframe>",
               f'    <key name="hover" qpos="{" ".join(f"{v:.6f}" for v in qpos)}" ctrl="{hover}"/>',
