@@ -518,7 +518,7 @@ def test_levels_of_detail_are_hidden_twins_with_their_error():
         assert m.mesh_facenum[m.geom_dataid[i]] < m.mesh_facenum[m.geom_dataid[finer]]
         assert m.geom_user[i, 0] == m.geom_user[finer, 0]  # same segmentation class
         error = m.numeric(batching.LOD_NUMERIC_PREFIX + names[i]).data[0]
-        assert 0 <= error < 10.0  # metres; the largest: coarse terrain where the rim hills meet at a corner
+        assert 0 <= error < 20.0  # metres; the largest (13.5): stride-8 terrain where the rim hills meet at a corner
 
 
 def test_unit_errors_of_coarse_tessellations():
@@ -526,8 +526,25 @@ def test_unit_errors_of_coarse_tessellations():
     assert batching._unit_error("cylinder", 6, 2) == pytest.approx(1 - np.cos(np.pi / 6))
     assert batching._unit_error("sphere", 14, 8) < batching._unit_error("sphere", 7, 4) < 0.5
     assert batching._unit_error("box", 4, 2) == 0.0
-    assert batching.lod_tessellations(batching.Tessellation(14, 8, 4), 2) == [
-        batching.Tessellation(14, 8, 4), batching.Tessellation(7, 4, 1), batching.Tessellation(4, 2, 1)]
+    assert batching.lod_tessellations(batching.Tessellation(14, 8, 4), 3) == [
+        batching.Tessellation(14, 8, 4), batching.Tessellation(10, 6, 1), batching.Tessellation(7, 4, 1),
+        batching.Tessellation(4, 2, 1)]
+    with pytest.raises(ConfigError):
+        batching.lod_tessellations(batching.Tessellation(14, 8, 4), 4)
+
+
+def test_mesh_levels_of_detail_use_the_coarser_cones_and_measure_their_error():
+    from simvo.sim.scene import _read_assets
+
+    meshes = batching._mesh_templates(tuple(_read_assets(["common/trees.xml"]).items()))
+    assert batching._mesh_level(meshes, "conifer_s", 1) == "conifer_s__lod1"
+    assert batching._mesh_level(meshes, "conifer_s", 3) == "conifer_s__lod2"  # the coarsest there is
+    assert batching._mesh_level(meshes, "conifer_s", 0) == "conifer_s"
+    # conifer_s (base radius 1.4 m, height 4.5 m): the 12-gon's corners between two hexagon corners
+    # stand r (1 - cos 30 deg) outside the hexagon's edge, seen along the tilted face's normal
+    r, h = 1.4, 4.5
+    expected = r * (1 - np.cos(np.pi / 6)) * h / np.hypot(h, r * np.cos(np.pi / 6))
+    assert batching._mesh_lod_error(meshes["conifer_s"], meshes["conifer_s__lod1"]) == pytest.approx(expected, rel=1e-3)
 
 
 def test_terrain_levels_report_their_largest_gap_and_carry_skirts():
@@ -584,4 +601,4 @@ def test_levels_of_detail_change_few_pixels_and_draw_fewer_triangles():
             drawn_full = tris[full._culler.geom_ids[full._culler.draw_mask(T, fovy)]].sum()
             drawn_lod = tris[lod._culler.geom_ids[lod._culler.draw_mask(T, fovy)]].sum()
             assert drawn_lod < 0.7 * drawn_full
-            assert lod._culler.levels[lod._culler.draw_mask(T, fovy)].max() == 2  # the coarsest level is used
+            assert lod._culler.levels[lod._culler.draw_mask(T, fovy)].max() >= 2  # coarse levels are used

@@ -74,11 +74,13 @@ COLLISION_ONLY_GROUP = 4
 #: Default tile edge in metres: merged meshes never span more than this on the ground.
 DEFAULT_TILE_M = 250.0
 #: Coarser levels of detail written per batch (:func:`lod_tessellations`).
-DEFAULT_LOD_LEVELS = 2
+DEFAULT_LOD_LEVELS = 3
 #: Name suffix of a batch's level-of-detail geom and mesh: ``<batch>__lod<k>``.
 LOD_SUFFIX = "__lod"
 #: Prefix of the custom numeric holding a level-of-detail geom's geometric error in metres.
 LOD_NUMERIC_PREFIX = "lod_error_m:"
+#: Name prefix of the terrain's mesh tiles (``terrain_<ix>_<iy>``).
+TERRAIN_PREFIX = "terrain_"
 #: MJCF files whose ``<mesh>`` assets batched mesh geoms may reference.
 MESH_FILES = ("common/trees.xml",)
 
@@ -463,11 +465,18 @@ def hide_geoms_in_mjcf(xml: bytes, names: set[str], group: int = COLLISION_ONLY_
     return ET.tostring(root, encoding="utf-8")
 
 
+#: Size of each level's tessellation relative to the scene's (numslices, numstacks), level 1 on.
+LOD_SCALES = (0.7, 0.5, 0.3)
+
+
 def lod_tessellations(base: Tessellation, levels: int) -> list[Tessellation]:
-    """``base`` and ``levels`` coarser tessellations: level k divides ``numslices`` and ``numstacks``
-    by 2**k (at least 4 and 2: an octahedron-like bipyramid) and draws box faces as one quad."""
-    return [base, *(Tessellation(slices=max(4, base.slices >> k), stacks=max(2, base.stacks >> k), quads=1)
-                    for k in range(1, levels + 1))]
+    """``base`` and ``levels`` coarser tessellations: level k scales ``numslices`` and ``numstacks``
+    by :data:`LOD_SCALES` [k - 1] (at least 4 and 2: an octahedron-like bipyramid; stacks even)
+    and draws box faces as one quad. outdoor's (14, 8): (10, 6), (7, 4), (4, 2)."""
+    if not 0 <= levels <= len(LOD_SCALES):
+        raise ConfigError(f"lod_levels must be 0..{len(LOD_SCALES)}, got {levels}")
+    return [base, *(Tessellation(slices=max(4, round(base.slices * f)), stacks=max(2, 2 * round(base.stacks * f / 2)),
+                                 quads=1) for f in LOD_SCALES[:levels])]
 
 
 @functools.lru_cache(maxsize=32)
@@ -487,6 +496,26 @@ def _unit_error(shape: str, slices: int, stacks: int) -> float:
     if shape in ("cylinder", "cylinder_open"):
         return float(1.0 - np.cos(np.pi / slices))
     return 0.0
+
+
+def _mesh_lod_error(fine: _MeshTemplate, coarse: _MeshTemplate) -> float:
+    """How far the fine mesh's vertices stand outside the coarse (convex) one, metres, geom frame."""
+    a = fine.pos + fine.template.xyz @ fine.rot.T
+    b = coarse.pos + coarse.template.xyz @ coarse.rot.T
+    tri = b[coarse.template.faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    ok = np.linalg.norm(n, axis=1) > 1e-12
+    n = n[ok] / np.linalg.norm(n[ok], axis=1, keepdims=True)
+    outside = np.einsum("vfc,fc->vf", a[:, None, :] - tri[ok, 0][None], n)
+    return float(max(outside.max(axis=1).max(), 0.0))
+
+
+def _mesh_level(meshes: dict[str, _MeshTemplate], name: str, level: int) -> str:
+    """The mesh drawn for ``name`` at ``level``: its coarsest ``<name>__lod<k>`` twin with k <= level."""
+    for k in range(level, 0, -1):
+        if _lod_name(name, k) in meshes:
+            return _lod_name(name, k)
+    return name
 
 
 def _lod_name(name: str, level: int) -> str:
@@ -625,7 +654,7 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
                               "terrain tiles reproduce 2D textures only")
         for ix, iy, level, origin, xyz, normal, uv, faces, err in _heightmap_tiles(
                 heightmap, mat, int(heightmap_tile_cells), int(lod_levels)):
-            emit(f"terrain_{ix}_{iy}", level, "ground", mat.name, origin, xyz, normal,
+            emit(f"{TERRAIN_PREFIX}{ix}_{iy}", level, "ground", mat.name, origin, xyz, normal,
                  uv if mat.kind == "2d" else None, faces, err)
 
     meshes = _mesh_templates(tuple((f, assets[f]) for f in MESH_FILES if f in assets))
@@ -656,7 +685,7 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
         for level, (tess, level_shapes) in enumerate(zip(levels, shapes)):
             xyz, normal, uv, faces, base, error_m = [], [], [], [], 0, 0.0
             for shape, same in by_shape.items():
-                mesh = meshes.get(shape) if same[0].gtype == "mesh" else None
+                mesh = meshes.get(_mesh_level(meshes, shape, level)) if same[0].gtype == "mesh" else None
                 tmpl = mesh.template if mesh is not None else level_shapes[shape]
                 v, n, t = _instances(same, tmpl, mesh, mat, origin)
                 nv = tmpl.xyz.shape[0]
@@ -669,6 +698,8 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
                 if level and mesh is None:
                     size = max(float(np.max(_scale_of(g)[:2 if shape.startswith("cylinder") else 3])) for g in same)
                     error_m = max(error_m, size * _unit_error(shape, tess.slices, tess.stacks))
+                elif level:  # meshes are scaled per asset: the error is in metres already
+                    error_m = max(error_m, _mesh_lod_error(meshes[shape], mesh))
             all_faces = np.concatenate(faces)
             if previous_faces is not None and len(all_faces) >= previous_faces:
                 break

@@ -55,10 +55,12 @@ class FrustumCuller:
         model: the compiled model. aspect: image width / height. height_px: image height (pixels).
         margin_m: slack added to every sphere radius, metres.
         lod_tolerance_px: largest on-screen geometric error of a coarser level, pixels; or None.
+        sun: the renderer's :class:`SunShadow`: batches outside its shadow box cast nothing, so
+            out of view they are skipped even where their shadow would fall into the view.
     """
 
     def __init__(self, model: mujoco.MjModel, aspect: float, margin_m: float = 1.0, height_px: int | None = None,
-                 lod_tolerance_px: float | None = None):
+                 lod_tolerance_px: float | None = None, sun: "SunShadow | None" = None):
         from simvo.sim.batching import LOD_NUMERIC_PREFIX, LOD_SUFFIX, VISUAL_BATCH_GROUP
 
         self.model = model
@@ -88,6 +90,7 @@ class FrustumCuller:
             self.lod_error_m[i] = model.numeric_data[model.numeric_adr[nid]] if nid >= 0 else np.inf
         self.height_px = None if height_px is None else int(height_px)
         self.lod_tolerance_px = None if lod_tolerance_px is None else float(lod_tolerance_px)
+        self.sun = sun
         self.shadow_dir = None  # unit direction the light travels, when shadows must be kept
         self.enabled = ids.size > 0
         if self.enabled and model.vis.quality.shadowsize > 0:
@@ -111,10 +114,18 @@ class FrustumCuller:
         n_world = n_cam @ T_world_glcam[:3, :3].T  # (5, 3) inward normals
         dist = (self.centres_xyz - T_world_glcam[:3, 3]) @ n_world.T  # (n, 5)
         outside = dist < -self.radii_m[:, None]
-        if self.shadow_dir is not None:
-            swept = dist + (self._sweep_m[:, None] * (n_world @ self.shadow_dir)[None, :])
-            outside &= swept < -self.radii_m[:, None]
-        return ~outside.any(axis=1)
+        if self.shadow_dir is None:
+            return ~outside.any(axis=1)
+        in_view = ~outside.any(axis=1)
+        swept = dist + (self._sweep_m[:, None] * (n_world @ self.shadow_dir)[None, :])
+        casts_into_view = ~(outside & (swept < -self.radii_m[:, None])).any(axis=1)
+        if self.sun is not None and self.sun.enabled:
+            # only what lies in the shadow map's box casts: within the box's circumscribed
+            # cylinder around the light direction through its centre
+            rel = self.centres_xyz - self.sun.centre_xyz(T_world_glcam)
+            off_axis = np.linalg.norm(rel - np.outer(rel @ self.shadow_dir, self.shadow_dir), axis=1)
+            casts_into_view &= off_axis <= np.sqrt(2.0) * self.sun.half_width_m + self.radii_m
+        return in_view | casts_into_view
 
     def detail_levels(self, T_world_glcam: np.ndarray, fovy_deg: float) -> np.ndarray:
         """(n,) bool: the geoms at the level of detail their batch is drawn at from this camera."""
@@ -130,20 +141,75 @@ class FrustumCuller:
         """(n,) bool: the geoms drawn for a camera at ``T_world_glcam``: in view, at their batch's level."""
         return self.visible(T_world_glcam, fovy_deg) & self.detail_levels(T_world_glcam, fovy_deg)
 
-    def hide(self, data: mujoco.MjData, camera_id: int) -> bool:
-        """Show the geoms camera ``camera_id`` draws and hide the rest (until :meth:`restore`)."""
+    def hide(self, T_world_glcam: np.ndarray, fovy_deg: float) -> bool:
+        """Show the geoms a camera at ``T_world_glcam`` draws and hide the rest (until :meth:`restore`)."""
         if not self.enabled:
             return False
-        T = np.eye(4)
-        T[:3, :3] = data.cam_xmat[camera_id].reshape(3, 3)
-        T[:3, 3] = data.cam_xpos[camera_id]
-        draw = self.draw_mask(T, float(self.model.cam_fovy[camera_id]))
+        draw = self.draw_mask(T_world_glcam, fovy_deg)
         self.model.geom_rgba[self.geom_ids, 3] = np.where(draw, self._shown_alpha, 0.0)
         return True
 
     def restore(self, changed: bool = True) -> None:
         if changed:
             self.model.geom_rgba[self.geom_ids, 3] = self._alpha
+
+
+class SunShadow:
+    """Keeps a directional sun's shadow map around the camera, and the terrain out of it.
+
+    MuJoCo fits a directional light's shadow map into an orthographic box of half-width
+    ``vis.map.shadowclip x stat.extent`` (100 m in simvo's scenes) centred on the light's
+    position, which the scene files fix above the world origin: flights a few hundred metres out
+    had no shadows at all. Each frame, the light's position in the abstract scene (a per-frame
+    copy; the light's direction, which alone sets its shading, is unchanged) is moved so that the
+    box is centred ``lead`` x half-width ahead of the camera, along its horizontal view
+    direction, and ``back_m`` up-light of that point.
+
+    The terrain tiles (:data:`simvo.sim.batching.TERRAIN_PREFIX`) are drawn but cast no shadow
+    (``mjCAT_DECOR`` for the frame): an open height-field surface shadowing itself through the
+    ~10 cm texels of the map covers the ground in shadow acne, and hills do not shade one another
+    at Mid-Air's sun elevations (their own slopes are shaded by the light's direction).
+
+    Args:
+        model: the compiled model. lead: box centre ahead of the camera, in box half-widths.
+        back_m: distance from the box centre back towards the sun, metres (inside the depth range).
+    """
+
+    def __init__(self, model: mujoco.MjModel, lead: float = 0.6, back_m: float = 500.0):
+        from simvo.sim.batching import TERRAIN_PREFIX
+
+        self.half_width_m = float(model.vis.map.shadowclip * model.stat.extent)
+        self.lead, self.back_m = float(lead), float(back_m)
+        names = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) or "" for i in range(model.ngeom))
+        self.noncasting = frozenset(i for i, n in enumerate(names) if n.startswith(TERRAIN_PREFIX))
+        casting = model.light_castshadow.astype(bool) & model.light_active.astype(bool)
+        directional = (model.light_type == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+                       if hasattr(model, "light_type") else model.light_directional.astype(bool))
+        self.enabled = bool(model.vis.quality.shadowsize > 0 and (casting & directional).any())
+
+    def centre_xyz(self, T_world_glcam: np.ndarray) -> np.ndarray:
+        """(3,) centre of the shadow box for a camera at ``T_world_glcam`` (OpenGL axes)."""
+        forward = -T_world_glcam[:3, 2]
+        horizontal = np.array([forward[0], forward[1], 0.0])
+        norm = np.linalg.norm(horizontal)
+        ahead = horizontal / norm if norm > 1e-6 else np.zeros(3)
+        return T_world_glcam[:3, 3] + self.lead * self.half_width_m * ahead
+
+    def apply(self, scene: mujoco.MjvScene, T_world_glcam: np.ndarray) -> None:
+        """Move the directional shadow-casting lights of ``scene`` and mark the terrain non-casting."""
+        if not self.enabled:
+            return
+        centre = self.centre_xyz(T_world_glcam)
+        for i in range(scene.nlight):
+            light = scene.lights[i]
+            if light.castshadow and light.type == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL:
+                d = np.asarray(light.dir, float)
+                light.pos[:] = centre - self.back_m * d / np.linalg.norm(d)
+        if self.noncasting:
+            for i in range(scene.ngeom):
+                g = scene.geoms[i]
+                if g.objtype == mujoco.mjtObj.mjOBJ_GEOM and g.objid in self.noncasting:
+                    g.category = mujoco.mjtCatBit.mjCAT_DECOR
 
 
 @dataclass
@@ -204,8 +270,9 @@ class OffscreenRenderer:
         self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._rgb = np.empty((self.height, self.width, 3), np.uint8)
         self._zbuf = np.empty((self.height, self.width), np.float32)
+        self._sun = SunShadow(model)
         self._culler = (FrustumCuller(model, self.width / self.height, height_px=self.height,
-                                      lod_tolerance_px=lod_tolerance_px) if cull else None)
+                                      lod_tolerance_px=lod_tolerance_px, sun=self._sun) if cull else None)
         extent = model.stat.extent
         self.znear_m = float(model.vis.map.znear * extent)
         self.zfar_m = float(model.vis.map.zfar * extent)
@@ -218,13 +285,19 @@ class OffscreenRenderer:
 
     def _update(self, data: mujoco.MjData, camera: str | int, segmentation: bool) -> None:
         self._cam.fixedcamid = camera if isinstance(camera, int) else self.camera_id(camera)
-        culled = self._culler.hide(data, self._cam.fixedcamid) if self._culler is not None else False
+        cid = self._cam.fixedcamid
+        T = np.eye(4)
+        T[:3, :3] = data.cam_xmat[cid].reshape(3, 3)
+        T[:3, 3] = data.cam_xpos[cid]
+        culled = self._culler.hide(T, float(self.model.cam_fovy[cid])) if self._culler is not None else False
         try:
             mujoco.mjv_updateScene(self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL,
                                    self._scene)
         finally:
             if culled:
                 self._culler.restore()
+        if not segmentation:
+            self._sun.apply(self._scene, T)
         self._scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = self._fog and not segmentation
         self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
         self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
