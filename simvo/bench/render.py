@@ -4,11 +4,15 @@ Both sides draw the same content and write the same files per frame (colour JPEG
 depth PNG), along the same camera path (the ci_small default flight's first seconds):
 
 * simvo: the scene's MJCF through :class:`~simvo.sim.render.OffscreenRenderer` (EGL on Mesa
-  llvmpipe here), colour and depth from one pass.
+  llvmpipe here), colour and depth from one pass, with its defaults: merged meshes culled to
+  the view, levels of detail within 0.5 px of full detail, the sun's shadow box on the camera.
+  Quality ``full`` is each scene's own look (outdoor: 2048 px shadow map and 4x multisampling,
+  which on llvmpipe cost about 4x); ``fast`` draws neither.
 * PyBullet: the scene's primitive geoms (boxes, spheres, capsules, cylinders, the ground plane
   as a large box; a height field as its bounding box, stated in the table) rebuilt in PyBullet,
   rendered with ``getCameraImage`` and its TinyRenderer (``ER_TINY_RENDERER``, the CPU
-  renderer), same 90 degree field of view and image size.
+  renderer), same 90 degree field of view and image size, no shadows, no anti-aliasing: the
+  like-for-like simvo rows are ``fast`` (ci_small's ``full`` has neither either).
 
 Real-time factor = frames per second / 25 (the Mid-Air camera rate).
 """

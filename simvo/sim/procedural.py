@@ -282,7 +282,7 @@ def build_outdoor(rng: np.random.Generator) -> Layout:
     Terrain: 257 x 257 grid (3.9 m spacing), three octaves of smooth noise (18 m at ~250 m,
     7 m at ~100 m, 2 m at ~35 m wavelength), flattened into a clearing of radius 40 m at z = 0
     around the spawn, rising by 70 m over the outer 130 m so that the world's edge is hidden.
-    About 1800 trees in noise-shaped forest patches (60 % conifers), 120 rocks, 8 houses.
+    About 3400 trees in noise-shaped forest patches (60 % conifers), 120 rocks, 8 houses.
     Nothing stands higher than 16 m above the ground, so flights above that are obstacle-free.
     """
     half_m, n = 500.0, 257

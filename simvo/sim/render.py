@@ -167,8 +167,9 @@ class SunShadow:
 
     The terrain tiles (:data:`simvo.sim.batching.TERRAIN_PREFIX`) are drawn but cast no shadow
     (``mjCAT_DECOR`` for the frame): an open height-field surface shadowing itself through the
-    ~10 cm texels of the map covers the ground in shadow acne, and hills do not shade one another
-    at Mid-Air's sun elevations (their own slopes are shaded by the light's direction).
+    ~10 cm texels of the map covers the ground in shadow acne. Slopes turned from the sun stay
+    dark (the light's direction shades them); one hill's cast shadow on another is lost, which
+    matters only for a low sun (``sunset``).
 
     Args:
         model: the compiled model. lead: box centre ahead of the camera, in box half-widths.
