@@ -374,27 +374,42 @@ def _scale_of(g: GeomSpec) -> np.ndarray:
     return np.array(s[:3])
 
 
-def _instances(geoms: list[GeomSpec], tmpl: _Template, mesh: _MeshTemplate | None, mat: _Material,
-               origin_xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+@dataclass(frozen=True)
+class _Poses:
+    """Where geoms sharing a template stand: positions relative to the batch origin (N, 3),
+    rotations (N, 3, 3) and the unit shape's scale (N, 3) of each; computed once for every level."""
+
+    pos: np.ndarray
+    R: np.ndarray
+    scale: np.ndarray
+
+    @classmethod
+    def of(cls, geoms: list[GeomSpec], origin_xyz: np.ndarray) -> "_Poses":
+        quats = np.array([g.quat if g.quat is not None else (1.0, 0.0, 0.0, 0.0) for g in geoms], float)
+        scale = np.array([_scale_of(g) if g.size is not None else np.ones(3) for g in geoms])
+        return cls(np.array([g.pos for g in geoms], float) - origin_xyz, _rotations(quats), scale)
+
+
+def _instances(poses: _Poses, tmpl: _Template, mesh: _MeshTemplate | None,
+               mat: _Material) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """World vertices (relative to origin), normals and texture coordinates of geoms sharing ``tmpl``."""
-    pos = np.array([g.pos for g in geoms], float) - origin_xyz
-    R = _rotations(np.array([g.quat if g.quat is not None else (1.0, 0.0, 0.0, 0.0) for g in geoms], float))
+    pos, R = poses.pos, poses.R
     if mesh is not None:
         local = mesh.pos + tmpl.xyz @ mesh.rot.T
         xyz = pos[:, None, :] + np.einsum("nij,vj->nvi", R, local)
         normal = np.einsum("nij,vj->nvi", R, tmpl.normal @ mesh.rot.T)
         scale = None
     else:
-        scale = np.array([_scale_of(g) for g in geoms])  # (N, 3)
+        scale = poses.scale
         xyz = pos[:, None, :] + np.einsum("nij,nvj->nvi", R, tmpl.xyz[None] * scale[:, None, :])
         n = tmpl.normal[None] / scale[:, None, :]
         normal = np.einsum("nij,nvj->nvi", R, n / np.linalg.norm(n, axis=2, keepdims=True))
     if mat.kind == "none":
         uv = None
     elif mat.kind == "cube":
-        uv = np.broadcast_to(tmpl.cube_uv, (len(geoms), *tmpl.cube_uv.shape))
+        uv = np.broadcast_to(tmpl.cube_uv, (len(pos), *tmpl.cube_uv.shape))
     else:  # 2D on boxes: per-face coordinates times texrepeat (times size x, y if texuniform)
-        r = np.broadcast_to(np.array(mat.texrepeat, float), (len(geoms), 2))
+        r = np.broadcast_to(np.array(mat.texrepeat, float), (len(pos), 2))
         if mat.texuniform:
             r = r * scale[:, :2]
         uv = tmpl.face_uv[None] * r[:, None, :]
@@ -681,13 +696,17 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
         for g in members:
             shape = g.mesh if g.gtype == "mesh" else g.gtype
             by_shape.setdefault("cylinder_open" if shape == "cylinder" and not g.capped else shape, []).append(g)
+        poses = {shape: _Poses.of(same, origin) for shape, same in by_shape.items()}
+        # the size that scales a unit shape's tessellation error: largest radius (round), length (box)
+        sizes = {shape: float(np.max(p.scale[:, :2] if shape.startswith("cylinder") else p.scale))
+                 for shape, p in poses.items()}
         previous_faces = None
         for level, (tess, level_shapes) in enumerate(zip(levels, shapes)):
             xyz, normal, uv, faces, base, error_m = [], [], [], [], 0, 0.0
             for shape, same in by_shape.items():
                 mesh = meshes.get(_mesh_level(meshes, shape, level)) if same[0].gtype == "mesh" else None
                 tmpl = mesh.template if mesh is not None else level_shapes[shape]
-                v, n, t = _instances(same, tmpl, mesh, mat, origin)
+                v, n, t = _instances(poses[shape], tmpl, mesh, mat)
                 nv = tmpl.xyz.shape[0]
                 faces.append((tmpl.faces[None] + base + nv * np.arange(len(same))[:, None, None]).reshape(-1, 3))
                 xyz.append(v.reshape(-1, 3))
@@ -696,8 +715,7 @@ def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessella
                     uv.append(t.reshape(-1, 2))
                 base += nv * len(same)
                 if level and mesh is None:
-                    size = max(float(np.max(_scale_of(g)[:2 if shape.startswith("cylinder") else 3])) for g in same)
-                    error_m = max(error_m, size * _unit_error(shape, tess.slices, tess.stacks))
+                    error_m = max(error_m, sizes[shape] * _unit_error(shape, tess.slices, tess.stacks))
                 elif level:  # meshes are scaled per asset: the error is in metres already
                     error_m = max(error_m, _mesh_lod_error(meshes[shape], mesh))
             all_faces = np.concatenate(faces)
