@@ -527,8 +527,8 @@ def test_unit_errors_of_coarse_tessellations():
     assert batching._unit_error("sphere", 14, 8) < batching._unit_error("sphere", 7, 4) < 0.5
     assert batching._unit_error("box", 4, 2) == 0.0
     assert batching.lod_tessellations(batching.Tessellation(14, 8, 4), 3) == [
-        batching.Tessellation(14, 8, 4), batching.Tessellation(10, 6, 1), batching.Tessellation(7, 4, 1),
-        batching.Tessellation(4, 2, 1)]
+        batching.Tessellation(14, 8, 4), batching.Tessellation(10, 6, 4), batching.Tessellation(7, 4, 4),
+        batching.Tessellation(4, 2, 4)]
     with pytest.raises(ConfigError):
         batching.lod_tessellations(batching.Tessellation(14, 8, 4), 4)
 
@@ -602,3 +602,23 @@ def test_levels_of_detail_change_few_pixels_and_draw_fewer_triangles():
             drawn_lod = tris[lod._culler.geom_ids[lod._culler.draw_mask(T, fovy)]].sum()
             assert drawn_lod < 0.7 * drawn_full
             assert lod._culler.levels[lod._culler.draw_mask(T, fovy)].max() >= 2  # coarse levels are used
+
+
+def test_levels_of_detail_leave_boxes_as_they_are():
+    """Boxes keep their quads at every level: MuJoCo lights and fogs per vertex, so one quad per
+    face would shade a street under the camera differently (measured: up to 6/255 at 256 px)."""
+    from simvo.sim.render import OffscreenRenderer
+
+    b = scene("urban")
+    m = b.model
+    names = [m.geom(i).name for i in range(m.ngeom)]
+    for i, n in enumerate(names):
+        if batching.LOD_SUFFIX in n:  # only batches with round shapes get coarser twins
+            assert m.mesh_facenum[m.geom_dataid[i]] < m.mesh_facenum[m.geom_dataid[m.geom(n.split(batching.LOD_SUFFIX)[0]).id]]
+    assert not any(batching.LOD_SUFFIX in n for n in names if "_road_" in n or "_building_" in n)
+    drone = drone_from_model(m)
+    data = mujoco.MjData(m)
+    data.qpos[drone.qpos_adr:drone.qpos_adr + 7] = [0.0, 0.0, 15.0, 1.0, 0.0, 0.0, 0.0]  # down the street
+    mujoco.mj_forward(m, data)
+    with OffscreenRenderer(m, 64, 64, lod_tolerance_px=None) as full, OffscreenRenderer(m, 64, 64) as lod:
+        np.testing.assert_array_equal(lod.render(data, "color_left").color_rgb, full.render(data, "color_left").color_rgb)

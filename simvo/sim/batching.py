@@ -42,7 +42,8 @@ terrain is drawn instead as square mesh tiles with the triangles, face normals a
 coordinates MuJoCo uses for the hfield (``_heightmap_tiles``), which the renderer can cull.
 
 Levels of detail: every batch (and terrain tile) gets coarser twins ``<batch>__lod<k>``
-(:func:`lod_tessellations`; terrain: every 2**k-th grid point plus edge skirts), written hidden
+(:func:`lod_tessellations`: round shapes coarser, boxes as they are; terrain: every 2**k-th
+grid point plus edge skirts), written hidden
 (``rgba`` alpha 0, so any plain MuJoCo renderer draws full detail only) with their geometric error
 in metres as a custom numeric; :class:`~simvo.sim.render.FrustumCuller` picks one level per batch
 and frame from the error's size on screen.
@@ -486,12 +487,14 @@ LOD_SCALES = (0.7, 0.5, 0.3)
 
 def lod_tessellations(base: Tessellation, levels: int) -> list[Tessellation]:
     """``base`` and ``levels`` coarser tessellations: level k scales ``numslices`` and ``numstacks``
-    by :data:`LOD_SCALES` [k - 1] (at least 4 and 2: an octahedron-like bipyramid; stacks even)
-    and draws box faces as one quad. outdoor's (14, 8): (10, 6), (7, 4), (4, 2)."""
+    by :data:`LOD_SCALES` [k - 1] (at least 4 and 2: an octahedron-like bipyramid; stacks even).
+    outdoor's (14, 8): (10, 6), (7, 4), (4, 2). Boxes keep their ``numquads``: their shape is exact
+    at any subdivision, but MuJoCo lights and fogs per vertex, so fewer quads change the shading
+    of a large face (a street) even near the camera, which no geometric error measures."""
     if not 0 <= levels <= len(LOD_SCALES):
         raise ConfigError(f"lod_levels must be 0..{len(LOD_SCALES)}, got {levels}")
     return [base, *(Tessellation(slices=max(4, round(base.slices * f)), stacks=max(2, 2 * round(base.stacks * f / 2)),
-                                 quads=1) for f in LOD_SCALES[:levels])]
+                                 quads=base.quads) for f in LOD_SCALES[:levels])]
 
 
 @functools.lru_cache(maxsize=32)
