@@ -65,6 +65,7 @@ class FrustumCuller:
 
         self.model = model
         self.aspect = float(aspect)
+        self._normals_cam: dict[float, np.ndarray] = {}
         ids = np.flatnonzero((model.geom_group == VISUAL_BATCH_GROUP) & (model.geom_bodyid == 0))
         self.geom_ids = ids
         R = geo.quat_to_rotmat(model.geom_quat[ids]).reshape(-1, 3, 3)
@@ -88,6 +89,7 @@ class FrustumCuller:
         for i in np.flatnonzero(self.levels):
             nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, LOD_NUMERIC_PREFIX + names[i])
             self.lod_error_m[i] = model.numeric_data[model.numeric_adr[nid]] if nid >= 0 else np.inf
+        self._has_levels = bool(self.levels.any())
         self.height_px = None if height_px is None else int(height_px)
         self.lod_tolerance_px = None if lod_tolerance_px is None else float(lod_tolerance_px)
         self.sun = sun
@@ -105,13 +107,18 @@ class FrustumCuller:
             elif casting.size:
                 self.enabled = False
 
+    def _plane_normals_cam(self, fovy_deg: float) -> np.ndarray:
+        """(5, 3) inward unit normals of the side, top, bottom and near planes, camera frame."""
+        if fovy_deg not in self._normals_cam:
+            ty = np.tan(np.deg2rad(fovy_deg) / 2.0)
+            tx = ty * self.aspect
+            n = np.array([[-1.0, 0.0, -tx], [1.0, 0.0, -tx], [0.0, -1.0, -ty], [0.0, 1.0, -ty], [0.0, 0.0, -1.0]])
+            self._normals_cam[fovy_deg] = n / np.linalg.norm(n, axis=1, keepdims=True)
+        return self._normals_cam[fovy_deg]
+
     def visible(self, T_world_glcam: np.ndarray, fovy_deg: float) -> np.ndarray:
         """(n,) bool: batches that may touch the image of a camera at ``T_world_glcam`` (OpenGL axes)."""
-        ty = np.tan(np.deg2rad(fovy_deg) / 2.0)
-        tx = ty * self.aspect
-        n_cam = np.array([[-1.0, 0.0, -tx], [1.0, 0.0, -tx], [0.0, -1.0, -ty], [0.0, 1.0, -ty], [0.0, 0.0, -1.0]])
-        n_cam /= np.linalg.norm(n_cam, axis=1, keepdims=True)
-        n_world = n_cam @ T_world_glcam[:3, :3].T  # (5, 3) inward normals
+        n_world = self._plane_normals_cam(float(fovy_deg)) @ T_world_glcam[:3, :3].T  # (5, 3) inward normals
         dist = (self.centres_xyz - T_world_glcam[:3, 3]) @ n_world.T  # (n, 5)
         outside = dist < -self.radii_m[:, None]
         if self.shadow_dir is None:
@@ -129,12 +136,13 @@ class FrustumCuller:
 
     def detail_levels(self, T_world_glcam: np.ndarray, fovy_deg: float) -> np.ndarray:
         """(n,) bool: the geoms at the level of detail their batch is drawn at from this camera."""
-        chosen = np.zeros(self.group_of.max() + 1 if self.group_of.size else 0, np.int64)
-        if self.lod_tolerance_px is not None and self.height_px is not None:
-            focal_px = 0.5 * self.height_px / np.tan(np.deg2rad(fovy_deg) / 2.0)
-            dist_m = np.maximum(np.linalg.norm(self.centres_xyz - T_world_glcam[:3, 3], axis=1) - self.radii_m, 1e-3)
-            fine_enough = self.lod_error_m * focal_px / dist_m <= self.lod_tolerance_px
-            np.maximum.at(chosen, self.group_of[fine_enough], self.levels[fine_enough])
+        if not self._has_levels or self.lod_tolerance_px is None or self.height_px is None:
+            return self.levels == 0
+        chosen = np.zeros(self.group_of.max() + 1, np.int64)
+        focal_px = 0.5 * self.height_px / np.tan(np.deg2rad(fovy_deg) / 2.0)
+        dist_m = np.maximum(np.linalg.norm(self.centres_xyz - T_world_glcam[:3, 3], axis=1) - self.radii_m, 1e-3)
+        fine_enough = self.lod_error_m * focal_px / dist_m <= self.lod_tolerance_px
+        np.maximum.at(chosen, self.group_of[fine_enough], self.levels[fine_enough])
         return self.levels == chosen[self.group_of]
 
     def draw_mask(self, T_world_glcam: np.ndarray, fovy_deg: float) -> np.ndarray:
