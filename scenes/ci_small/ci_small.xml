@@ -6,7 +6,9 @@
 -->
 <mujoco>
   <worldbody>
-    <geom name="ground" class="ground" type="plane" pos="0 0 0" size="30 30 1" material="ground_checker"/>
+    <!-- size z: the spacing of the grid MuJoCo draws the plane with (3 m: 144 quads; 1 m drew 1024
+         for the same image, measured at most 2/255 apart, and cost 13 % of a 64 px frame) -->
+    <geom name="ground" class="ground" type="plane" pos="0 0 0" size="30 30 3" material="ground_checker"/>
 
     <!-- obstacles near the ci_small_short flight (clearance >= 4 m from its path) -->
     <geom name="box_a" class="obstacle" type="box" pos="-8 -2 1.25" size="1.5 1.5 1.25" material="ci_box_a"/>
