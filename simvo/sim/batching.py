@@ -497,6 +497,13 @@ def lod_tessellations(base: Tessellation, levels: int) -> list[Tessellation]:
                                  quads=base.quads) for f in LOD_SCALES[:levels])]
 
 
+def _face_planes(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(unit normals (F', 3), a point on each (F', 3)) of the non-degenerate triangles (F, 3, 3)."""
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    ok = np.linalg.norm(n, axis=1) > 1e-12
+    return n[ok] / np.linalg.norm(n[ok], axis=1, keepdims=True), tri[ok, 0]
+
+
 @functools.lru_cache(maxsize=32)
 def _unit_error(shape: str, slices: int, stacks: int) -> float:
     """Largest distance from a unit shape's true surface to its tessellation (metres per metre of size).
@@ -506,11 +513,8 @@ def _unit_error(shape: str, slices: int, stacks: int) -> float:
     """
     if shape in ("sphere", "ellipsoid"):
         t = sphere_template(slices, stacks)
-        tri = t.xyz[t.faces]
-        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        ok = np.linalg.norm(n, axis=1) > 1e-12
-        n = n[ok] / np.linalg.norm(n[ok], axis=1, keepdims=True)
-        return float(1.0 - np.abs(np.einsum("fc,fc->f", n, tri[ok, 0])).min())
+        n, p = _face_planes(t.xyz[t.faces])
+        return float(1.0 - np.abs(np.einsum("fc,fc->f", n, p)).min())
     if shape in ("cylinder", "cylinder_open"):
         return float(1.0 - np.cos(np.pi / slices))
     return 0.0
@@ -520,11 +524,8 @@ def _mesh_lod_error(fine: _MeshTemplate, coarse: _MeshTemplate) -> float:
     """How far the fine mesh's vertices stand outside the coarse (convex) one, metres, geom frame."""
     a = fine.pos + fine.template.xyz @ fine.rot.T
     b = coarse.pos + coarse.template.xyz @ coarse.rot.T
-    tri = b[coarse.template.faces]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    ok = np.linalg.norm(n, axis=1) > 1e-12
-    n = n[ok] / np.linalg.norm(n[ok], axis=1, keepdims=True)
-    outside = np.einsum("vfc,fc->vf", a[:, None, :] - tri[ok, 0][None], n)
+    n, p = _face_planes(b[coarse.template.faces])
+    outside = np.einsum("vfc,fc->vf", a[:, None, :] - p[None], n)
     return float(max(outside.max(axis=1).max(), 0.0))
 
 
@@ -540,11 +541,10 @@ def _lod_name(name: str, level: int) -> str:
     return name if level == 0 else f"{name}{LOD_SUFFIX}{level}"
 
 
-def _heightmap_tile(h: np.ndarray, xs: np.ndarray, ys: np.ndarray, rows: slice, cols: slice, stride: int,
-                    scl: np.ndarray):
-    """(origin, xyz, normal, uv, faces, error_m) of one terrain tile at grid ``stride`` (see
-    :func:`_heightmap_tiles`)."""
-    r0, r1, c0, c1 = rows.start, rows.stop, cols.start, cols.stop  # inclusive grid corners
+def _heightmap_tile(h: np.ndarray, xs: np.ndarray, ys: np.ndarray, r0: int, r1: int, c0: int, c1: int,
+                    stride: int, scl: np.ndarray):
+    """(origin, xyz, normal, uv, faces, error_m) of the terrain tile between grid rows r0..r1 and
+    columns c0..c1 (inclusive) at grid ``stride`` (see :func:`_heightmap_tiles`)."""
     hc = h[r0:r1 + 1:stride, c0:c1 + 1:stride]
     gx, gy = np.meshgrid(xs[c0:c1 + 1:stride], ys[r0:r1 + 1:stride])
     grid = np.stack([gx, gy, hc], axis=-1)  # (rows, cols, 3)
@@ -566,10 +566,11 @@ def _heightmap_tile(h: np.ndarray, xs: np.ndarray, ys: np.ndarray, rows: slice, 
         # skirts: vertical strips hanging from the tile's edges, both windings, hide the cracks
         # (at most error_m high) where a coarse tile meets a finer neighbour
         depth = error_m + 0.05
-        edges = [(grid[0, :-1], grid[0, 1:], n[len(a):].reshape(grid.shape[0] - 1, -1, 3)[0]),
-                 (grid[-1, :-1], grid[-1, 1:], n[:len(a)].reshape(grid.shape[0] - 1, -1, 3)[-1]),
-                 (grid[:-1, 0], grid[1:, 0], n[:len(a)].reshape(grid.shape[0] - 1, -1, 3)[:, 0]),
-                 (grid[:-1, -1], grid[1:, -1], n[len(a):].reshape(grid.shape[0] - 1, -1, 3)[:, -1])]
+        cells = (grid.shape[0] - 1, grid.shape[1] - 1, 3)
+        n_cad, n_abd = n[:len(a)].reshape(cells), n[len(a):].reshape(cells)  # per cell, per triangle
+        # each edge segment with the normal of the triangle of its cell that holds it
+        edges = [(grid[0, :-1], grid[0, 1:], n_abd[0]), (grid[-1, :-1], grid[-1, 1:], n_cad[-1]),
+                 (grid[:-1, 0], grid[1:, 0], n_cad[:, 0]), (grid[:-1, -1], grid[1:, -1], n_abd[:, -1])]
         skirt, skirt_n = [], []
         for p, q, en in edges:
             p2, q2 = p - [0, 0, depth], q - [0, 0, depth]
@@ -612,7 +613,7 @@ def _heightmap_tiles(heightmap: Heightmap, mat: _Material, tile_cells: int, leve
                 stride = 2 ** level
                 if (r1 - r0) % stride or (c1 - c0) % stride or (r1 - r0) // stride < 2 or (c1 - c0) // stride < 2:
                     break
-                yield (ix, iy, level, *_heightmap_tile(h, xs, ys, slice(r0, r1), slice(c0, c1), stride, scl))
+                yield (ix, iy, level, *_heightmap_tile(h, xs, ys, r0, r1, c0, c1, stride, scl))
 
 
 def batch_static_geoms(geoms: list[GeomSpec], assets: dict[str, bytes], tessellation: Tessellation,

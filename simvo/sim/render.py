@@ -30,6 +30,14 @@ HIDDEN_GEOM_GROUPS = (*DRONE_GEOM_GROUPS, 4)
 DEFAULT_LOD_TOLERANCE_PX = 0.5
 
 
+def _shadow_lights(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """(ids of the active shadow-casting lights, whether each is directional)."""
+    casting = np.flatnonzero(model.light_castshadow.astype(bool) & model.light_active.astype(bool))
+    if hasattr(model, "light_type"):
+        return casting, model.light_type[casting] == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+    return casting, model.light_directional[casting].astype(bool)
+
+
 class FrustumCuller:
     """Which merged visual meshes (:mod:`simvo.sim.batching`) a camera frame draws, and at what detail.
 
@@ -84,7 +92,8 @@ class FrustumCuller:
                 self.levels[i] = int(level)
             else:
                 bases.append(name)
-        _, self.group_of = np.unique(np.array(bases, dtype=object).astype(str), return_inverse=True)
+        group_names, self.group_of = np.unique(np.array(bases, dtype=str), return_inverse=True)
+        self._num_groups = group_names.size
         self.lod_error_m = np.zeros(ids.size)
         for i in np.flatnonzero(self.levels):
             nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, LOD_NUMERIC_PREFIX + names[i])
@@ -96,9 +105,7 @@ class FrustumCuller:
         self.shadow_dir = None  # unit direction the light travels, when shadows must be kept
         self.enabled = ids.size > 0
         if self.enabled and model.vis.quality.shadowsize > 0:
-            casting = np.flatnonzero(model.light_castshadow.astype(bool) & model.light_active.astype(bool))
-            directional = (model.light_type[casting] == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
-                           if hasattr(model, "light_type") else model.light_directional[casting].astype(bool))
+            casting, directional = _shadow_lights(model)
             if casting.size == 1 and directional.all() and model.light_dir[casting[0], 2] < -0.05:
                 d = model.light_dir[casting[0]].astype(float)
                 self.shadow_dir = d / np.linalg.norm(d)
@@ -121,9 +128,9 @@ class FrustumCuller:
         n_world = self._plane_normals_cam(float(fovy_deg)) @ T_world_glcam[:3, :3].T  # (5, 3) inward normals
         dist = (self.centres_xyz - T_world_glcam[:3, 3]) @ n_world.T  # (n, 5)
         outside = dist < -self.radii_m[:, None]
-        if self.shadow_dir is None:
-            return ~outside.any(axis=1)
         in_view = ~outside.any(axis=1)
+        if self.shadow_dir is None:
+            return in_view
         swept = dist + (self._sweep_m[:, None] * (n_world @ self.shadow_dir)[None, :])
         casts_into_view = ~(outside & (swept < -self.radii_m[:, None])).any(axis=1)
         if self.sun is not None and self.sun.enabled:
@@ -138,7 +145,7 @@ class FrustumCuller:
         """(n,) bool: the geoms at the level of detail their batch is drawn at from this camera."""
         if not self._has_levels or self.lod_tolerance_px is None or self.height_px is None:
             return self.levels == 0
-        chosen = np.zeros(self.group_of.max() + 1, np.int64)
+        chosen = np.zeros(self._num_groups, np.int64)
         focal_px = 0.5 * self.height_px / np.tan(np.deg2rad(fovy_deg) / 2.0)
         dist_m = np.maximum(np.linalg.norm(self.centres_xyz - T_world_glcam[:3, 3], axis=1) - self.radii_m, 1e-3)
         fine_enough = self.lod_error_m * focal_px / dist_m <= self.lod_tolerance_px
@@ -157,9 +164,9 @@ class FrustumCuller:
         self.model.geom_rgba[self.geom_ids, 3] = np.where(draw, self._shown_alpha, 0.0)
         return True
 
-    def restore(self, changed: bool = True) -> None:
-        if changed:
-            self.model.geom_rgba[self.geom_ids, 3] = self._alpha
+    def restore(self) -> None:
+        """Undo :meth:`hide`: every batch's alpha as compiled."""
+        self.model.geom_rgba[self.geom_ids, 3] = self._alpha
 
 
 class SunShadow:
@@ -191,10 +198,8 @@ class SunShadow:
         self.lead, self.back_m = float(lead), float(back_m)
         names = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) or "" for i in range(model.ngeom))
         self.noncasting = frozenset(i for i, n in enumerate(names) if n.startswith(TERRAIN_PREFIX))
-        casting = model.light_castshadow.astype(bool) & model.light_active.astype(bool)
-        directional = (model.light_type == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
-                       if hasattr(model, "light_type") else model.light_directional.astype(bool))
-        self.enabled = bool(model.vis.quality.shadowsize > 0 and (casting & directional).any())
+        _, directional = _shadow_lights(model)
+        self.enabled = bool(model.vis.quality.shadowsize > 0 and directional.any())
 
     def centre_xyz(self, T_world_glcam: np.ndarray) -> np.ndarray:
         """(3,) centre of the shadow box for a camera at ``T_world_glcam`` (OpenGL axes)."""
