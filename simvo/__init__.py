@@ -8,3 +8,15 @@ import os as _os
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
 __version__ = "0.1.0"
+
+
+def _register_envs() -> None:
+    """``import simvo`` registers the Gymnasium envs (``gymnasium.make("simvo/VONav-v0")``)."""
+    try:
+        from simvo.envs import register_envs
+    except ImportError:  # gymnasium is a dependency; a broken install still imports the rest
+        return
+    register_envs()
+
+
+_register_envs()

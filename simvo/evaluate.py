@@ -55,6 +55,7 @@ from simvo.baselines.runner import BASELINES, baseline_entries, run_baselines
 from simvo.errors import ConfigError, TrajectoryError
 from simvo.metrics import KITTI_LENGTHS_M, AlignmentError, ate, default_step_frames, kitti_drift, rpe
 from simvo.trajectory import Trajectory
+from simvo.training.checkpoints import LoadedModel, load_models  # noqa: F401  (re-exported: simvo.evaluate.load_models)
 
 DOC_FORMAT = "simvo-evaluation"
 
@@ -288,49 +289,7 @@ def truncate_sequence(seq: EvalSequence, max_length_m: float | None) -> EvalSequ
 # ----------------------------------------------------------------------------- models
 
 
-@dataclass
-class LoadedModel:
-    """A checkpoint's model ready to run, with what the report states about it."""
-
-    name: str
-    model: object
-    meta: object
-    preprocess: Callable
-    info: dict
-
-
-def load_models(checkpoints: Sequence, device) -> list[LoadedModel]:
-    """Load every checkpoint (:func:`simvo.training.checkpoints.load_model`); names from the model class
-    (SelfAttentionVO, DeepVO), made unique with the checkpoint name when two share one."""
-    from simvo.data.transforms import resize_rgb
-    from simvo.training.checkpoints import load_model
-
-    loaded = []
-    for path in checkpoints:
-        model, meta = load_model(path, device=device)
-        w, h = meta.preset.input_size_wh
-        norm = meta.normalization
-
-        def preprocess(rgb, _w=w, _h=h, _norm=norm):
-            return _norm.apply_uint8(resize_rgb(rgb, _w, _h))
-
-        info = {"checkpoint": str(path), "model_kind": meta.model_kind, "preset": meta.preset.name,
-                "input_size": f"{w}x{h}", "epoch": meta.epoch, "num_parameters": int(model.num_parameters()),
-                "normalization": norm.to_dict()}
-        loaded.append(LoadedModel(type(model).__name__, model, meta, preprocess, info))
-    counts: dict[str, int] = {}
-    for lm in loaded:
-        counts[lm.name] = counts.get(lm.name, 0) + 1
-    seen: set[str] = set()
-    for lm in loaded:
-        if counts[lm.name] > 1:
-            stem = Path(lm.info["checkpoint"]).stem
-            parent = Path(lm.info["checkpoint"]).parent.name
-            lm.name = f"{lm.name} ({parent}/{stem})" if parent else f"{lm.name} ({stem})"
-        while lm.name in seen:
-            lm.name += "'"
-        seen.add(lm.name)
-    return loaded
+# LoadedModel and load_models live with the checkpoints (simvo.training.checkpoints).
 
 
 def resolve_device(device: str):

@@ -19,8 +19,9 @@ class FlightReport:
     """Outcome of one closed-loop mission.
 
     Attributes:
-        success: the goal was reached (true position within the goal radius).
-        reason: "goal", "crash", "geofence" or "time limit".
+        success: the drone arrived by its estimate and the true position is within the goal radius.
+        reason: the env's outcome: "goal", "missed" (arrived by the estimate, not truly), "crash",
+            "geofence" or "time limit".
         final_true_error_m: true distance from the goal at the end.
         final_nav_error_m: distance between the estimated and the true position at the end.
         distance_flown_m: true path length.
@@ -83,7 +84,6 @@ def fly_mission(mission: str = "ci_small_hop", *, nav_source: str = "vo", checkp
         true_xyz, est_xyz, frames = [info["true_position"]], [info["est_position"]], [env.render()]
         total = 0.0
         max_steps = int(np.ceil(env.mission.time_limit_s / env.dt)) + 1
-        reason = "time limit"
         with tqdm(total=max_steps, desc=f"fly {env.mission.name} ({nav_source})", disable=not show_progress) as bar:
             while True:
                 a = waypoint_policy(obs, cruise_speed_mps=env.mission.cruise_speed_mps, max_speed_mps=lim[0],
@@ -96,12 +96,7 @@ def fly_mission(mission: str = "ci_small_hop", *, nav_source: str = "vo", checkp
                     frames.append(env.render())
                 bar.update(1)
                 if term or trunc:
-                    if info["is_success"]:
-                        reason = "goal"
-                    elif info["collision"]:
-                        reason = "crash"
-                    elif info["reward_terms"].get("geofence"):
-                        reason = "geofence"
+                    reason = info["outcome"]
                     break
         flown = info["distance_flown_m"]
         report = FlightReport(

@@ -222,11 +222,12 @@ def fly(job: Job):
 
 
 def build_trajectory_record(gt, imu_r, gps_r, *, name: str, views: Sequence[str], n_frames: int,
-                            local_positions: dict[str, np.ndarray]):
-    """The :class:`~simvo.io.midair.TrajectoryRecord` of ``n_frames`` camera frames (G = 4(F-1)+1 rows)."""
+                            local_positions: dict[str, np.ndarray], camera_rate_hz: float = CAMERA_RATE_HZ):
+    """The :class:`~simvo.io.midair.TrajectoryRecord` of ``n_frames`` camera frames at ``camera_rate_hz``
+    (G = k (F - 1) + 1 ground-truth rows, k = 100 Hz / camera rate: 4 at Mid-Air's 25 Hz)."""
     from simvo.io import midair
 
-    g_rows = int(GT_RATE_HZ / CAMERA_RATE_HZ) * (n_frames - 1) + 1
+    g_rows = midair.gt_rows_per_frame(camera_rate_hz) * (n_frames - 1) + 1
     return midair.TrajectoryRecord(
         position=gt.position_ned[:g_rows], velocity=gt.velocity_ned[:g_rows],
         acceleration=gt.acceleration_ned[:g_rows], attitude_wxyz=gt.attitude_wxyz[:g_rows],
@@ -237,6 +238,7 @@ def build_trajectory_record(gt, imu_r, gps_r, *, name: str, views: Sequence[str]
         camera_paths={v: [midair.image_relpath(v, name, i) for i in range(n_frames)] for v in views},
         camera_local_positions={v: local_positions.get(v if v.startswith("color") else "color_left", np.zeros(3))
                                 for v in views},
+        camera_rate_hz=float(camera_rate_hz),
     )
 
 

@@ -29,8 +29,10 @@ def test_dt_and_spaces_follow_the_rates():
     assert env.dt == pytest.approx(0.04) and env.frame_skip == 20
     assert set(env.observation_space.spaces) == {"position", "attitude", "velocity", "goal"}
     env.close()
-    with pytest.raises(ConfigError, match="needs a checkpoint"):
-        make(nav_source="vo")
+    vo = make(nav_source="vo")  # the shipped CI checkpoint by default
+    assert vo.checkpoint.endswith("selfattention_small.pt") and vo.metadata["render_fps"] == 25
+    vo.close()
+    assert make(nav_source="groundtruth", camera_rate_hz=50, physics_rate_hz=500, control_rate_hz=250).metadata["render_fps"] == 50
     with pytest.raises(ConfigError):
         make(nav_source="groundtruth", physics_rate_hz=500, control_rate_hz=300)
 
@@ -149,9 +151,10 @@ def test_gps_free_mission_on_vo_ends_within_the_measured_radius():
 
 
 def test_tilt_aided_vo_takes_roll_and_pitch_from_the_attitude_estimate():
-    """With exact VO motions the tilt-aided source is the truth, but for the modelled AHRS tilt error."""
+    """With exact VO motions and an exact attitude estimate the tilt-aided source is the truth;
+    a tilt error of the estimate changes its attitude and nothing of the first step's translation."""
     from simvo import geometry as geo
-    from simvo.envs.navigation import VOTiltAidedSource
+    from simvo.envs.navigation import R_FLU_CAM, SourceInputs, VOTiltAidedSource
 
     rng = np.random.default_rng(0)
     poses = [geo.se3_from_rt(geo.so3_exp(rng.normal(0, 0.2, 3)), rng.normal(0, 5, 3)) for _ in range(6)]
@@ -164,13 +167,189 @@ def test_tilt_aided_vo_takes_roll_and_pitch_from_the_attitude_estimate():
             self.i += 1
             return geo.se3_relative(poses[0], poses[self.i - 1])
 
-    exact = VOTiltAidedSource(ExactEngine, tilt_bias_rad=0.0, tilt_noise_rad=0.0)
-    exact.reset(poses[0], None, np.random.default_rng(1))
+    def inputs(T, tilt_error_rad=0.0):
+        """The frame's source inputs with an attitude estimate off by ``tilt_error_rad`` of roll."""
+        return SourceInputs(None, T[:3, :3] @ R_FLU_CAM.T @ geo.rot_x(tilt_error_rad))
+
+    assert VOTiltAidedSource.needs_truth is False
+    exact = VOTiltAidedSource(ExactEngine)
+    exact.reset(poses[0], inputs(poses[0]), np.random.default_rng(1))
     for T in poses[1:]:
-        np.testing.assert_allclose(exact.update(None, T), T, atol=1e-9)
-    noisy = VOTiltAidedSource(ExactEngine, tilt_bias_rad=0.01, tilt_noise_rad=0.0)
-    noisy.reset(poses[0], None, np.random.default_rng(1))
-    T = noisy.update(None, poses[1])
+        np.testing.assert_allclose(exact.update(inputs(T)), T, atol=1e-9)
+    tilted = VOTiltAidedSource(ExactEngine)
+    tilted.reset(poses[0], inputs(poses[0]), np.random.default_rng(1))
+    T = tilted.update(inputs(poses[1], 0.01))
     np.testing.assert_allclose(T[:3, 3], poses[1][:3, 3], atol=1e-9)  # the first step's translation is VO's
     angle = np.linalg.norm(geo.so3_log(T[:3, :3].T @ poses[1][:3, :3]))
-    assert 0.001 < angle < 0.05  # only the tilt bias
+    assert 0.005 < angle < 0.02  # only the estimate's 0.01 rad roll error
+
+
+# --------------------------------------------------------------------------- the honest nav stack
+
+
+def _dead_reckoning_flight(nav_source: str, seed: int = 0, **kw):
+    """A blind policy on ci_small_hop: it ignores its observation and steers by integrating its
+    own velocity commands from the nominal start. Returns (blind's own position, info)."""
+    env = make(nav_source=nav_source, **kw)
+    obs, info = env.reset(seed=seed)
+    m = env.mission
+    p_self, yaw_self = m.start_xyz.copy(), m.start_yaw_rad
+    wp = 0
+    for _ in range(env.max_steps):
+        rel = m.waypoints_xyz[wp] - p_self
+        if np.linalg.norm(rel) < 0.5:
+            if wp == len(m.waypoints_xyz) - 1:
+                break
+            wp += 1
+            rel = m.waypoints_xyz[wp] - p_self
+        bearing = np.arctan2(rel[1], rel[0]) - yaw_self
+        bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+        speed = min(2.0, np.linalg.norm(rel[:2]))
+        a = np.array([speed * max(0.0, np.cos(bearing)) / env.limits[0], 0.0,
+                      np.clip(rel[2], -1, 1) / env.limits[2], np.clip(2.0 * bearing, -1, 1)])
+        obs, _, term, trunc, info = env.step(a)
+        # integrate exactly what was commanded (the policy's own dead reckoning)
+        yaw_rate = env.limits[3] * a[3]
+        yaw_self += yaw_rate * env.dt
+        from simvo import geometry as geo
+
+        p_self = p_self + env.dt * (geo.rot_z(yaw_self) @ (env.limits[:3] * a[:3]))
+        if term or trunc:
+            break
+    env.close()
+    return p_self, info
+
+
+def test_blind_dead_reckoning_drifts_like_the_navigation_estimate():
+    """Velocity commands are carried out on the *estimated* velocity and heading: a policy that
+    ignores its observation ends as far from where it thinks it is as the nav estimate is from
+    the truth (before the honest stack it ended 0.11 m off while the estimate was 19.7 m off)."""
+    p_blind, info = _dead_reckoning_flight("noisy", noisy_trans_frac=0.25, noisy_rot_rad=0.01)
+    blind_error = float(np.linalg.norm(p_blind - info["true_position"]))
+    assert info["nav_error_m"] > 1.0  # the estimate drifted by metres
+    assert blind_error > 0.5 * info["nav_error_m"]
+    # and on ground truth, dead reckoning is as good as the controller's tracking
+    p_blind, info = _dead_reckoning_flight("groundtruth")
+    assert np.linalg.norm(p_blind - info["true_position"]) < 1.0
+
+
+def test_observation_depends_on_the_estimate_only():
+    """Moving the true drone (same estimate) changes neither the observation nor the waypoint:
+    switching follows the estimated distance, success the true one."""
+    env = make(nav_source="noisy", start_jitter_m=0.5)
+    obs, info = env.reset(seed=5)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.5, 0.0, 0.0, 0.0]))
+    before = env._observation()
+    # teleport the true drone onto the first waypoint; the estimator is not told
+    import mujoco
+
+    adr = env.sim.drone.qpos_adr
+    env.sim.data.qpos[adr:adr + 3] = env.mission.waypoints_xyz[0]
+    mujoco.mj_forward(env.sim.model, env.sim.data)
+    after = env._observation()
+    for k in before:
+        np.testing.assert_array_equal(before[k], after[k])
+    _, _, term, _, info = env.step(np.zeros(4))
+    assert info["true_distance_to_waypoint_m"] < 0.5 and info["est_distance_to_waypoint_m"] > 3.0
+    assert info["waypoint_index"] == 0 and not term  # the drone does not know it is there
+    env.close()
+
+
+def test_the_controller_closes_its_loops_on_the_estimate():
+    env = make(nav_source="noisy", start_jitter_m=0.5)
+    env.reset(seed=2)
+    seen = []
+    compute = env.sim.controller.compute
+
+    def spy(state, setpoint):
+        seen.append((state, env.onboard.estimate(), env.sim.state))
+        return compute(state, setpoint)
+
+    env.sim.controller.compute = spy
+    for _ in range(3):
+        env.step(np.array([0.3, 0.0, 0.1, 0.1]))
+    assert len(seen) == 3 * env.frame_skip // env.steps_per_control
+    for state, est, true in seen:
+        np.testing.assert_array_equal(state.position_xyz, est.position_xyz)
+        np.testing.assert_array_equal(state.velocity_xyz, est.velocity_xyz)
+        np.testing.assert_array_equal(state.quat_wxyz, est.quat_wxyz)
+        np.testing.assert_array_equal(state.angular_velocity_body_xyz, est.rate_body_rad_s)
+        assert np.linalg.norm(state.position_xyz - true.position_xyz) > 0.05  # the unknown jitter
+    env.close()
+
+
+def test_the_estimate_starts_at_the_nominal_take_off_point():
+    env = make(nav_source="noisy", start_jitter_m=0.5)
+    obs, info = env.reset(seed=3)
+    np.testing.assert_allclose(info["est_position"], env.mission.start_xyz, atol=1e-12)
+    assert np.linalg.norm(info["true_position"] - env.mission.start_xyz) > 0.05
+    env.close()
+
+
+def test_step_after_the_end_raises_and_the_spec_limits_the_episode():
+    env = make(nav_source="groundtruth", mission="ci_small_hop")
+    assert env.max_steps == 500
+    from simvo.envs import DEFAULT_MAX_EPISODE_STEPS
+
+    assert gym.spec("simvo/VONav-v0").max_episode_steps == DEFAULT_MAX_EPISODE_STEPS == env.max_steps
+    env.reset(seed=0)
+    for _ in range(450):
+        *_, term, trunc, info = env.step(np.array([0.0, 0.0, -1.0, 0.0]))
+        if term or trunc:
+            break
+    assert term and info["outcome"] == "geofence"
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(np.zeros(4))
+    env.reset(seed=0)
+    env.step(np.zeros(4))  # fine again after reset
+    env.close()
+
+
+@pytest.mark.parametrize("camera_rate_hz, control_rate_hz", [(20, 500), (50, 250)])
+def test_recordings_at_other_camera_rates_map_each_frame_to_its_own_row(tmp_path, camera_rate_hz, control_rate_hz):
+    """Frame j of a recording is the ground-truth row of the instant it was rendered."""
+    from simvo import geometry as geo
+    from simvo.envs.navigation import camera_pose_from_body
+    from simvo.io import midair
+
+    env = make(nav_source="groundtruth", camera_rate_hz=camera_rate_hz, control_rate_hz=control_rate_hz,
+               physics_rate_hz=500, record_dir=str(tmp_path))
+    env.reset(seed=0)
+    true_cam = [camera_pose_from_body(geo.se3_from_quat_pos(env.sim.state.quat_wxyz, env.sim.state.position_xyz))]
+    for _ in range(12):
+        env.step(np.array([0.6, 0.2, 0.3, 0.5]))
+        s = env.sim.state
+        true_cam.append(camera_pose_from_body(geo.se3_from_quat_pos(s.quat_wxyz, s.position_xyz)))
+    path = env.write_recording(tmp_path)
+    env.close()
+    traj = midair.open_climate(path.parent).trajectory(path.name)
+    assert traj.camera_rate_hz == camera_rate_hz and traj.num_frames == 13
+    assert traj.num_gt_rows == (100 // camera_rate_hz) * 12 + 1
+    poses = traj.kitti_poses()  # camera-to-first-camera, at the frame instants
+    np.testing.assert_allclose(np.diff(poses.timestamps_s), 1.0 / camera_rate_hz)
+    expected = [geo.se3_relative(true_cam[0], T) for T in true_cam]
+    np.testing.assert_allclose(poses.as_matrices(), np.array(expected), atol=1e-6)
+
+
+README_LINES = """
+import gymnasium as gym
+import simvo
+env = gym.make("simvo/VONav-v0")
+obs, info = env.reset(seed=0)
+obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+assert env.spec.max_episode_steps == 500 and env.metadata["render_fps"] == 25
+print("ok", sorted(obs), info["est_position"].shape)
+env.close()
+"""
+
+
+@pytest.mark.slow
+def test_readme_gym_lines_work_in_a_fresh_process():
+    """``import simvo`` registers the env; no arguments fly VO on the shipped checkpoint."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", README_LINES], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "ok ['attitude', 'goal', 'position', 'velocity'] (3,)" in out.stdout

@@ -9,40 +9,62 @@ import numpy as np
 from gymnasium import spaces
 
 from simvo import geometry as geo
-from simvo.envs.navigation import (GroundTruthSource, NavEstimator, NavState, NoisySource, VOSource,
-                                   VOTiltAidedSource, camera_pose_from_body)
+from simvo.envs.navigation import (GroundTruthSource, NavState, NoisySource, SourceInputs, VOSource,
+                                   VOTiltAidedSource, body_pose_from_camera, camera_pose_from_body)
 from simvo.errors import ConfigError
+from simvo.nav.attitude import yaw_of
+from simvo.nav.onboard import OnboardNavigator
+from simvo.rates import MIDAIR_GT_RATE_HZ
+from simvo.sensors.imu import ACCEL_RANGE_MPS2, GYRO_RANGE_RAD_S, OnboardImu
+
+#: The checkpoint ``nav_source="vo"`` uses when none is given (shipped with simvo).
+DEFAULT_CHECKPOINT = ("ci", "selfattention_small.pt")
+
+OUTCOMES = ("goal", "missed", "crash", "geofence", "time limit")
 
 
-def _yaw_of_quat(quat_wxyz: np.ndarray) -> float:
-    R = geo.quat_to_rotmat(quat_wxyz)
-    return float(np.arctan2(R[1, 0], R[0, 0]))
+def default_checkpoint() -> Path:
+    from simvo.resources import data_dir
+
+    return data_dir("model").joinpath(*DEFAULT_CHECKPOINT)
 
 
 class VONavEnv(gym.Env):
-    """Navigate a quadrotor through a mission's waypoints using only a visual-odometry pose.
+    """Navigate a quadrotor through a mission's waypoints on its onboard navigation estimate.
 
-    The drone flies in MuJoCo physics at ``physics_rate_hz`` under the built-in cascaded
-    controller at ``control_rate_hz``. Its forward camera renders at ``camera_rate_hz`` into the
-    navigation source; one env step is one camera period, so ``dt = 1 / camera_rate_hz``
-    (``physics_rate_hz / camera_rate_hz`` physics steps per env step). With ``nav_source="vo"``
-    the streaming VO engine's composed pose, anchored at the known take-off pose, is the
-    navigation state: the agent never sees the true position (GPS-free).
+    The drone flies in MuJoCo physics at ``physics_rate_hz``; its flight stack runs at
+    ``control_rate_hz`` and its forward camera at ``camera_rate_hz``. One env step is one
+    camera period, ``dt = 1 / camera_rate_hz``. For every ``nav_source`` but ``groundtruth``
+    **no true state reaches the policy or any control loop**: everything the drone flies on
+    comes from its own sensors through the onboard stack (:mod:`simvo.nav`):
+
+    | loop / signal | rate | fed by (``vo``, ``vo_tilt``, ``noisy``) | ``groundtruth`` |
+    |---|---|---|---|
+    | IMU (accelerometer, gyroscope) | control | true specific force and body rates + Mid-Air noise model (:class:`~simvo.sensors.imu.OnboardImu`) | same |
+    | attitude estimate | control | Mahony filter on the IMU; heading aided by the nav source's yaw each frame | true attitude |
+    | position, velocity estimate | control | Kalman filter: IMU prediction, nav-source position each frame | true state |
+    | nav source (pose measurement) | camera | ``vo``: VO on the camera frames; ``vo_tilt``: VO yaw/translation + estimated tilt; ``noisy``: simulated odometry (truth + drift) | true pose |
+    | position loop (P) | control | estimated position (velocity mode holds the current estimate) | true |
+    | velocity loop (PI) | control | estimated velocity | true |
+    | attitude loop (P) | control | estimated attitude | true |
+    | rate loop (P) | control | gyroscope minus its estimated bias | true rates |
+    | observation, waypoint switching | camera | the estimate | true |
+    | reward, success, geofence, crash | camera | **true state** (judging only) | true |
+
+    The estimate starts at the mission's *nominal* take-off pose: ``start_jitter_m`` displaces
+    the true start and stays unknown to the drone.
 
     **Action** (``action_mode="velocity"``), ``Box(-1, 1, (4,))`` scaled by the limits:
 
     | index | meaning | unit | limit |
     |---|---|---|---|
-    | 0 | forward velocity in the heading frame | m/s | ``max_speed_mps`` |
+    | 0 | forward velocity in the (estimated) heading frame | m/s | ``max_speed_mps`` |
     | 1 | leftward velocity in the heading frame | m/s | ``max_speed_mps`` |
     | 2 | upward velocity | m/s | ``max_climb_mps`` |
     | 3 | yaw rate (counter-clockwise) | rad/s | ``max_yaw_rate_rad_s`` |
 
-    The controller tracks the commanded velocity with the drone's velocity and attitude
-    feedback (standing for the onboard IMU-based velocity and attitude estimators a real
-    flight stack has); position is never fed back. ``action_mode="thrust_rates"`` instead takes
-    collective thrust (-1..1 maps to 0..2 x hover) and body rates (x ``max_rate_rad_s``),
-    applied by the rate loop alone.
+    ``action_mode="thrust_rates"`` instead takes collective thrust (-1..1 maps to 0..2 x hover)
+    and body rates (x ``max_rate_rad_s``), applied by the rate loop alone (on the gyroscope).
 
     **Observation** (``Dict``, float64, z-up world / FLU body, all *estimated*):
 
@@ -50,32 +72,34 @@ class VONavEnv(gym.Env):
     |---|---|---|
     | ``position`` | (3,) | estimated position, m |
     | ``attitude`` | (4,) | estimated body->world quaternion w, x, y, z |
-    | ``velocity`` | (3,) | estimated velocity (finite difference of estimated positions), m/s |
-    | ``goal`` | (3,) | current waypoint relative to the estimated pose, heading frame (forward, left, up), m |
-    | ``imu`` | (6,) | only with ``observe_imu``: specific force (m/s^2) and body rates (rad/s), FLU, noise-free |
+    | ``velocity`` | (3,) | estimated velocity, world axes, m/s |
+    | ``goal`` | (3,) | current waypoint relative to the estimated position, estimated heading frame (forward, left, up), m |
+    | ``imu`` | (6,) | only with ``observe_imu``: the last IMU reading, specific force (m/s^2) and body rates (rad/s), FLU, noisy, saturating at the sensor's range |
 
-    **Navigation sources** (``nav_source``, :mod:`simvo.envs.navigation`): ``vo`` the engine's
-    composed pose; ``vo_tilt`` the engine's yaw and translation with roll and pitch from the
-    onboard attitude estimator (true tilt + 0.5 deg bias + 0.2 deg noise); ``groundtruth``;
-    ``noisy`` ground truth with odometry-like drift (``noisy_trans_frac``, ``noisy_rot_rad``).
+    **Waypoints**: the current waypoint advances when the *estimated* distance has stayed within
+    ``goal_radius_m`` for the waypoint's ``hold_s``. At the last one the drone believes it has
+    arrived and the episode terminates; it is a success when the *true* distance to the goal is
+    within ``goal_radius_m`` (``outcome="goal"``), else ``outcome="missed"``.
 
-    **Reward**: the sum of ``info["reward_terms"]`` (exactly, in that order): ``progress`` =
-    ``w_progress`` x decrease of the *true* distance to the current waypoint; ``time`` =
-    ``-w_time`` per step; ``effort`` = ``-w_effort |a|^2``; ``waypoint`` = ``w_waypoint`` when a
-    waypoint is reached; ``goal`` = ``w_goal`` when the last one is; ``crash`` = ``-w_crash`` on a
-    collision; ``geofence`` = ``-w_geofence`` when leaving the scene's flyable box.
+    **Reward** (uses the true state; the drone never sees it): the sum of ``info["reward_terms"]``
+    (exactly, in that order): ``progress`` = ``w_progress`` x decrease of the *true* distance to
+    the current waypoint; ``time`` = ``-w_time`` per step; ``effort`` = ``-w_effort |a|^2``;
+    ``waypoint`` = ``w_waypoint`` when a waypoint is passed with the true position within its
+    radius; ``goal`` = ``w_goal`` on success; ``crash`` = ``-w_crash`` on a collision;
+    ``geofence`` = ``-w_geofence`` when leaving the scene's flyable box.
 
-    **Starting state**: at rest at the mission's start (heading ``start_yaw``), displaced by
-    ``start_jitter_m`` uniform noise per axis from ``np_random``.
+    **Episode end**: terminated on arrival (success or miss), a collision or leaving the
+    geofence; truncated at the mission's time limit (``max_steps``). ``step()`` after the end
+    raises ``gymnasium.error.ResetNeeded``.
 
-    **Episode end**: terminated when the goal is reached (judged on the *true* position), on a
-    collision, or on leaving the geofence; truncated at the mission's time limit.
+    **Info**: ``true_position``, ``true_quat_wxyz``, ``est_position``, ``nav_error_m`` (|estimated
+    - true position|; ``vo_error_m`` is the same), ``est_distance_to_waypoint_m``,
+    ``true_distance_to_waypoint_m``, ``distance_to_goal_m`` (true), ``waypoint_index``,
+    ``reward_terms``, ``collision`` (message or None), ``outcome`` (None while flying, else one of
+    :data:`OUTCOMES`), ``is_success``, ``time_s``, ``distance_flown_m`` (true path length).
 
-    **Info**: ``true_position``, ``true_quat_wxyz``, ``est_position``, ``vo_error_m`` (estimated
-    minus true position), ``distance_to_goal_m`` (true), ``waypoint_index``, ``reward_terms``,
-    ``collision`` (message or None), ``is_success``, ``time_s``, ``distance_flown_m``.
-
-    **Arguments**: see ``__init__``. ``render_mode="rgb_array"`` returns the last onboard frame.
+    **Arguments**: see ``__init__``; ``checkpoint`` defaults to the shipped CI checkpoint.
+    ``render_mode="rgb_array"`` returns the last onboard frame; ``render_fps`` is the camera rate.
 
     **Version history**: v0, the first version.
     """
@@ -124,7 +148,7 @@ class VONavEnv(gym.Env):
         self.mission = load_mission(mission)
         scene = scene or self.mission.scene
         condition = condition or self.mission.condition
-        check_rates(physics_rate_hz, control_rate_hz, 100, camera_rate_hz, where="VONav rates")
+        check_rates(physics_rate_hz, control_rate_hz, int(MIDAIR_GT_RATE_HZ), camera_rate_hz, where="VONav rates")
         if physics_rate_hz % camera_rate_hz or control_rate_hz % camera_rate_hz:
             raise ConfigError("the camera rate must divide the physics and control rates")
         if nav_source not in ("vo", "vo_tilt", "groundtruth", "noisy"):
@@ -134,7 +158,9 @@ class VONavEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         if nav_source in ("vo", "vo_tilt") and not checkpoint:
-            raise ConfigError(f"nav_source={nav_source!r} needs a checkpoint (e.g. model/ci/selfattention_small.pt)")
+            checkpoint = str(default_checkpoint())
+            if not Path(checkpoint).is_file():
+                raise ConfigError(f"nav_source={nav_source!r} needs a checkpoint; the default {checkpoint} is missing")
 
         self.scene_name, self.condition, self.season = scene, condition, season
         self.bundle = build_scene(scene, condition=condition, season=season, seed=0,
@@ -145,8 +171,13 @@ class VONavEnv(gym.Env):
         self.resolution_px = int(resolution_px)
         self.physics_rate_hz, self.control_rate_hz, self.camera_rate_hz = physics_rate_hz, control_rate_hz, camera_rate_hz
         self.frame_skip = physics_rate_hz // camera_rate_hz
+        self.steps_per_control = physics_rate_hz // control_rate_hz
+        self.steps_per_gt = physics_rate_hz // int(MIDAIR_GT_RATE_HZ)
         self.dt = self.frame_skip / physics_rate_hz
+        self.max_steps = int(np.ceil(self.mission.time_limit_s / self.dt - 1e-9))
+        self.metadata = {**type(self).metadata, "render_fps": camera_rate_hz}
         self.nav_source, self.action_mode, self.observe_imu = nav_source, action_mode, observe_imu
+        self.privileged = nav_source == "groundtruth"
         self.limits = np.array([max_speed_mps, max_speed_mps, max_climb_mps, max_yaw_rate_rad_s])
         self.max_rate_rad_s = float(max_rate_rad_s)
         self.start_jitter_m = float(start_jitter_m)
@@ -157,7 +188,8 @@ class VONavEnv(gym.Env):
         self.render_mode = render_mode
         self._noisy = (noisy_trans_frac, noisy_rot_rad)
         self._vo = (vo_window, vo_overlap, vo_precision)
-        self._episode = 0
+        self._frame = None
+        self._done = True
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         big = np.inf
@@ -168,9 +200,9 @@ class VONavEnv(gym.Env):
             "goal": spaces.Box(-big, big, (3,), np.float64),
         }
         if observe_imu:
-            obs["imu"] = spaces.Box(-big, big, (6,), np.float64)
+            hi = np.array([ACCEL_RANGE_MPS2] * 3 + [GYRO_RANGE_RAD_S] * 3)
+            obs["imu"] = spaces.Box(-hi, hi, (6,), np.float64)
         self.observation_space = spaces.Dict(obs)
-        self._frame = None
 
     # ------------------------------------------------------------------ helpers
     def _make_source(self):
@@ -183,7 +215,8 @@ class VONavEnv(gym.Env):
         window, overlap, precision = self._vo
 
         def factory():
-            return EngineTracker(self.checkpoint, window=window, overlap=overlap, precision=precision)
+            return EngineTracker(self.checkpoint, window=window, overlap=overlap, precision=precision,
+                                 camera_rate_hz=self.camera_rate_hz)
 
         if self.nav_source == "vo_tilt":
             return VOTiltAidedSource(factory)
@@ -196,8 +229,42 @@ class VONavEnv(gym.Env):
         s = self.sim.state
         return camera_pose_from_body(geo.se3_from_quat_pos(s.quat_wxyz, s.position_xyz))
 
-    def _observation(self, nav: NavState) -> dict:
-        yaw = _yaw_of_quat(nav.quat_wxyz)
+    def _sample_imu(self):
+        """One IMU reading of the true motion (a sensor: the only way the truth enters the stack)."""
+        s = self.sim.state
+        adr = self.sim.drone.qvel_adr
+        acc_world = self.sim.data.qacc[adr:adr + 3]
+        self._imu_reading = self.imu.sample(s.rotation, acc_world, s.angular_velocity_body_xyz,
+                                            self.sim.drone.gravity_mps2)
+        return self._imu_reading
+
+    def _control_state(self):
+        """The state the controller's loops close on: the onboard estimate (truth only for groundtruth)."""
+        from simvo.sim.drone import DroneState
+
+        if self.privileged:
+            return self.sim.state
+        e = self.onboard.estimate()
+        return DroneState(e.position_xyz, e.quat_wxyz, e.velocity_xyz, e.rate_body_rad_s)
+
+    def _nav_state(self) -> NavState:
+        if self.privileged:
+            s = self.sim.state
+            return NavState(s.position_xyz, s.quat_wxyz, s.velocity_xyz)
+        e = self.onboard.estimate()
+        return NavState(e.position_xyz, e.quat_wxyz, e.velocity_xyz)
+
+    def _R_world_body_est(self) -> np.ndarray:
+        return self.sim.state.rotation if self.privileged else self.onboard.ahrs.R_world_body.copy()
+
+    def _source_inputs(self) -> SourceInputs:
+        truth = self._true_T_world_cam() if self.source.needs_truth else None
+        return SourceInputs(self._frame, self._R_world_body_est(), truth)
+
+    def _observation(self) -> dict:
+        """The observation: a function of the onboard estimate and the mission alone."""
+        nav = self._nav_state()
+        yaw = yaw_of(geo.quat_to_rotmat(nav.quat_wxyz))
         rel_world = self.mission.waypoints_xyz[self._wp] - nav.position_xyz
         obs = {
             "position": nav.position_xyz.astype(np.float64),
@@ -206,15 +273,14 @@ class VONavEnv(gym.Env):
             "goal": (geo.rot_z(-yaw) @ rel_world).astype(np.float64),
         }
         if self.observe_imu:
-            s = self.sim.state
-            R = geo.quat_to_rotmat(s.quat_wxyz)
-            acc_world = self.sim.data.qacc[self.sim.drone.qvel_adr:self.sim.drone.qvel_adr + 3]
-            f_body = R.T @ (acc_world + np.array([0.0, 0.0, self.sim.drone.gravity_mps2]))
-            obs["imu"] = np.concatenate([f_body, s.angular_velocity_body_xyz]).astype(np.float64)
+            obs["imu"] = np.concatenate(self._imu_reading).astype(np.float64)
         return obs
 
     def _true_distance(self) -> float:
         return float(np.linalg.norm(self.sim.state.position_xyz - self.mission.waypoints_xyz[self._wp]))
+
+    def _est_distance(self) -> float:
+        return float(np.linalg.norm(self._nav_state().position_xyz - self.mission.waypoints_xyz[self._wp]))
 
     def _outside_geofence(self, p: np.ndarray) -> bool:
         return not bool(self.bundle.bounds.contains(p))
@@ -224,60 +290,73 @@ class VONavEnv(gym.Env):
         super().reset(seed=seed)
         from simvo.sim.drone import DroneState
 
+        if self.spec is not None and self.spec.max_episode_steps is not None and self.spec.max_episode_steps < self.max_steps:
+            gym.logger.warn(f"max_episode_steps={self.spec.max_episode_steps} cuts mission {self.mission.name!r} "
+                            f"short of its {self.max_steps} steps; pass max_episode_steps={self.max_steps} to gym.make")
         m = self.mission
-        start = m.start_xyz + self.np_random.uniform(-1.0, 1.0, 3) * self.start_jitter_m
-        self.sim.reset(DroneState.at_rest(start, m.start_yaw_rad))
+        start_true = m.start_xyz + self.np_random.uniform(-1.0, 1.0, 3) * self.start_jitter_m
+        self.sim.reset(DroneState.at_rest(start_true, m.start_yaw_rad))
         self._yaw_sp = m.start_yaw_rad
         self._wp = 0
+        self._hold_elapsed_s = 0.0
         self._t_step = 0
         self._distance_flown = 0.0
         self._prev_true_pos = self.sim.state.position_xyz.copy()
+        self.imu = OnboardImu(self.control_rate_hz, self.np_random)
+        f0, _ = self._sample_imu()
+        self.onboard = OnboardNavigator(gravity_mps2=self.sim.drone.gravity_mps2)
+        self.onboard.reset(m.start_xyz, m.start_yaw_rad, f0)  # the nominal start: the jitter is unknown
         self._frame = self._render()
-        self.nav = NavEstimator(self._make_source(), self.camera_rate_hz)
-        T0 = self._true_T_world_cam()
-        self._nav_state = self.nav.reset(T0, self._frame, self.np_random)
+        self.source = self._make_source()
+        T_nominal_cam = camera_pose_from_body(geo.se3_from_rt(geo.rot_z(m.start_yaw_rad), m.start_xyz))
+        self.source.reset(T_nominal_cam, self._source_inputs(), self.np_random)
         self._prev_dist = self._true_distance()
-        self._log = {"qpos": [self.sim.data.qpos.copy()], "gt_pos": [], "gt_quat": [], "frames": [self._frame]}
+        self._log = {"gt_pos": [], "gt_quat": [], "frames": [self._frame]}
         self._record_gt()
-        info = self._info({}, collision=None, success=False)
-        return self._observation(self._nav_state), info
+        self._done = False
+        info = self._info({}, collision=None, outcome=None)
+        return self._observation(), info
 
     def _record_gt(self) -> None:
         s = self.sim.state
         self._log["gt_pos"].append(s.position_xyz.copy())
         self._log["gt_quat"].append(s.quat_wxyz.copy())
 
-    def _setpoint(self, a: np.ndarray):
+    def _setpoint(self, a: np.ndarray, state):
         from simvo.sim.planner import Setpoint
 
-        s = self.sim.state
-        yaw = _yaw_of_quat(s.quat_wxyz)
-        v = self.limits[:3] * a[:3]
-        v_world = geo.rot_z(yaw) @ v
+        yaw = yaw_of(state.rotation)
+        v_world = geo.rot_z(yaw) @ (self.limits[:3] * a[:3])
         yaw_rate = float(self.limits[3] * a[3])
         self._yaw_sp += yaw_rate / self.control_rate_hz
         z = np.zeros(3)
-        return Setpoint(s.position_xyz.copy(), v_world, z, z.copy(), float(self._yaw_sp), yaw_rate)
+        return Setpoint(np.array(state.position_xyz, float), v_world, z, z.copy(), float(self._yaw_sp), yaw_rate)
 
-    def _thrust_rates(self, a: np.ndarray) -> np.ndarray:
-        drone = self.sim.drone
-        collective = (float(a[0]) + 1.0) * 4.0 * drone.hover_thrust_n
-        return self.sim.controller.thrusts_for_rates(self.sim.state, collective, self.max_rate_rad_s * a[1:4])
+    def _control(self, a: np.ndarray) -> None:
+        """One control period's flight software: IMU -> estimators -> controller -> rotor thrusts."""
+        f, w = self._sample_imu()
+        if not self.privileged:
+            self.onboard.on_imu(f, w, 1.0 / self.control_rate_hz)
+        state = self._control_state()
+        if self.action_mode == "velocity":
+            thrusts = self.sim.controller.compute(state, self._setpoint(a, state))
+        else:
+            collective = (float(a[0]) + 1.0) * 4.0 * self.sim.drone.hover_thrust_n
+            thrusts = self.sim.controller.thrusts_for_rates(state, collective, self.max_rate_rad_s * a[1:4])
+        self.sim.data.ctrl[self.sim.drone.actuator_ids] = thrusts
 
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(4), -1.0, 1.0)
+        if self._done:
+            raise gym.error.ResetNeeded("the episode has ended: call reset() before step()")
+        a = np.asarray(action, dtype=np.float64).reshape(4)
         if not np.all(np.isfinite(a)):
             raise ConfigError(f"action must be finite, got {action!r}")
-        steps_per_control = self.physics_rate_hz // self.control_rate_hz
-        steps_per_gt = self.physics_rate_hz // 100
+        a = np.clip(a, -1.0, 1.0)
         for k in range(self.frame_skip):
-            if k % steps_per_control == 0:
-                if self.action_mode == "velocity":
-                    self.sim.set_setpoint(self._setpoint(a))
-                else:
-                    self.sim.data.ctrl[self.sim.drone.actuator_ids] = self._thrust_rates(a)
+            if k % self.steps_per_control == 0:
+                self._control(a)
             self.sim.step_physics()
-            if (k + 1) % steps_per_gt == 0:
+            if (k + 1) % self.steps_per_gt == 0:
                 self._record_gt()
             if self.sim.collision is not None:
                 break
@@ -286,50 +365,64 @@ class VONavEnv(gym.Env):
         self._distance_flown += float(np.linalg.norm(p - self._prev_true_pos))
         self._prev_true_pos = p.copy()
         self._frame = self._render()
-        self._log["qpos"].append(self.sim.data.qpos.copy())
         self._log["frames"].append(self._frame)
-        self._nav_state = self.nav.update(self._frame, self._true_T_world_cam())
+        T_meas_cam = self.source.update(self._source_inputs())
+        if not self.privileged:
+            self.onboard.on_pose(body_pose_from_camera(T_meas_cam))
 
         w = self.weights
         terms = {"progress": 0.0, "time": -w["time"], "effort": -w["effort"] * float(a @ a),
                  "waypoint": 0.0, "goal": 0.0, "crash": 0.0, "geofence": 0.0}
         dist = self._true_distance()
         terms["progress"] = w["progress"] * (self._prev_dist - dist)
-        terminated, success = False, False
-        if dist <= self.mission.goal_radius_m:
-            if self._wp == len(self.mission.waypoints_xyz) - 1:
-                terms["goal"] = w["goal"]
-                terminated = success = True
-            else:
-                terms["waypoint"] = w["waypoint"]
-                self._wp += 1
-                dist = self._true_distance()
+        terminated, outcome = False, None
+        radius = self.mission.goal_radius_m
+        if self._est_distance() <= radius:
+            self._hold_elapsed_s += self.dt
+            if self._hold_elapsed_s >= float(self.mission.hold_s[self._wp]) - 1e-9:
+                true_inside = dist <= radius
+                if self._wp == len(self.mission.waypoints_xyz) - 1:
+                    terminated, outcome = True, ("goal" if true_inside else "missed")
+                    terms["goal"] = w["goal"] if true_inside else 0.0
+                else:
+                    terms["waypoint"] = w["waypoint"] if true_inside else 0.0
+                    self._wp += 1
+                    self._hold_elapsed_s = 0.0
+                    dist = self._true_distance()
+        else:
+            self._hold_elapsed_s = 0.0
         self._prev_dist = dist
         collision = self.sim.collision.message() if self.sim.collision is not None else None
         if collision is not None:
             terms["crash"] = -w["crash"]
-            terminated = True
-        elif self._outside_geofence(p):
+            terminated, outcome = True, "crash"
+        elif not terminated and self._outside_geofence(p):
             terms["geofence"] = -w["geofence"]
-            terminated = True
-        truncated = (not terminated) and self._t_step * self.dt >= self.mission.time_limit_s - 1e-9
+            terminated, outcome = True, "geofence"
+        truncated = (not terminated) and self._t_step >= self.max_steps
+        if truncated:
+            outcome = "time limit"
         reward = 0.0
         for v in terms.values():
             reward += v
-        info = self._info(terms, collision=collision, success=success)
-        if (terminated or truncated) and self.record_dir:
+        info = self._info(terms, collision=collision, outcome=outcome)
+        self._done = terminated or truncated
+        if self._done and self.record_dir:
             info["recorded"] = str(self.write_recording(self.record_dir))
-        return self._observation(self._nav_state), float(reward), terminated, truncated, info
+        return self._observation(), float(reward), terminated, truncated, info
 
-    def _info(self, terms: dict, *, collision, success: bool) -> dict:
+    def _info(self, terms: dict, *, collision, outcome) -> dict:
         s = self.sim.state
-        est = self._nav_state.position_xyz
+        est = self._nav_state().position_xyz
+        nav_error = float(np.linalg.norm(est - s.position_xyz))
         return {
             "true_position": s.position_xyz.copy(), "true_quat_wxyz": s.quat_wxyz.copy(),
-            "est_position": est.copy(), "vo_error_m": float(np.linalg.norm(est - s.position_xyz)),
+            "est_position": est.copy(), "nav_error_m": nav_error, "vo_error_m": nav_error,
+            "est_distance_to_waypoint_m": self._est_distance(), "true_distance_to_waypoint_m": self._true_distance(),
             "distance_to_goal_m": float(np.linalg.norm(s.position_xyz - self.mission.goal_xyz)),
             "waypoint_index": int(self._wp), "reward_terms": dict(terms), "collision": collision,
-            "is_success": bool(success), "time_s": self._t_step * self.dt, "distance_flown_m": self._distance_flown,
+            "outcome": outcome, "is_success": outcome == "goal", "time_s": self._t_step * self.dt,
+            "distance_flown_m": self._distance_flown,
         }
 
     def render(self):
@@ -340,8 +433,11 @@ class VONavEnv(gym.Env):
     def write_recording(self, root) -> Path:
         """Write the episode so far as a Mid-Air-format trajectory under ``root/<scene>/<climate>/``.
 
-        Closed-loop recordings take the first free number from ``CLIMATE_DIGIT * 1000 + 900`` on,
-        so they never clash with generated flights (numbered from 0 in each climate's block).
+        Ground truth is written at 100 Hz and frame j is row ``j * 100 / camera_rate_hz`` (4j at
+        Mid-Air's 25 Hz; at other camera rates the file records the rate, see
+        :mod:`simvo.io.midair`). Closed-loop recordings take the first free number from
+        ``CLIMATE_DIGIT * 1000 + 900`` on, so they never clash with generated flights (numbered
+        from 0 in each climate's block).
         """
         from simvo.generate import CLIMATE_DIGIT, ImageFolders, build_trajectory_record, camera_local_positions, \
             sensors_for_flight
@@ -349,9 +445,10 @@ class VONavEnv(gym.Env):
 
         climate = self.condition if self.season == "summer" else self.season
         climate_dir = Path(root) / self.scene_name / climate
-        # a collision ends the step early: keep only frames with their four ground-truth rows
-        n_frames = min(len(self._log["frames"]), (len(self._log["gt_pos"]) - 1) // 4 + 1)
-        g_rows = 4 * (n_frames - 1) + 1
+        rows_per_frame = midair.gt_rows_per_frame(self.camera_rate_hz)
+        # a collision ends the step early: keep only frames with all their ground-truth rows
+        n_frames = min(len(self._log["frames"]), (len(self._log["gt_pos"]) - 1) // rows_per_frame + 1)
+        g_rows = rows_per_frame * (n_frames - 1) + 1
         pos = np.array(self._log["gt_pos"][:g_rows])
         quat = np.array(self._log["gt_quat"][:g_rows])
         number = CLIMATE_DIGIT[climate] * 1000 + 900
@@ -366,7 +463,8 @@ class VONavEnv(gym.Env):
                 images.write_color_jpeg(tmp["color_left"] / f"{i:06d}.JPEG", frame)
             folders.commit()
         rec = build_trajectory_record(gt, imu_r, gps_r, name=name, views=("color_left",), n_frames=n_frames,
-                                      local_positions=camera_local_positions(self.bundle.model))
+                                      local_positions=camera_local_positions(self.bundle.model),
+                                      camera_rate_hz=self.camera_rate_hz)
         midair.write_trajectory(climate_dir, name, rec)
         return climate_dir / name
 

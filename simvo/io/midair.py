@@ -11,7 +11,10 @@ Conventions, reproduced exactly as on the real file and never "fixed" here:
 * ``groundtruth/angular_velocity`` and ``imu/gyroscope`` are in **world** axes although their
   ``referential`` attribute says 'body' / 'local' (checked on the real file: they equal
   ``log(R_{k+1} R_{k-1}^T) / (2 dt)``); ``imu/accelerometer`` is in body axes;
-* camera frame j is ground-truth row 4j (25 Hz camera, 100 Hz ground truth).
+* camera frame j is ground-truth row 4j (25 Hz camera, 100 Hz ground truth). simvo's
+  closed-loop recordings may run the camera at another rate that divides 100 Hz; their
+  ``camera_data`` group then carries a ``camera_rate_hz`` attribute and frame j is row
+  ``j * 100 / camera_rate_hz`` (absent on Mid-Air's own files and on 25 Hz recordings).
 """
 
 from __future__ import annotations
@@ -117,6 +120,8 @@ class TrajectoryRecord:
         gps: the GPS record.
         camera_paths: view -> F relative paths ('color_left/trajectory_0000/000000.JPEG').
         camera_local_positions: view -> (3,) offset of the camera in the body frame, metres.
+        camera_rate_hz: the camera's rate; frame j is ground-truth row ``j * 100 / camera_rate_hz``
+            (25 Hz, Mid-Air's, unless a closed-loop recording ran its camera at another rate).
     """
 
     position: np.ndarray
@@ -128,6 +133,19 @@ class TrajectoryRecord:
     gps: GpsRecord
     camera_paths: dict[str, list[str]] = field(default_factory=dict)
     camera_local_positions: dict[str, np.ndarray] = field(default_factory=dict)
+    camera_rate_hz: float = CAMERA_RATE_HZ
+
+    @property
+    def gt_rows_per_frame(self) -> int:
+        return gt_rows_per_frame(self.camera_rate_hz)
+
+
+def gt_rows_per_frame(camera_rate_hz: float) -> int:
+    """Ground-truth rows (100 Hz) per camera frame; the camera rate must divide 100 Hz."""
+    rows = GT_RATE_HZ / float(camera_rate_hz)
+    if not np.isfinite(rows) or rows < 1 or abs(rows - round(rows)) > 1e-9:
+        raise FormatError(f"camera rate {camera_rate_hz!r} Hz does not divide the {GT_RATE_HZ:g} Hz ground truth")
+    return int(round(rows))
 
 
 def trajectory_name(number: int) -> str:
@@ -198,6 +216,16 @@ class MidAirTrajectory:
         return int(g["camera_data"][view].shape[0])
 
     @property
+    def camera_rate_hz(self) -> float:
+        """The camera rate: 25 Hz (Mid-Air's) unless the file says otherwise (closed-loop recordings)."""
+        g = self._group()
+        if "camera_data" in g and "camera_rate_hz" in g["camera_data"].attrs:
+            rate = float(g["camera_data"].attrs["camera_rate_hz"])
+            gt_rows_per_frame(rate)  # validates
+            return rate
+        return CAMERA_RATE_HZ
+
+    @property
     def num_gt_rows(self) -> int:
         return int(self._group()["groundtruth/position"].shape[0])
 
@@ -227,7 +255,7 @@ class MidAirTrajectory:
         return TrajectoryRecord(
             position=pos, velocity=arrays["velocity"], acceleration=arrays["acceleration"],
             attitude_wxyz=arrays["attitude"], angular_velocity_world=arrays["angular_velocity"],
-            imu=imu, gps=gps, camera_paths=paths, camera_local_positions=local,
+            imu=imu, gps=gps, camera_paths=paths, camera_local_positions=local, camera_rate_hz=self.camera_rate_hz,
         )
 
     def _read_imu(self, g: h5py.Group, n: int) -> ImuRecord:
@@ -253,7 +281,7 @@ class MidAirTrajectory:
         return GpsRecord(**vals)
 
     def groundtruth(self, at: str = "camera") -> GroundTruth:
-        """Ground truth at 100 Hz (``at="imu"``) or at camera rate (``at="camera"``: rows 4j)."""
+        """Ground truth at 100 Hz (``at="imu"``) or at camera rate (``at="camera"``: rows 4j at 25 Hz)."""
         rec = self.read_record()
         n = rec.position.shape[0]
         if at == "imu":
@@ -261,11 +289,12 @@ class MidAirTrajectory:
             rate = GT_RATE_HZ
         elif at == "camera":
             f = self.num_frames
-            if GT_ROWS_PER_FRAME * (f - 1) >= n:
-                raise FormatError(f"{self._where}: {f} camera frames need {GT_ROWS_PER_FRAME * (f - 1) + 1} "
+            rate = rec.camera_rate_hz
+            step = gt_rows_per_frame(rate)
+            if step * (f - 1) >= n:
+                raise FormatError(f"{self._where}: {f} camera frames need {step * (f - 1) + 1} "
                                   f"ground-truth rows, file has {n}")
-            rows = np.arange(f) * GT_ROWS_PER_FRAME
-            rate = CAMERA_RATE_HZ
+            rows = np.arange(f) * step
         else:
             raise ValueError(f"at must be 'camera' or 'imu', not {at!r}")
         traj = Trajectory(np.arange(rows.size) / rate, rec.position[rows], rec.attitude_wxyz[rows])
@@ -412,6 +441,9 @@ def _write_group(f: h5py.File, name: str, rec: TrajectoryRecord) -> None:
         _set_attrs(gps.create_dataset(key, data=_check_rows(f"gps/{key}", getattr(rec.gps, key), (3,), m, allow_nan=True)),
                    GPS_VECTOR_ATTRS)
     cam = g.create_group("camera_data")
+    if float(rec.camera_rate_hz) != CAMERA_RATE_HZ:
+        gt_rows_per_frame(rec.camera_rate_hz)
+        cam.attrs.create("camera_rate_hz", np.float64(rec.camera_rate_hz))
     for view in sorted(rec.camera_paths):
         paths = list(rec.camera_paths[view])
         for p in paths:

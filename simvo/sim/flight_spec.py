@@ -326,7 +326,10 @@ class MissionSpec:
         name, scene, condition, description: what and where.
         start_xyz: (3,) take-off position (z-up world, m); start_yaw_rad its heading.
         waypoints_xyz: (K, 3) waypoints to reach in order; the last one is the goal.
-        goal_radius_m: a waypoint counts as reached within this true distance.
+        hold_s: (K,) time to hover within ``goal_radius_m`` of each waypoint before the next
+            one (0 = pass through); YAML: a waypoint as ``{position_m: [x, y, z], hold_s: 3}``.
+        goal_radius_m: a waypoint counts as reached within this distance (the env switches on
+            the *estimated* distance and judges success on the true one).
         time_limit_s: the episode is truncated after this much simulated time.
         cruise_speed_mps: the speed the built-in waypoint policy flies at.
     """
@@ -341,6 +344,11 @@ class MissionSpec:
     cruise_speed_mps: float = 3.0
     condition: str = "sunny"
     description: str = ""
+    hold_s: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.hold_s is None:
+            object.__setattr__(self, "hold_s", np.zeros(len(self.waypoints_xyz)))
 
     @property
     def goal_xyz(self) -> np.ndarray:
@@ -367,13 +375,26 @@ def parse_mission(data: Any, source: str = "mission") -> MissionSpec:
     items = root.raw("waypoints")
     if not isinstance(items, list) or not items:
         raise ConfigError(f"{source}.waypoints must be a non-empty list of [x, y, z] positions")
-    wps = []
+    wps, holds = [], []
     for i, item in enumerate(items):
+        hold = 0.0
+        if isinstance(item, dict):
+            wp = _Reader(item, f"waypoints[{i}]")
+            wp.where = f"{source}.waypoints[{i}]"
+            xyz = list(wp.vector("position_m", 3))
+            hold = wp.number("hold_s", 0.0)
+            wp.finish()
+            if hold < 0:
+                raise ConfigError(f"{source}.waypoints[{i}].hold_s must be >= 0 s, got {hold:g}")
+            item = xyz
         if not isinstance(item, (list, tuple)) or len(item) != 3:
-            raise ConfigError(f"{source}.waypoints[{i}] must be [x, y, z] in metres, got {item!r}")
+            raise ConfigError(f"{source}.waypoints[{i}] must be [x, y, z] in metres or "
+                              f"{{position_m: [x, y, z], hold_s: s}}, got {item!r}")
         wps.append([_as_number(v, f"{source}.waypoints[{i}][{j}]") for j, v in enumerate(item)])
+        holds.append(hold)
     spec = MissionSpec(
         name=name, scene=scene, start_xyz=start_xyz, start_yaw_rad=start_yaw, waypoints_xyz=np.array(wps),
+        hold_s=np.array(holds, dtype=float),
         goal_radius_m=root.number("goal_radius_m", positive=True),
         time_limit_s=root.number("time_limit_s", positive=True),
         cruise_speed_mps=root.number("cruise_speed_mps", 3.0, positive=True),
@@ -381,7 +402,7 @@ def parse_mission(data: Any, source: str = "mission") -> MissionSpec:
         description=root.text("description", ""),
     )
     root.finish()
-    if spec.time_limit_s * spec.cruise_speed_mps < spec.path_length_m:
+    if (spec.time_limit_s - float(spec.hold_s.sum())) * spec.cruise_speed_mps < spec.path_length_m:
         raise ConfigError(f"{source}: time_limit_s {spec.time_limit_s:g} is too short to fly "
                           f"{spec.path_length_m:.1f} m at {spec.cruise_speed_mps:g} m/s")
     return spec

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import torch
 
@@ -110,3 +110,47 @@ def export_checkpoint(src, dst) -> Path:
     """
     ckpt = read_checkpoint(src)
     return save_checkpoint(dst, {k: v for k, v in ckpt.items() if k not in _EXPORT_DROP + ("format", "version")})
+
+
+@dataclass
+class LoadedModel:
+    """A checkpoint's model ready to run, with what the report states about it."""
+
+    name: str
+    model: object
+    meta: object
+    preprocess: Callable
+    info: dict
+
+
+def load_models(checkpoints: Sequence, device) -> list[LoadedModel]:
+    """Load every checkpoint (:func:`simvo.training.checkpoints.load_model`); names from the model class
+    (SelfAttentionVO, DeepVO), made unique with the checkpoint name when two share one."""
+    from simvo.data.transforms import resize_rgb
+
+    loaded = []
+    for path in checkpoints:
+        model, meta = load_model(path, device=device)
+        w, h = meta.preset.input_size_wh
+        norm = meta.normalization
+
+        def preprocess(rgb, _w=w, _h=h, _norm=norm):
+            return _norm.apply_uint8(resize_rgb(rgb, _w, _h))
+
+        info = {"checkpoint": str(path), "model_kind": meta.model_kind, "preset": meta.preset.name,
+                "input_size": f"{w}x{h}", "epoch": meta.epoch, "num_parameters": int(model.num_parameters()),
+                "normalization": norm.to_dict()}
+        loaded.append(LoadedModel(type(model).__name__, model, meta, preprocess, info))
+    counts: dict[str, int] = {}
+    for lm in loaded:
+        counts[lm.name] = counts.get(lm.name, 0) + 1
+    seen: set[str] = set()
+    for lm in loaded:
+        if counts[lm.name] > 1:
+            stem = Path(lm.info["checkpoint"]).stem
+            parent = Path(lm.info["checkpoint"]).parent.name
+            lm.name = f"{lm.name} ({parent}/{stem})" if parent else f"{lm.name} ({stem})"
+        while lm.name in seen:
+            lm.name += "'"
+        seen.add(lm.name)
+    return loaded

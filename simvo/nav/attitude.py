@@ -1,0 +1,120 @@
+"""Attitude estimation from the IMU: a Mahony complementary filter with a heading aid.
+
+Mahony, Hamel & Pflimlin (2008), "Nonlinear complementary filters on the special orthogonal
+group", the explicit complementary filter with bias estimation, in the body frame:
+
+    v_hat = R^T e_z                      (estimated "up" in body axes)
+    e     = (f / |f|) x v_hat            (tilt error between measured and estimated up)
+    b_int <- b_int + k_i e dt            (gyroscope bias, integral of the error)
+    R     <- R exp((w_gyro + k_p e + b_int) dt)
+
+The accelerometer measures the specific force ``f``, which points "up" only in unaccelerated
+flight; its correction is weighted down linearly to zero as ``|f|`` leaves ``g`` by more than
+``accel_gate_frac`` (manoeuvres). Roll and pitch are observable this way, yaw is not (no
+magnetometer): :meth:`MahonyAhrs.correct_heading` takes a heading measurement (the navigation
+source's yaw: VO, or a compass in a real stack) and turns the estimate about world z by a
+fraction of the heading error, also feeding the z-gyro bias integral.
+
+Frames: z-up world, FLU body; rotations are body->world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from simvo import geometry as geo
+
+E_Z = np.array([0.0, 0.0, 1.0])
+
+
+def _wrap(angle_rad: float) -> float:
+    return float((angle_rad + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+def yaw_of(R_world_body: np.ndarray) -> float:
+    """Heading (rad, CCW from x) of a body->world rotation, ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    return float(np.arctan2(R_world_body[1, 0], R_world_body[0, 0]))
+
+
+def tilt_from_specific_force(f_body: np.ndarray) -> tuple[float, float]:
+    """(roll, pitch) rad of a body at rest from its accelerometer reading (FLU, +g along body z level)."""
+    f = np.asarray(f_body, float)
+    return float(np.arctan2(f[1], f[2])), float(np.arctan2(-f[0], np.hypot(f[1], f[2])))
+
+
+@dataclass(frozen=True)
+class MahonyGains:
+    """Gains of :class:`MahonyAhrs`.
+
+    Attributes:
+        k_p_per_s: proportional gain on the accelerometer tilt error (1/s): the tilt estimate
+            follows the accelerometer with a time constant of ``1 / k_p`` (1 s by default: long
+            against a manoeuvre, short against gyroscope bias drift).
+        k_i_per_s2: integral gain (gyroscope bias estimation).
+        accel_gate_frac: the accelerometer correction fades out as ``| |f| - g | / g`` reaches this.
+        heading_gain: fraction of the heading error corrected per heading measurement.
+        heading_k_i_per_s: z-gyro bias integral gain per radian of heading error per measurement.
+    """
+
+    k_p_per_s: float = 1.0
+    k_i_per_s2: float = 0.05
+    accel_gate_frac: float = 0.2
+    heading_gain: float = 0.2
+    heading_k_i_per_s: float = 0.02
+
+
+class MahonyAhrs:
+    """Attitude and gyroscope-bias estimator (module docstring).
+
+    Args:
+        gains: :class:`MahonyGains`.
+        gravity_mps2: the magnitude the accelerometer reads at rest.
+    """
+
+    def __init__(self, gains: MahonyGains | None = None, gravity_mps2: float = 9.81):
+        self.gains = gains or MahonyGains()
+        self.gravity_mps2 = float(gravity_mps2)
+        self.R_world_body = np.eye(3)
+        self.gyro_bias_rad_s = np.zeros(3)
+        self.rate_body_rad_s = np.zeros(3)
+
+    def reset(self, yaw_rad: float, specific_force_body: np.ndarray | None = None) -> None:
+        """Start level-or-as-measured at a known heading: roll and pitch from one accelerometer
+        reading at rest (level when none is given), yaw as given (the launch heading)."""
+        roll, pitch = (0.0, 0.0) if specific_force_body is None else tilt_from_specific_force(specific_force_body)
+        self.R_world_body = geo.rot_z(yaw_rad) @ geo.rot_y(pitch) @ geo.rot_x(roll)
+        self.gyro_bias_rad_s = np.zeros(3)
+        self.rate_body_rad_s = np.zeros(3)
+
+    def update(self, gyro_body_rad_s: np.ndarray, specific_force_body_mps2: np.ndarray, dt_s: float) -> None:
+        """One IMU sample: propagate with the gyroscope, correct tilt with the accelerometer."""
+        g = self.gains
+        f = np.asarray(specific_force_body_mps2, float)
+        w = np.asarray(gyro_body_rad_s, float)
+        norm = float(np.linalg.norm(f))
+        weight = 0.0
+        if norm > 1e-6:
+            weight = max(0.0, 1.0 - abs(norm - self.gravity_mps2) / (g.accel_gate_frac * self.gravity_mps2))
+        correction = np.zeros(3)
+        if weight > 0.0:
+            v_hat = self.R_world_body.T @ E_Z
+            e = np.cross(f / norm, v_hat) * weight
+            self.gyro_bias_rad_s = self.gyro_bias_rad_s - g.k_i_per_s2 * e * dt_s
+            correction = g.k_p_per_s * e
+        self.rate_body_rad_s = w - self.gyro_bias_rad_s
+        self.R_world_body = self.R_world_body @ geo.so3_exp((self.rate_body_rad_s + correction) * dt_s)
+
+    def correct_heading(self, yaw_measured_rad: float) -> None:
+        """Turn the estimate about world z towards a measured heading (one measurement)."""
+        g = self.gains
+        err = _wrap(float(yaw_measured_rad) - yaw_of(self.R_world_body))
+        self.R_world_body = geo.rot_z(g.heading_gain * err) @ self.R_world_body
+        e_body = self.R_world_body.T @ (E_Z * err)
+        self.gyro_bias_rad_s = self.gyro_bias_rad_s - g.heading_k_i_per_s * e_body
+
+    @property
+    def quat_wxyz(self) -> np.ndarray:
+        """(4,) estimated body->world quaternion."""
+        return geo.rotmat_to_quat(self.R_world_body)
