@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -163,3 +164,87 @@ def _log_rerun(report: FlightReport, frames: list, path) -> None:
             if i < len(frames) and frames[i] is not None:
                 rec.log("camera/image", rr.Image(frames[i]))
         rec.flush()
+
+
+# ----------------------------------------------------------------------------- mission suite
+
+
+def suite_missions(names: Sequence[str] | None = None) -> list[str]:
+    """The suite's missions: ``names`` as given, or every mission in ``flights/missions/``, sorted."""
+    from simvo.sim.flight_spec import FLIGHTS_DIR
+
+    if names:
+        return list(names)
+    return sorted(p.stem for p in (FLIGHTS_DIR / "missions").glob("*.yaml"))
+
+
+@dataclass
+class SuiteRow:
+    """One mission of a suite run, over its jittered starts.
+
+    Attributes:
+        mission: name. runs: flights flown. successes: of them, how many reached the goal (true).
+        outcomes: outcome -> count. final_true_error_m: mean true distance to the goal at the end.
+        nav_drift_frac: mean of final nav error / distance flown. distance_flown_m: mean true path.
+    """
+
+    mission: str
+    runs: int
+    successes: int
+    outcomes: dict
+    final_true_error_m: float
+    nav_drift_frac: float
+    distance_flown_m: float
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / max(self.runs, 1)
+
+
+def fly_suite(missions: Sequence[str] | None = None, *, seeds: Sequence[int] = (0, 1, 2), start_jitter_m: float = 0.5,
+              nav_source: str = "vo", checkpoint: str | None = None, show_progress: bool = False,
+              **env_kwargs) -> tuple[list[SuiteRow], list[FlightReport]]:
+    """Fly every mission from every seeded jittered start; rows per mission and every report.
+
+    The seed draws the true take-off point (``start_jitter_m`` uniform per axis, unknown to the
+    drone) and every sensor's noise, so one (mission, seed) is one reproducible flight.
+    """
+    from tqdm import tqdm
+
+    names = suite_missions(missions)
+    reports: list[FlightReport] = []
+    rows: list[SuiteRow] = []
+    with tqdm(total=len(names) * len(seeds), desc=f"suite ({nav_source})", disable=not show_progress) as bar:
+        for name in names:
+            mine = []
+            for seed in seeds:
+                mine.append(fly_mission(name, nav_source=nav_source, checkpoint=checkpoint, seed=int(seed),
+                                        start_jitter_m=start_jitter_m, **env_kwargs))
+                bar.update(1)
+            outcomes: dict[str, int] = {}
+            for r in mine:
+                outcomes[r.reason] = outcomes.get(r.reason, 0) + 1
+            rows.append(SuiteRow(mission=mine[0].mission, runs=len(mine), successes=sum(r.success for r in mine),
+                                 outcomes=outcomes,
+                                 final_true_error_m=float(np.mean([r.final_true_error_m for r in mine])),
+                                 nav_drift_frac=float(np.mean([r.nav_error_per_distance for r in mine])),
+                                 distance_flown_m=float(np.mean([r.distance_flown_m for r in mine]))))
+            reports += mine
+    return rows, reports
+
+
+def suite_table_md(rows: Sequence[SuiteRow], *, nav_source: str, seeds: Sequence[int], start_jitter_m: float) -> str:
+    """The suite's success table as Markdown (one row per mission and a total)."""
+    lines = [f"Mission suite on `{nav_source}`: seeds {', '.join(str(s) for s in seeds)}, start jitter "
+             f"+-{start_jitter_m:g} m per axis (unknown to the drone). Success and errors are judged on the true state.",
+             "", "| mission | success | outcomes | final true error (m) | nav drift (% of distance) | flown (m) |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        outcomes = ", ".join(f"{k} {v}" for k, v in sorted(r.outcomes.items()))
+        lines.append(f"| {r.mission} | {r.successes}/{r.runs} | {outcomes} | {r.final_true_error_m:.2f} | "
+                     f"{100 * r.nav_drift_frac:.1f} | {r.distance_flown_m:.1f} |")
+    runs, wins = sum(r.runs for r in rows), sum(r.successes for r in rows)
+    lines.append(f"| **all** | **{wins}/{runs} ({100 * wins / max(runs, 1):.0f}%)** | | "
+                 f"{np.mean([r.final_true_error_m for r in rows]):.2f} | "
+                 f"{100 * np.mean([r.nav_drift_frac for r in rows]):.1f} | |")
+    return "\n".join(lines) + "\n"

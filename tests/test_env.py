@@ -78,11 +78,28 @@ def test_ground_truth_navigation_reaches_the_goal(tmp_path):
     assert t.num_gt_rows == 4 * (t.num_frames - 1) + 1 and t.num_frames == report.steps + 1
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_ground_truth_mission_succeeds_from_jittered_starts(seed):
-    """"Always succeeds": from take-off points up to 0.5 m off per axis (drawn from the seed)."""
-    report = fly_mission("ci_small_hop", nav_source="groundtruth", resolution_px=32, seed=seed, start_jitter_m=0.5)
-    assert report.success and report.reason == "goal" and report.final_true_error_m <= 1.5
+def test_the_suite_has_low_and_high_missions_of_every_kind():
+    from simvo.fly import suite_missions
+    from simvo.sim.flight_spec import load_mission
+
+    missions = [load_mission(n) for n in suite_missions()]
+    assert len(missions) >= 6 and all(m.scene == "ci_small" for m in missions)
+    low = [m for m in missions if np.all(np.vstack([m.start_xyz, m.waypoints_xyz])[:, 2] <= 6.0)]
+    assert len(low) >= 6 and len(missions) - len(low) >= 1
+    assert any(np.any(m.hold_s > 0) for m in missions)  # a hover at a waypoint
+    assert len({round(np.degrees(m.start_yaw_rad)) for m in missions}) >= 3  # start headings
+    climbs = [np.diff(np.vstack([m.start_xyz, m.waypoints_xyz])[:, 2]) for m in missions]
+    assert any(np.all(c >= 0) and c.sum() >= 3 for c in climbs) and any(c.sum() <= -3 for c in climbs)
+
+
+def test_ground_truth_succeeds_on_every_suite_mission_from_jittered_starts():
+    """"Always succeeds": every mission, from take-off points up to 0.5 m off per axis."""
+    from simvo.fly import fly_suite
+
+    rows, reports = fly_suite(seeds=(1, 2), start_jitter_m=0.5, nav_source="groundtruth", resolution_px=32)
+    failed = [(r.mission, r.reason, round(r.final_true_error_m, 2)) for r in reports if not r.success]
+    assert not failed
+    assert all(r.final_true_error_m <= 1.5 for r in reports)
 
 
 CRASH_MISSION = """
@@ -120,34 +137,33 @@ def test_leaving_the_geofence_terminates_with_penalty():
     env.close()
 
 
-#: The GPS-free CI mission flown on VO with model/ci/selfattention_small.pt (seed 0, 128 px camera),
-#: measured on the 2-core AMD EPYC dev machine on 2026-12-12 with `simvo fly --checkpoint
-#: model/ci/selfattention_small.pt` (1 and 2 torch threads): the flight ends at the geofence floor
-#: after 12.9 s, 15.23-15.24 m from the goal, the VO position 19.0 m off after 31.2 m flown (61% of
-#: the distance): the estimate climbs steadily while the drone holds height and then sinks, so the
-#: altitude hold flies it down (model/ci/README.md). The same flight on model/ci/deepvo_small.pt
-#: ends 18.6 m from the goal with 177% drift, so these bounds fail for a VO as poor as that.
-#: Bounds: the measured figures + ~15%; tighten them when a better checkpoint lands.
-VO_MISSION_FINAL_ERROR_BOUND_M = 17.5
-VO_MISSION_DRIFT_BOUND = 0.70
+#: The GPS-free CI mission flown on VO with model/ci/selfattention_small.pt (seed 0, 128 px camera)
+#: through the onboard stack (IMU + Mahony attitude + Kalman filter on the VO pose), measured on the
+#: 2-core Intel Xeon dev machine on 2026-12-15 with `simvo fly --checkpoint model/ci/selfattention_small.pt`:
+#: the checkpoint replays its training prior (forward flight at ~3.5 m/s while the drone hovers), the
+#: velocity loop closes on that estimate and flies the drone backwards out of the scene: geofence after
+#: 3.4 s, 20.3 m from the goal, the estimate 24.3 m off after 28.5 m flown (85% of the distance). The
+#: same flight on model/ci/deepvo_small.pt crashes after 7.7 s. Bounds: the measured figures + ~15%;
+#: the test must assert success once a VO that reads motion lands (the next issue).
+VO_MISSION_FINAL_ERROR_BOUND_M = 23.5
+VO_MISSION_DRIFT_BOUND = 0.98
 
 
 def test_gps_free_mission_on_vo_ends_within_the_measured_radius():
-    """The CI mission on the small CI checkpoint ends within the radius measured for it (above).
-
-    The checkpoint is a regression reference, not usable odometry (model/ci/README.md): it does not
-    reach the goal. This test fails when a change to the renderer, scene, engine or checkpoint makes
-    closed-loop VO navigation worse than measured; tighten the bounds when a better checkpoint lands.
-    """
+    """The CI mission on the small CI checkpoint ends within the radius measured for it (above),
+    and the closed loop depends on the estimate: the VO flight is not the ground-truth flight."""
     from simvo.regression import CHECKPOINTS
 
     report = fly_mission("ci_small_hop", nav_source="vo", checkpoint=str(CHECKPOINTS["SelfAttentionVO"]),
                          resolution_px=128, seed=0)
-    assert report.reason in {"goal", "geofence", "time limit"}  # not a crash
+    assert report.reason in {"goal", "missed", "geofence", "time limit"}  # not a crash
     assert np.all(np.isfinite(report.est_xyz)) and report.final_nav_error_m > 0.01  # the estimate is VO
     np.testing.assert_allclose(report.est_xyz[0], report.true_xyz[0], atol=1e-9)  # known take-off pose
     assert report.final_true_error_m <= VO_MISSION_FINAL_ERROR_BOUND_M
     assert report.nav_error_per_distance <= VO_MISSION_DRIFT_BOUND
+    reference = fly_mission("ci_small_hop", nav_source="groundtruth", resolution_px=32, seed=0)
+    n = min(len(report.true_xyz), len(reference.true_xyz))
+    assert np.max(np.linalg.norm(report.true_xyz[:n] - reference.true_xyz[:n], axis=1)) > 5.0
 
 
 def test_tilt_aided_vo_takes_roll_and_pitch_from_the_attitude_estimate():

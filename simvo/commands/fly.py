@@ -1,35 +1,90 @@
-"""``simvo fly MISSION``: fly a mission closed-loop on the VO estimate and report the outcome."""
+"""``simvo fly [MISSION]``: fly a mission closed-loop on the onboard estimate and report the outcome;
+``simvo fly --suite``: fly every mission of ``flights/missions/`` from several jittered starts."""
 
 from __future__ import annotations
 
+from simvo.commands.argtypes import nonnegative_float, positive_int
+
 NAME = "fly"
-HELP = "fly a mission (flights/missions/) with VO as the only navigation state; report success and errors"
+HELP = ("fly a mission (flights/missions/) with VO as the only navigation source; report success and errors "
+        "(--suite: every mission from several jittered starts, a success table)")
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    import argparse
+
+    try:
+        seeds = tuple(int(v) for v in text.replace(" ", "").split(",") if v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be whole numbers >= 0, got {text!r}")
+    return seeds
 
 
 def add_arguments(p) -> None:
-    p.add_argument("mission", nargs="?", default="ci_small_hop", help="mission name under flights/missions/ or a YAML path")
-    p.add_argument("--checkpoint", default=None, help="VO checkpoint (needed for --nav vo and vo_tilt)")
+    p.add_argument("mission", nargs="?", default="ci_small_hop",
+                   help="mission name under flights/missions/ or a YAML path (with --suite: ignored)")
+    p.add_argument("--checkpoint", default=None,
+                   help="VO checkpoint for --nav vo / vo_tilt (default: the shipped model/ci/selfattention_small.pt)")
     p.add_argument("--nav", dest="nav_source", choices=("vo", "vo_tilt", "groundtruth", "noisy"), default="vo",
-                   help="navigation source: the VO engine; VO with the onboard attitude estimate's roll and pitch; "
-                        "ground truth; or ground truth with odometry-like drift")
-    p.add_argument("--resolution", type=int, default=128, help="onboard camera size in pixels")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="fly_out", help="folder for report.json and path.png")
-    p.add_argument("--record", default=None, help="also write the flown episode as a Mid-Air trajectory under DIR")
-    p.add_argument("--rerun", default=None, help="write a rerun recording (.rrd) of the flight")
+                   help="navigation source fused by the onboard stack: the VO engine; VO with the attitude "
+                        "estimate's roll and pitch; ground truth (privileged, bypasses the stack); or simulated "
+                        "odometry with drift")
+    p.add_argument("--resolution", type=positive_int, default=128, help="onboard camera size in pixels")
+    p.add_argument("--seed", type=int, default=0, help="seed of the jittered start and the sensor noise (one mission)")
+    p.add_argument("--jitter", type=nonnegative_float, default=None,
+                   help="true start displaced up to this many metres per axis, unknown to the drone "
+                        "(default 0, or 0.5 with --suite)")
+    p.add_argument("--suite", action="store_true", help="fly every mission of flights/missions/ (or --missions)")
+    p.add_argument("--missions", default=None, help="with --suite: comma-separated mission names")
+    p.add_argument("--seeds", type=_seeds, default=(0, 1, 2), help="with --suite: seeds of the starts (default 0,1,2)")
+    p.add_argument("--out", default="fly_out", help="folder for report.json and path.png (suite: suite.json, suite.md)")
+    p.add_argument("--record", default=None, help="also write the flown episodes as Mid-Air trajectories under DIR")
+    p.add_argument("--rerun", default=None, help="write a rerun recording (.rrd) of the flight (one mission)")
     p.add_argument("--quiet", action="store_true")
+
+
+def _run_suite(args) -> int:
+    import json
+    from dataclasses import asdict
+    from pathlib import Path
+
+    from simvo.fly import fly_suite, suite_table_md
+    from simvo.io.atomic import atomic_write_text
+
+    jitter = 0.5 if args.jitter is None else args.jitter
+    missions = [m for m in args.missions.split(",") if m] if args.missions else None
+    rows, reports = fly_suite(missions, seeds=args.seeds, start_jitter_m=jitter, nav_source=args.nav_source,
+                              checkpoint=args.checkpoint, show_progress=not args.quiet,
+                              resolution_px=args.resolution, record_dir=args.record)
+    table = suite_table_md(rows, nav_source=args.nav_source, seeds=args.seeds, start_jitter_m=jitter)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"nav_source": args.nav_source, "checkpoint": args.checkpoint, "seeds": list(args.seeds),
+           "start_jitter_m": jitter, "resolution_px": args.resolution,
+           "missions": [{**asdict(r), "success_rate": r.success_rate} for r in rows],
+           "flights": [{**r.summary(), "seed": seed} for r, seed in
+                       zip(reports, [s for _ in rows for s in args.seeds])]}
+    atomic_write_text(out / "suite.json", json.dumps(doc, indent=2) + "\n")
+    atomic_write_text(out / "suite.md", table)
+    print(table, end="")
+    print(f"wrote {out / 'suite.json'} and {out / 'suite.md'}")
+    return 0 if all(r.successes == r.runs for r in rows) else 1
 
 
 def run(args) -> int:
     import json
     from pathlib import Path
 
+    if args.suite:
+        return _run_suite(args)
     from simvo.fly import fly_mission, plot_flight
     from simvo.io.atomic import atomic_write_text
 
     report = fly_mission(args.mission, nav_source=args.nav_source, checkpoint=args.checkpoint, seed=args.seed,
                          record_dir=args.record, rerun_path=args.rerun, show_progress=not args.quiet,
-                         resolution_px=args.resolution)
+                         resolution_px=args.resolution, start_jitter_m=args.jitter or 0.0)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "report.json", json.dumps(report.summary(), indent=2) + "\n")

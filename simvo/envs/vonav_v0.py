@@ -76,10 +76,11 @@ class VONavEnv(gym.Env):
     | ``goal`` | (3,) | current waypoint relative to the estimated position, estimated heading frame (forward, left, up), m |
     | ``imu`` | (6,) | only with ``observe_imu``: the last IMU reading, specific force (m/s^2) and body rates (rad/s), FLU, noisy, saturating at the sensor's range |
 
-    **Waypoints**: the current waypoint advances when the *estimated* distance has stayed within
-    ``goal_radius_m`` for the waypoint's ``hold_s``. At the last one the drone believes it has
-    arrived and the episode terminates; it is a success when the *true* distance to the goal is
-    within ``goal_radius_m`` (``outcome="goal"``), else ``outcome="missed"``.
+    **Waypoints**: the current waypoint advances when the *estimated* distance is within
+    ``goal_radius_m`` (pass-through waypoints) or has stayed within ``arrival_radius_m`` for the
+    waypoint's ``hold_s`` (hover waypoints). At the last one, within ``arrival_radius_m``, the
+    drone believes it has arrived and the episode terminates; it is a success when the *true*
+    distance to the goal is within ``goal_radius_m`` (``outcome="goal"``), else ``"missed"``.
 
     **Reward** (uses the true state; the drone never sees it): the sum of ``info["reward_terms"]``
     (exactly, in that order): ``progress`` = ``w_progress`` x decrease of the *true* distance to
@@ -377,7 +378,7 @@ class VONavEnv(gym.Env):
         terms["progress"] = w["progress"] * (self._prev_dist - dist)
         terminated, outcome = False, None
         radius = self.mission.goal_radius_m
-        if self._est_distance() <= radius:
+        if self._est_distance() <= self.mission.switch_radius_m(self._wp):
             self._hold_elapsed_s += self.dt
             if self._hold_elapsed_s >= float(self.mission.hold_s[self._wp]) - 1e-9:
                 true_inside = dist <= radius

@@ -330,6 +330,9 @@ class MissionSpec:
             one (0 = pass through); YAML: a waypoint as ``{position_m: [x, y, z], hold_s: 3}``.
         goal_radius_m: a waypoint counts as reached within this distance (the env switches on
             the *estimated* distance and judges success on the true one).
+        arrival_radius_m: the estimated distance within which the drone holds at a waypoint or
+            declares arrival at the goal (default half ``goal_radius_m``: it aims at the point,
+            the judge allows the radius); pass-through waypoints switch at ``goal_radius_m``.
         time_limit_s: the episode is truncated after this much simulated time.
         cruise_speed_mps: the speed the built-in waypoint policy flies at.
     """
@@ -345,10 +348,18 @@ class MissionSpec:
     condition: str = "sunny"
     description: str = ""
     hold_s: np.ndarray | None = None
+    arrival_radius_m: float | None = None
 
     def __post_init__(self):
         if self.hold_s is None:
             object.__setattr__(self, "hold_s", np.zeros(len(self.waypoints_xyz)))
+        if self.arrival_radius_m is None:
+            object.__setattr__(self, "arrival_radius_m", 0.5 * self.goal_radius_m)
+
+    def switch_radius_m(self, index: int) -> float:
+        """Estimated distance at which waypoint ``index`` counts as reached (arrival or pass-through)."""
+        last = index == len(self.waypoints_xyz) - 1
+        return float(self.arrival_radius_m if last or self.hold_s[index] > 0 else self.goal_radius_m)
 
     @property
     def goal_xyz(self) -> np.ndarray:
@@ -396,12 +407,16 @@ def parse_mission(data: Any, source: str = "mission") -> MissionSpec:
         name=name, scene=scene, start_xyz=start_xyz, start_yaw_rad=start_yaw, waypoints_xyz=np.array(wps),
         hold_s=np.array(holds, dtype=float),
         goal_radius_m=root.number("goal_radius_m", positive=True),
+        arrival_radius_m=root.number("arrival_radius_m", positive=True) if root.has("arrival_radius_m") else None,
         time_limit_s=root.number("time_limit_s", positive=True),
         cruise_speed_mps=root.number("cruise_speed_mps", 3.0, positive=True),
         condition=root.text("condition", "sunny"),
         description=root.text("description", ""),
     )
     root.finish()
+    if spec.arrival_radius_m > spec.goal_radius_m:
+        raise ConfigError(f"{source}: arrival_radius_m {spec.arrival_radius_m:g} must not exceed "
+                          f"goal_radius_m {spec.goal_radius_m:g} (the drone would declare arrival outside the goal)")
     if (spec.time_limit_s - float(spec.hold_s.sum())) * spec.cruise_speed_mps < spec.path_length_m:
         raise ConfigError(f"{source}: time_limit_s {spec.time_limit_s:g} is too short to fly "
                           f"{spec.path_length_m:.1f} m at {spec.cruise_speed_mps:g} m/s")
