@@ -1,9 +1,10 @@
 """``simvo bench env``: closed-loop env steps per second and real-time factor on this machine.
 
 One episode of ``simvo/VONav-v0`` on the ``ci_small_hop`` mission with the built-in waypoint
-policy, per navigation source: ground truth (physics + rendering only) and VO (the streaming
-engine with the committed CI checkpoint, preset small_64px: the 128 px camera frames are
-resized to 64 px for the model), at 128 px. Real-time factor = simulated
+policy, per navigation source: ground truth (physics + rendering only: the privileged path),
+noisy (physics + rendering + the onboard stack: IMU, Mahony attitude, Kalman filter at the
+control rate) and VO (all that plus the streaming engine with the committed CI checkpoint,
+preset small_64px: the 128 px camera frames are resized to 64 px for the model), at 128 px. Real-time factor = simulated
 seconds / wall seconds; one env step is one 25 Hz camera frame.
 """
 
@@ -22,7 +23,7 @@ def bench_env(quick: bool = False, resolution_px: int = 128, checkpoint: str | N
 
     ckpt = checkpoint or (str(CI_CHECKPOINT) if CI_CHECKPOINT.is_file() else None)
     rows = []
-    for nav in ("groundtruth", "vo"):
+    for nav in ("groundtruth", "noisy", "vo"):
         if nav == "vo" and ckpt is None:
             rows.append({"nav_source": nav, "note": "no checkpoint (model/ci/selfattention_small.pt missing)"})
             continue
@@ -41,5 +42,6 @@ def bench_env(quick: bool = False, resolution_px: int = 128, checkpoint: str | N
         env.close()
         rows.append({"nav_source": nav, "resolution_px": resolution_px, "steps": steps,
                      "steps_per_s": steps / wall, "real_time_factor": steps * env.dt / wall,
-                     "success": bool(info["is_success"]), "final_nav_error_m": info["vo_error_m"]})
+                     "success": bool(info["is_success"]), "final_nav_error_m": info["nav_error_m"],
+                     "outcome": info["outcome"]})
     return rows
