@@ -369,3 +369,25 @@ def test_readme_gym_lines_work_in_a_fresh_process():
     out = subprocess.run([sys.executable, "-c", README_LINES], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "ok ['attitude', 'goal', 'position', 'velocity'] (3,)" in out.stdout
+
+
+def test_onboard_estimate_tracks_the_truth_through_a_hover_mission():
+    """The attitude and velocity the loops close on stay close to the truth while the drone
+    accelerates, hovers and goes on (low_hover on noisy nav): a tilt estimate that trusted the
+    accelerometer as gravity (Mahony k_p = 1/s) was 5-7 deg off on average and never arrived."""
+    env = make(mission="low_hover", nav_source="noisy", start_jitter_m=0.5)
+    obs, info = env.reset(seed=0)
+    tilt_deg, vel_err = [], []
+    while True:
+        a = waypoint_policy(obs, cruise_speed_mps=2.5, max_speed_mps=5, max_climb_mps=2, max_yaw_rate_rad_s=1)
+        obs, _, term, trunc, info = env.step(a)
+        up_est = env.onboard.ahrs.R_world_body.T @ np.array([0, 0, 1.0])
+        up_true = env.sim.state.rotation.T @ np.array([0, 0, 1.0])
+        tilt_deg.append(np.degrees(np.arccos(np.clip(up_est @ up_true, -1, 1))))
+        vel_err.append(np.linalg.norm(env.onboard.filter.velocity_xyz - env.sim.state.velocity_xyz))
+        if term or trunc:
+            break
+    env.close()
+    assert info["outcome"] == "goal"
+    assert np.mean(tilt_deg) < 2.0 and np.max(tilt_deg) < 5.0
+    assert np.mean(vel_err) < 0.2 and np.max(vel_err) < 0.5

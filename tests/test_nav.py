@@ -27,20 +27,21 @@ def test_tilt_from_specific_force_inverts_the_accelerometer_at_rest():
 
 
 def test_mahony_corrects_a_tilt_error_and_learns_the_gyro_bias():
-    """At rest tilted 10 deg with a biased gyroscope, the estimate starts level and converges."""
+    """At rest tilted 10 deg with a biased gyroscope (2 mrad/s, twice the largest initial bias the
+    Mid-Air model draws), the estimate starts level and converges within 2 minutes."""
     rng = np.random.default_rng(0)
     R_true = geo.rot_z(0.4) @ geo.rot_x(np.deg2rad(10))
     imu = OnboardImu(250, rng, ImuNoiseModel(2e-2, 1e-3, 0.0, 0.0))
-    imu.gyr_bias = np.array([0.01, -0.02, 0.005])
+    imu.gyr_bias = np.array([0.001, -0.002, 0.0005])
     imu.acc_bias = np.zeros(3)
     ahrs = MahonyAhrs()
     ahrs.reset(0.4)  # level: 10 deg off
     assert _tilt_error_rad(ahrs.R_world_body, R_true) == pytest.approx(np.deg2rad(10), abs=1e-6)
-    for _ in range(250 * 60):
+    for _ in range(250 * 120):
         f, w = imu.sample(R_true, np.zeros(3), np.zeros(3))
         ahrs.update(w, f, 1 / 250)
     assert _tilt_error_rad(ahrs.R_world_body, R_true) < np.deg2rad(0.2)
-    np.testing.assert_allclose(ahrs.gyro_bias_rad_s[:2], imu.gyr_bias[:2], atol=2e-3)
+    np.testing.assert_allclose(ahrs.gyro_bias_rad_s[:2], imu.gyr_bias[:2], atol=2e-4)
 
 
 def test_mahony_follows_a_rotation_with_the_gyroscope():

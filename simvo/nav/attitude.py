@@ -50,16 +50,21 @@ class MahonyGains:
 
     Attributes:
         k_p_per_s: proportional gain on the accelerometer tilt error (1/s): the tilt estimate
-            follows the accelerometer with a time constant of ``1 / k_p`` (1 s by default: long
-            against a manoeuvre, short against gyroscope bias drift).
-        k_i_per_s2: integral gain (gyroscope bias estimation).
+            follows the accelerometer with a time constant of ``1 / k_p``. A quadrotor's
+            accelerometer reads mostly the thrust direction while it accelerates, not gravity, so
+            the time constant must be long against a manoeuvre: 10 s by default. Measured in
+            ``simvo/VONav-v0`` (low_hover and low_right_turn, noisy nav, 2 seeds each): k_p = 1/s
+            gave a mean tilt error of 4.5-6.7 deg (max 14) and the velocity loop oscillated around
+            a hover waypoint until the time limit; 0.1/s gives 0.6-1.3 deg (max 2.9) and 0.08-0.14
+            m/s mean velocity error, and every flight arrives.
+        k_i_per_s2: integral gain (gyroscope bias estimation; bias time constant ``k_p / k_i``, 20 s).
         accel_gate_frac: the accelerometer correction fades out as ``| |f| - g | / g`` reaches this.
         heading_gain: fraction of the heading error corrected per heading measurement.
         heading_k_i_per_s: z-gyro bias integral gain per radian of heading error per measurement.
     """
 
-    k_p_per_s: float = 1.0
-    k_i_per_s2: float = 0.05
+    k_p_per_s: float = 0.1
+    k_i_per_s2: float = 0.005
     accel_gate_frac: float = 0.2
     heading_gain: float = 0.2
     heading_k_i_per_s: float = 0.02
