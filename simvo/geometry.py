@@ -320,11 +320,6 @@ def ned_frd_to_zup_flu(R_ned_frd, p_ned) -> tuple[np.ndarray, np.ndarray]:
     return R, np.einsum("ij,...j->...i", R_NED_ZUP.T, _as_float(p_ned))
 
 
-def gl_camera_to_cv(R_world_glcam) -> np.ndarray:
-    """MuJoCo/OpenGL camera orientation (..., 3, 3) -> OpenCV camera orientation (FACTS 4)."""
-    return _as_float(R_world_glcam) @ R_CV_GL
-
-
 def body_to_camera_poses(T_w_body, T_body_cam=None) -> np.ndarray:
     """Camera poses ``T_w_cam = T_w_body T_body_cam`` (..., 4, 4); default Mid-Air color_left."""
     if T_body_cam is None:

@@ -33,15 +33,6 @@ def _imread(path, flags) -> np.ndarray:
     return img
 
 
-def decode_color(data: bytes | np.ndarray) -> np.ndarray:
-    """Decode JPEG/PNG bytes to an (H, W, 3) uint8 RGB array."""
-    buf = np.frombuffer(data, dtype=np.uint8) if isinstance(data, (bytes, bytearray)) else data
-    img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
-    if img is None:
-        raise FormatError("cannot decode colour image bytes")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
 def read_color(path) -> np.ndarray:
     """Read a colour image as (H, W, 3) uint8 RGB."""
     img = _imread(path, cv2.IMREAD_COLOR)

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from simvo import geometry as geo
 from simvo.errors import FormatError
 from simvo.io.atomic import atomic_write_text
 from simvo.trajectory import Trajectory
@@ -174,12 +173,6 @@ def read_kitti_sequence(sequence_dir, poses_file=None) -> KittiSequence:
             raise FormatError(f"{poses_file}: {len(T)} poses but {len(images)} images in {img_dir}")
         poses = Trajectory.from_matrices(T, ts if np.all(np.diff(ts) > 0) else None, rate_hz=10.0)
     return KittiSequence(seq.name, images, poses, ts)
-
-
-def kitti_poses_from_midair(traj_ned_body: Trajectory, T_body_cam=None) -> Trajectory:
-    """Mid-Air ground truth (NED, FRD body) -> the KITTI convention (first colour camera frame)."""
-    T = geo.midair_to_kitti_poses(traj_ned_body.as_matrices(), T_body_cam)
-    return Trajectory.from_matrices(T, traj_ned_body.timestamps_s)
 
 
 def read_kitti_calib_K(sequence_dir, camera: int = 2) -> np.ndarray | None:
