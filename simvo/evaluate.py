@@ -264,6 +264,7 @@ def load_sequences(data, intrinsics_px=None) -> list[EvalSequence]:
             if kitti_ts.shape == (n,) and np.all(np.diff(kitti_ts) > 0):
                 ts = kitti_ts
         gt = Trajectory.from_matrices(seq.T_w_cam, ts)
+        check_groundtruth_positions(seq.name, gt.positions_xyz)
         if intrinsics_px is not None:
             fx, fy, cx, cy = intrinsics_px
             K, src = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), "given (--intrinsics)"
@@ -275,6 +276,19 @@ def load_sequences(data, intrinsics_px=None) -> list[EvalSequence]:
             src = "KITTI calib.txt (P2)" if K is not None else "unknown (no calib.txt; give --intrinsics)"
         out.append(EvalSequence(seq.name, paths, gt, seq.rate_hz, K, src))
     return out
+
+
+def check_groundtruth_positions(name: str, positions_xyz: np.ndarray) -> None:
+    """Refuse a trajectory whose ground-truth positions (N, 3), m, are non-finite or absurd
+    (|x| > :data:`simvo.io.midair.MAX_ABS_POSITION_M`), naming the first such frame: truncating at a
+    path length would otherwise score a few frames and say nothing."""
+    from simvo.io.midair import MAX_ABS_POSITION_M
+
+    bad = np.flatnonzero(~np.all(np.isfinite(positions_xyz) & (np.abs(positions_xyz) <= MAX_ABS_POSITION_M), axis=1))
+    if bad.size:
+        j = int(bad[0])
+        raise TrajectoryError(f"{name}: ground truth of frame {j} is non-finite or absurd "
+                              f"({', '.join(f'{x:.6g}' for x in positions_xyz[j])} m; limit |x| <= {MAX_ABS_POSITION_M:g} m)")
 
 
 def truncate_sequence(seq: EvalSequence, max_length_m: float | None) -> EvalSequence:

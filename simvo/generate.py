@@ -12,6 +12,16 @@ Robustness: every trajectory's images go to hidden temporary folders that are re
 trajectory is whole, and its HDF5 group is added last (atomically, see
 :func:`simvo.io.midair.write_trajectory`). Re-running skips trajectories whose group exists, so a
 killed run resumes where it stopped and leaves nothing half-written.
+
+A dataset is what was asked or an error: a flight spec's ``scene:`` must be the scene flown
+(:func:`resolve_scene`); a flight whose planned path leaves the scene's flyable box fails before
+rendering; a climate folder records the settings it was written with (:func:`dataset_settings`,
+:func:`trajectory_settings`) and a run with other settings, or another flight under an existing
+trajectory number, is refused (:func:`check_existing`) instead of being mixed in or skipped.
+
+Images: depth PNGs hold Euclidean range in metres (converted from the renderer's planar z-depth
+per pixel in float64, then float16), stereo disparity is ``512 px x B / z`` at Mid-Air's 1024 px
+scale whatever the resolution (:mod:`simvo.io.midair`).
 """
 
 from __future__ import annotations
@@ -24,7 +34,8 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from simvo.errors import ConfigError, SimulationError, SimvoError
+from simvo import __version__
+from simvo.errors import ConfigError, FormatError, SimulationError, SimvoError
 
 #: Mid-Air's condition digits (Kite) and season digits (PLE).
 CLIMATE_DIGIT: dict[str, int] = {
@@ -37,6 +48,44 @@ ALL_VIEWS = ("color_left", "color_right", "color_down", "depth", "segmentation",
              "stereo_disparity", "stereo_occlusion")
 CAMERA_RATE_HZ = 25.0
 GT_RATE_HZ = 100.0
+FOV_DEG = 90.0
+DEFAULT_SCENE = "ci_small"
+#: The flight flown when no --flight is given, per scene.
+DEFAULT_FLIGHTS: dict[str, str] = {"ci_small": "ci_small_short", "outdoor": "outdoor_survey", "urban": "urban_canyon"}
+#: How the depth and disparity files are defined (recorded with every dataset, see dataset_settings).
+DEPTH_DEFINITION = "Euclidean range from the focal point, metres (float16 bits in a 16-bit PNG)"
+DISPARITY_DEFINITION = ("f B / z in pixels of 1024 px images whatever the image size: f = 512 px, "
+                        "B = color_right local_position (1 m); z = 512 B / disparity")
+
+
+def resolve_scene(scene: str | None, flights: Sequence[str]) -> str:
+    """The scene to fly ``flights`` in: ``scene``, or the one their specs name when ``scene`` is None.
+
+    Raises:
+        ConfigError: a spec written for another scene than ``scene``, specs naming different
+            scenes with no ``scene`` given, or an unknown scene.
+    """
+    from simvo.sim.flight_spec import load_flight_spec
+    from simvo.sim.scene import SCENE_NAMES
+
+    named = {}
+    for flight in dict.fromkeys(flights):
+        spec_scene = load_flight_spec(flight).scene
+        if spec_scene is not None:
+            named[flight] = spec_scene
+    if scene is None:
+        scenes = sorted(set(named.values()))
+        if len(scenes) > 1:
+            raise ConfigError(f"the flights are written for different scenes ({', '.join(scenes)}); "
+                              "generate each scene in its own run")
+        scene = scenes[0] if scenes else DEFAULT_SCENE
+    if scene not in SCENE_NAMES:
+        raise ConfigError(f"unknown scene {scene!r}; choose from {', '.join(SCENE_NAMES)}")
+    for flight, spec_scene in named.items():
+        if spec_scene != scene:
+            raise ConfigError(f"flight {flight!r} is written for scene {spec_scene!r}, not {scene!r}: give "
+                              f"--scene {spec_scene} or a flight for {scene} (e.g. {DEFAULT_FLIGHTS.get(scene, '')})")
+    return scene
 
 
 def climate_condition_season(climate: str) -> tuple[str, str]:
@@ -109,14 +158,22 @@ class JobResult:
     message: str = ""
 
 
-def plan_jobs(*, scene: str, flights: Sequence[str], climates: Sequence[str], count: int, seed: int,
+def plan_jobs(*, scene: str | None, flights: Sequence[str] | None, climates: Sequence[str], count: int, seed: int,
               resolution_px: int, views: Sequence[str], out_root, shard: tuple[int, int] = (0, 1),
               seeds: Sequence[int] | None = None, quality: str = "full") -> list[Job]:
     """The deterministic job list (flights x count x climates), then this shard's share of it.
 
     Flight i (numbered across specs and counts) flies with seed ``seed + i``, or ``seeds[i]``
-    when an explicit list is given (recipes); its climates share that seed.
+    when an explicit list is given (recipes); its climates share that seed. ``scene`` None: the
+    scene the flight specs name (:func:`resolve_scene`); ``flights`` None: the scene's
+    :data:`DEFAULT_FLIGHTS` entry.
     """
+    if flights is None:
+        scene = scene or DEFAULT_SCENE
+        if scene not in DEFAULT_FLIGHTS:
+            raise ConfigError(f"no default flight for scene {scene!r}; give --flight")
+        flights = [DEFAULT_FLIGHTS[scene]]
+    scene = resolve_scene(scene, flights)
     if count < 1:
         raise ConfigError("--count must be at least 1")
     if count * len(flights) > 1000:
@@ -166,7 +223,7 @@ def plan_recipe(path, out_root, shard: tuple[int, int] = (0, 1)) -> list[Job]:
         flights, seeds = list(spec["flights"]), list(spec["seeds"])
         if len(seeds) % len(flights):
             raise ConfigError(f"{path}: split {split!r}: the seeds must divide evenly among the flights")
-        jobs += plan_jobs(scene=data.get("scene", "ci_small"), flights=flights, climates=list(spec["climates"]),
+        jobs += plan_jobs(scene=data.get("scene"), flights=flights, climates=list(spec["climates"]),
                           count=len(seeds) // len(flights), seed=0, seeds=seeds,
                           resolution_px=int(data.get("resolution_px", 128)),
                           views=data.get("views", list(DEFAULT_VIEWS)), out_root=Path(out_root) / str(split),
@@ -207,18 +264,42 @@ def fly(job: Job):
     """Simulate the job's flight and its sensors (deterministic in ``job.seed``); no rendering."""
     from simvo.sim.flight_spec import load_flight_spec
     from simvo.sim.physics import simulate_flight
+    from simvo.sim.planner import plan_reference
     from simvo.sim.scene import build_scene
 
     condition, season = climate_condition_season(job.climate)
     bundle = build_scene(job.scene, condition=condition, season=season, seed=0,
                          render_size=(job.resolution_px, job.resolution_px), quality=job.quality)
     spec = load_flight_spec(job.flight)
+    if spec.scene is not None and spec.scene != job.scene:
+        raise ConfigError(f"flight {job.flight!r} is written for scene {spec.scene!r}, not {job.scene!r}")
+    reference = plan_reference(spec, scene=bundle, seed=job.seed)
+    where = f"flight {job.flight!r} (seed {job.seed}) in scene {job.scene!r}"
+    t_s = np.append(np.arange(0.0, reference.duration_s, 0.05), reference.duration_s)
+    check_in_bounds(np.array([sp.position_xyz for sp in reference.sample_many(t_s)]), t_s, bundle.bounds,
+                    f"{where}: the planned path")
     # Mid-Air's rates are fixed: 100 Hz ground truth, 25 Hz camera (physics and control from the spec).
-    record = simulate_flight(bundle, spec, gt_rate_hz=int(GT_RATE_HZ), seed=job.seed)
+    record = simulate_flight(bundle, reference, physics_rate_hz=spec.rates.physics_hz,
+                             control_rate_hz=spec.rates.control_hz, gt_rate_hz=int(GT_RATE_HZ), seed=job.seed)
+    check_in_bounds(record.position_xyz, np.arange(len(record.position_xyz)) / GT_RATE_HZ, bundle.bounds,
+                    f"{where}: the flown path", SimulationError)
     gt, imu_r, gps_r = sensors_for_flight(record.position_xyz, record.quat_wxyz, job.seed)
     step = int(GT_RATE_HZ / CAMERA_RATE_HZ)
     frames = (len(record.position_xyz) - 1) // step + 1
     return bundle, _Flight(record, gt, imu_r, gps_r, np.arange(frames) * step)
+
+
+def check_in_bounds(positions_xyz: np.ndarray, times_s: np.ndarray, bounds, what: str,
+                    error: type[SimvoError] = ConfigError) -> None:
+    """Raise ``error`` at the first of ``positions_xyz`` (N, 3), z-up world m, outside the scene's box."""
+    outside = np.flatnonzero(~bounds.contains(positions_xyz))
+    if outside.size:
+        i = int(outside[0])
+        p = positions_xyz[i]
+        raise error(
+            f"{what} leaves the scene's flyable box at t = {times_s[i]:.2f} s, position ({p[0]:.1f}, {p[1]:.1f}, "
+            f"{p[2]:.1f}) m; box {np.round(bounds.min_xyz, 1).tolist()} .. {np.round(bounds.max_xyz, 1).tolist()} m "
+            "(z-up world): fly a spec written for this scene")
 
 
 def build_trajectory_record(gt, imu_r, gps_r, *, name: str, views: Sequence[str], n_frames: int,
@@ -267,7 +348,7 @@ class ImageFolders:
 def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame: int, K: np.ndarray,
                        baseline_m: float, writer) -> None:
     """Render one frame's views; encoding and writing go to ``writer`` (an AsyncWriter) threads."""
-    from simvo.io import images
+    from simvo.io import images, midair
     from simvo.sensors import camera
 
     wanted = set(view_dirs)
@@ -276,15 +357,17 @@ def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame
                            segmentation="segmentation" in wanted)
     name = f"{frame:06d}"
     writer.submit(images.write_color_jpeg, view_dirs["color_left"] / f"{name}.JPEG", left.color_rgb)
-    if "depth" in wanted:
-        writer.submit(images.write_depth_png, view_dirs["depth"] / f"{name}.PNG", left.depth_m)
+    if "depth" in wanted:  # Mid-Air depth is range, the renderer's is planar z-depth
+        writer.submit(lambda p, z: images.write_depth_png(p, camera.range_from_zdepth(z, K)),
+                      view_dirs["depth"] / f"{name}.PNG", left.depth_m)
     if "segmentation" in wanted:
         writer.submit(images.write_label_png, view_dirs["segmentation"] / f"{name}.PNG", bundle.class_image(left.geom_id))
     if "normals" in wanted:
         writer.submit(lambda p, d: images.write_normals_png(p, camera.normals_from_depth(d, K)),
                       view_dirs["normals"] / f"{name}.PNG", left.depth_m)
     if "stereo_disparity" in wanted:
-        writer.submit(lambda p, d: images.write_disparity_png(p, camera.disparity_from_depth(d, K[0, 0], baseline_m)),
+        writer.submit(lambda p, d: images.write_disparity_png(  # at Mid-Air's 1024 px scale, any resolution
+            p, camera.disparity_from_depth(d, midair.DISPARITY_FOCAL_PX, baseline_m)),
                       view_dirs["stereo_disparity"] / f"{name}.PNG", left.depth_m)
     if wanted & {"color_right", "stereo_occlusion"}:
         right = renderer.render(data, "color_right", color="color_right" in wanted,
@@ -314,8 +397,69 @@ def camera_local_positions(model) -> dict[str, np.ndarray]:
     return out
 
 
+def dataset_settings(job: Job) -> dict:
+    """What every trajectory of one climate folder shares; recorded in its HDF5 file and sidecar."""
+    return {"scene": job.scene, "climate": job.climate, "resolution_px": job.resolution_px,
+            "views": list(job.views), "quality": job.quality, "simvo_version": __version__,
+            "fov_deg": FOV_DEG, "camera_rate_hz": CAMERA_RATE_HZ, "groundtruth_rate_hz": GT_RATE_HZ,
+            "depth": DEPTH_DEFINITION, "stereo_disparity": DISPARITY_DEFINITION}
+
+
+#: The keys of trajectory_settings that decide whether a trajectory is the one asked for.
+FLIGHT_IDENTITY = ("flight", "flight_spec_sha256", "seed")
+
+
+def trajectory_settings(job: Job) -> dict:
+    """What one trajectory group was flown from (recorded on the group): flight spec, its digest, seed."""
+    from simvo.sim.flight_spec import flight_spec_digest, load_flight_spec
+
+    return {"flight": load_flight_spec(job.flight).name, "flight_source": str(job.flight),
+            "flight_spec_sha256": flight_spec_digest(job.flight), "seed": job.seed,
+            "flight_index": job.flight_index}
+
+
+def check_existing(job: Job, recorded=None) -> bool:
+    """True when ``job``'s trajectory is already in its climate folder as asked (skip it), False when absent.
+
+    ``recorded``: :func:`simvo.io.midair.read_settings` of the folder (read when None).
+
+    Raises:
+        FormatError: the folder was written with other settings (:func:`dataset_settings`), or
+            holds this trajectory number from another flight, spec or seed.
+    """
+    from simvo.io import midair
+
+    folder, flights = recorded if recorded is not None else midair.read_settings(job.climate_dir)
+    path = job.climate_dir / midair.SENSOR_RECORDS
+    midair.check_dataset_settings(path, folder, len(flights), dataset_settings(job))
+    if job.trajectory not in flights:
+        return False
+    have, want = flights[job.trajectory] or {}, trajectory_settings(job)
+    diff = midair.settings_differences({k: have.get(k) for k in FLIGHT_IDENTITY}, {k: want[k] for k in FLIGHT_IDENTITY})
+    if diff:
+        raise FormatError(f"{path}: {job.trajectory} holds another flight ({'; '.join(diff)}); "
+                          "write to a new --out folder (or delete this one to re-render)")
+    return True
+
+
+def check_jobs(jobs: Sequence[Job]) -> None:
+    """Run :func:`check_existing` over a job list before anything is rendered (one read per folder)."""
+    from simvo.io import midair
+
+    cache: dict[Path, tuple] = {}
+    for job in jobs:
+        if job.climate_dir not in cache:
+            cache[job.climate_dir] = midair.read_settings(job.climate_dir)
+        check_existing(job, cache[job.climate_dir])
+
+
 def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResult:
-    """Fly, render and write one trajectory; skip it when its HDF5 group already exists."""
+    """Fly, render and write one trajectory; skip it when its HDF5 group already holds this flight.
+
+    Raises:
+        FormatError: the climate folder holds other settings or another flight under this
+            trajectory number (:func:`check_existing`).
+    """
     import time
 
     import mujoco
@@ -327,13 +471,13 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
 
     t0 = time.perf_counter()
     climate_dir = job.climate_dir
-    if midair.has_trajectory(climate_dir, job.trajectory):
+    if check_existing(job):
         return JobResult(job, "skipped", message="already complete")
     bundle, flight = fly(job)
     model = bundle.model
     data = mujoco.MjData(model)
     W = job.resolution_px
-    K = geo.intrinsics_from_fov(W, W, 90.0)
+    K = geo.intrinsics_from_fov(W, W, FOV_DEG)
     local = camera_local_positions(model)
     baseline_m = float(np.linalg.norm(local.get("color_right", np.array([0.0, 1.0, 0.0])) - local["color_left"]))
 
@@ -351,21 +495,28 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
     n_frames = len(flight.frame_rows)
     rec = build_trajectory_record(flight.gt, flight.imu, flight.gps, name=job.trajectory, views=job.views,
                                   n_frames=n_frames, local_positions=local)
-    midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False)
-    _write_scene_sidecar(climate_dir, job, bundle)
+    midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False,
+                            dataset_settings=dataset_settings(job), trajectory_settings=trajectory_settings(job))
+    _write_scene_sidecar(climate_dir, job, bundle, baseline_m)
     return JobResult(job, "written", n_frames, time.perf_counter() - t0)
 
 
-def _write_scene_sidecar(climate_dir: Path, job: Job, bundle) -> None:
-    """``simvo_scene.json`` beside the HDF5 file: what produced it (scene, classes, camera)."""
+def _write_scene_sidecar(climate_dir: Path, job: Job, bundle, baseline_m: float) -> None:
+    """``simvo_scene.json`` beside the HDF5 file: what produced it (the recorded settings, classes, camera).
+
+    Every trajectory of the folder shares these settings (``write_trajectory`` refuses others),
+    so rewriting the file for each trajectory keeps it true for all of them.
+    """
     import json
 
+    from simvo.io import midair
     from simvo.io.atomic import atomic_write_text
 
     meta = {
-        "scene": job.scene, "climate": job.climate, "resolution_px": job.resolution_px, "quality": job.quality,
-        "fov_deg": 90.0,
-        "camera_rate_hz": CAMERA_RATE_HZ, "groundtruth_rate_hz": GT_RATE_HZ,
+        **dataset_settings(job),
+        "disparity_focal_px": midair.DISPARITY_FOCAL_PX,
+        "disparity_reference_width_px": midair.DISPARITY_REFERENCE_WIDTH_PX,
+        "stereo_baseline_m": baseline_m,
         "segmentation_classes": {name: i for i, name in enumerate(bundle.class_names)},
         "generator": "simvo generate",
     }
@@ -380,10 +531,16 @@ def _run_job_safely(job: Job) -> JobResult:
 
 
 def generate(jobs: Iterable[Job], workers: int = 1, show_progress: bool = True) -> list[JobResult]:
-    """Run jobs, in ``workers`` processes when more than one; failures are collected, not raised."""
+    """Run jobs, in ``workers`` processes when more than one; failures are collected, not raised.
+
+    Raises:
+        FormatError: before anything is rendered, when a job's climate folder was written with
+            other settings or holds another flight under its trajectory number (:func:`check_jobs`).
+    """
     from tqdm import tqdm
 
     jobs = list(jobs)
+    check_jobs(jobs)
     results: list[JobResult] = []
     if workers <= 1 or len(jobs) <= 1:
         for job in jobs:

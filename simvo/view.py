@@ -1,7 +1,7 @@
 """A rerun recording of a Mid-Air-format dataset folder (the ``simvo view`` job).
 
 Logs, over a ``frame`` timeline at camera rate: the colour image (JPEG bytes, not re-encoded),
-depth in metres, segmentation, the ground-truth camera pose with its pinhole frustum, and the
+planar z-depth in metres (converted from the files' Euclidean range, which rerun would misplace), segmentation, the ground-truth camera pose with its pinhole frustum, and the
 whole ground-truth path. World axes are Mid-Air's NED (rerun: right-handed, z down); the camera
 uses OpenCV axes (rerun's RDF).
 """
@@ -15,6 +15,7 @@ import numpy as np
 from simvo import geometry as geo
 from simvo.errors import FormatError
 from simvo.io import images, midair
+from simvo.sensors import camera
 
 
 def _select(root: Path, trajectory: str | None) -> list[tuple[Path, str]]:
@@ -84,7 +85,9 @@ def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_fra
                                                               camera_xyz=rr.ViewCoordinates.RDF))
                     rr.log(f"{base}/camera/image/rgb", rr.EncodedImage(contents=color[j].read_bytes(), media_type="image/jpeg"))
                     if depth is not None:
-                        rr.log(f"{base}/camera/image/depth", rr.DepthImage(images.read_depth(depth[j]), meter=1.0))
+                        # rerun back-projects planar depth; Mid-Air files hold range
+                        z_m = camera.zdepth_from_range(images.read_depth(depth[j]), K).astype(np.float32)
+                        rr.log(f"{base}/camera/image/depth", rr.DepthImage(z_m, meter=1.0))
                     if seg is not None:
                         rr.log(f"{base}/camera/image/segmentation", rr.SegmentationImage(images.read_label_png(seg[j])))
                     rr.log(f"{base}/position", rr.Points3D([gt.positions_xyz[j]], radii=[0.2], colors=[[255, 80, 40]]))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from simvo import geometry as geo
-from simvo.errors import ConfigError
+from simvo.errors import ConfigError, FormatError
 from simvo.generate import Job, fly, generate, plan_jobs, run_job
 from simvo.io import images, midair
 from simvo.sensors import camera
@@ -71,15 +71,16 @@ GOLDEN_XML = """
   <visual><global offwidth="64" offheight="64"/><quality shadowsize="0" offsamples="0"/></visual>
   <worldbody>
     <light pos="0 0 50" dir="0 0 -1" directional="true"/>
-    <geom name="wall" type="plane" pos="{wall_x} 0 0" zaxis="-1 0 0" size="200 200 0.1" rgba="0.5 0.5 0.5 1"/>
+    <geom name="wall" type="plane" pos="{wall_x} 0 0" zaxis="{zaxis}" size="200 200 0.1" rgba="0.5 0.5 0.5 1"/>
     <geom name="marker" type="sphere" pos="{mx} {my} {mz}" size="0.5" rgba="1 0 0 1" contype="0" conaffinity="0"/>
   </worldbody>
 </mujoco>
 """
 
 
-def _golden_model(wall_x, marker):
-    xml = GOLDEN_XML.format(drone=SCENES_DIR / "drone" / "drone.xml", wall_x=wall_x, mx=marker[0], my=marker[1], mz=marker[2])
+def _golden_model(wall_x, marker, wall_normal=(-1.0, 0.0, 0.0)):
+    xml = GOLDEN_XML.format(drone=SCENES_DIR / "drone" / "drone.xml", wall_x=wall_x, mx=marker[0], my=marker[1],
+                            mz=marker[2], zaxis=" ".join(map(str, wall_normal)))
     return mujoco.MjModel.from_xml_string(xml)
 
 
@@ -93,6 +94,39 @@ def test_plane_at_known_distance_renders_that_depth():
         depth = r.render(data, "color_left", color=False, depth=True).depth_m
     # planar depth of a fronto-parallel plane is constant: 10 m everywhere
     np.testing.assert_allclose(depth, 10.0, rtol=1e-4)
+
+
+def test_depth_files_hold_range_on_a_plane_at_an_angle(tmp_path):
+    """A plane at an angle: the renderer's z and the written range match the ray-plane intersection
+    at every pixel, and range / z reaches sqrt(3) at the corners of the 90 degree image."""
+    normal = np.array([-1.0, -0.4, 0.25])  # faces the camera, turned about z and tilted
+    model = _golden_model(wall_x=12.0, marker=(50, 50, 50), wall_normal=normal)
+    data = mujoco.MjData(model)
+    cam_zup = np.array([2.0, 0.0, 1.0])
+    data.qpos[:3] = cam_zup  # level, facing +x (camera z = world +x, x = world -y, y = world -z)
+    data.qpos[3:7] = [1, 0, 0, 0]
+    mujoco.mj_forward(model, data)
+    with OffscreenRenderer(model, SIZE, SIZE) as r:
+        z_rendered = r.render(data, "color_left", color=False, depth=True).depth_m
+    K = geo.intrinsics_from_fov(SIZE, SIZE, 90.0)
+    u, v = np.meshgrid(np.arange(SIZE) + 0.5, np.arange(SIZE) + 0.5)
+    ray_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)  # z = 1
+    ray_world = np.stack([ray_cam[..., 2], -ray_cam[..., 0], -ray_cam[..., 1]], -1)
+    n = normal / np.linalg.norm(normal)
+    t = (n @ (np.array([12.0, 0.0, 0.0]) - cam_zup)) / (ray_world @ n)  # ray parameter = z-depth
+    z_true, range_true = t, t * np.linalg.norm(ray_cam, axis=-1)
+    np.testing.assert_allclose(z_rendered, z_true, rtol=2e-4)
+    range_m = camera.range_from_zdepth(z_rendered, K)
+    images.write_depth_png(tmp_path / "d.PNG", range_m)
+    back = images.read_depth(tmp_path / "d.PNG")
+    np.testing.assert_allclose(back, range_true, rtol=1e-3)  # float16 keeps 11 bits
+    corners = (slice(None, None, SIZE - 1),) * 2
+    ratio = back[corners] / z_rendered[corners]
+    # pixel-centre corners of a 64 px image: sqrt(1 + 2 (31.5/32)^2) = 1.7141 (sqrt(3) at the image corners)
+    np.testing.assert_allclose(ratio, np.sqrt(1 + 2 * (31.5 / 32) ** 2), rtol=1e-3)
+    np.testing.assert_allclose(camera.zdepth_from_range(back, K), z_rendered, rtol=1e-3)
+    print("max range/z ratio", float((back / z_rendered).max()), "max |range err| rel",
+          float(np.abs(back / range_true - 1).max()), "max |z err| rel", float(np.abs(z_rendered / z_true - 1).max()))
 
 
 def test_marker_appears_where_K_and_the_ground_truth_pose_predict(rng):
@@ -143,6 +177,65 @@ def test_dataset_reads_back_with_every_view(dataset):
     assert a.image_paths()[5].read_bytes() != b.image_paths()[5].read_bytes()
 
 
+def test_disparity_times_z_is_512_px_m_at_any_resolution(dataset):
+    """Disparity files are at Mid-Air's 1024 px scale (f = 512 px, B = 1 m) at 64 px too:
+    disparity x z = f B at every pixel, z from the depth file's range."""
+    t = midair.open_climate(dataset / "ci_small" / "sunny").trajectory(0)
+    K = geo.intrinsics_from_fov(SIZE, SIZE, 90.0)
+    residuals = []
+    for i in (0, t.num_frames // 2, t.num_frames - 1):
+        z = camera.zdepth_from_range(images.read_depth(t.image_paths("depth")[i]), K)
+        disp = images.read_disparity(t.image_paths("stereo_disparity")[i])
+        residuals.append(np.abs(disp * z / (midair.DISPARITY_FOCAL_PX * 1.0) - 1.0).max())
+        # the native-resolution disparity that matches left to right pixels is W / 1024 of it
+        np.testing.assert_allclose(disp * SIZE / 1024 * z, K[0, 0] * 1.0, rtol=2e-3)
+    print("max |disparity z / 512 - 1|", max(residuals))
+    assert max(residuals) < 2e-3  # two float16 roundings (4.9e-4 each) and the conversion
+
+
+def _client_read(climate_dir, traj):
+    """Read one trajectory as a public Mid-Air client would, from the formats alone (h5py, OpenCV,
+    numpy; nothing of simvo): path strings from camera_data, PNG bits viewed as float16, the FAQ's
+    range -> z conversion with f = W/2 and the centre at W/2 (pixel centres at +0.5), and
+    M4Depth's disparity -> depth, z = 512 / disparity."""
+    import cv2
+    import h5py
+
+    with h5py.File(climate_dir / "sensor_records.hdf5", "r") as f:
+        names = list(f.keys())
+        cams = f[traj]["camera_data"]
+        paths = {view: [p.decode("utf-8") if isinstance(p, bytes) else p for p in cams[view][()]] for view in cams}
+        pos = f[traj]["groundtruth"]["position"][()]
+    frames = []
+    for rel_depth, rel_disp in list(zip(paths["depth"], paths["stereo_disparity"]))[::40]:
+        d = cv2.imread(str(climate_dir / rel_depth), cv2.IMREAD_UNCHANGED).view(np.float16).astype(np.float64)
+        disp = cv2.imread(str(climate_dir / rel_disp), cv2.IMREAD_UNCHANGED).view(np.float16).astype(np.float64)
+        h, w = d.shape
+        f_px, cx, cy = w / 2.0, w / 2.0, h / 2.0
+        uu, vv = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+        z_from_depth = d * f_px / np.sqrt((uu - cx) ** 2 + (vv - cy) ** 2 + f_px ** 2)
+        frames.append((z_from_depth, 512.0 / disp))
+    return names, paths, pos, frames
+
+
+def test_a_public_client_reads_our_depth_and_disparity_right(dataset):
+    climate = dataset / "ci_small" / "sunny"
+    names, paths, pos, frames = _client_read(climate, "trajectory_0000")
+    assert names == ["trajectory_0000"]
+    assert paths["depth"][3] == "depth/trajectory_0000/000003.PNG"
+    assert paths["color_left"][3] == "color_left/trajectory_0000/000003.JPEG"
+    assert all((climate / p).is_file() for view in paths for p in paths[view])
+    assert len(pos) == 4 * (len(paths["color_left"]) - 1) + 1
+    worst = 0.0
+    for z_depth, z_disp in frames:
+        rel = np.abs(z_depth / z_disp - 1.0)
+        worst = max(worst, float(rel.max()))
+    print("client: max |z(depth) / z(disparity) - 1|", worst)
+    # z-depth written as range would disagree by up to 1.7x at the corners; disparity at the
+    # native 64 px scale would read 16x too far
+    assert worst < 2e-3
+
+
 def test_ground_truth_matches_pixels(tmp_path, flight_yaml):
     """Warping frame i into i+1 with depth and the recorded pose beats no warp by a wide margin."""
     size = 128
@@ -157,7 +250,7 @@ def test_ground_truth_matches_pixels(tmp_path, flight_yaml):
     for i in range(10, t.num_frames - 2, 6):
         src = images.read_color(color[i]).astype(np.float32)
         tgt = images.read_color(color[i + 1]).astype(np.float32)
-        depth_tgt = images.read_depth(depth[i + 1])
+        depth_tgt = camera.zdepth_from_range(images.read_depth(depth[i + 1]), K)  # files hold range
         errors = {}
         for name, T_src_tgt in (("true", geo.se3_inverse(P[i]) @ P[i + 1]),
                                 ("late", geo.se3_inverse(P[i + 1]) @ P[i + 2])):
@@ -238,18 +331,19 @@ def test_collision_is_reported_and_nothing_written(tmp_path):
 
 
 def test_job_planning_and_bad_options():
-    jobs = plan_jobs(scene="ci_small", flights=["a", "b"], climates=["sunny", "cloudy", "winter"], count=2, seed=5,
+    two = ["ci_small_short", "ci_explore"]
+    jobs = plan_jobs(scene="ci_small", flights=two, climates=["sunny", "cloudy", "winter"], count=2, seed=5,
                      resolution_px=64, views="color_left", out_root="/x")
     assert len(jobs) == 12
     assert sorted({j.number for j in jobs}) == [0, 1, 2, 3, 3000, 3001, 3002, 3003, 6000, 6001, 6002, 6003]
-    shard = plan_jobs(scene="ci_small", flights=["a", "b"], climates=["sunny"], count=2, seed=5, resolution_px=64,
+    shard = plan_jobs(scene="ci_small", flights=two, climates=["sunny"], count=2, seed=5, resolution_px=64,
                       views="color_left", out_root="/x", shard=(1, 2))
     assert [j.flight_index for j in shard] == [1, 3]
     with pytest.raises(ConfigError, match="unknown climate"):
-        plan_jobs(scene="ci_small", flights=["a"], climates=["rainy"], count=1, seed=0, resolution_px=64,
+        plan_jobs(scene="ci_small", flights=["ci_small_short"], climates=["rainy"], count=1, seed=0, resolution_px=64,
                   views="color_left", out_root="/x")
     with pytest.raises(ConfigError, match="unknown view"):
-        plan_jobs(scene="ci_small", flights=["a"], climates=["sunny"], count=1, seed=0, resolution_px=64,
+        plan_jobs(scene="ci_small", flights=["ci_small_short"], climates=["sunny"], count=1, seed=0, resolution_px=64,
                   views="color_left,thermal", out_root="/x")
 
 
@@ -272,3 +366,103 @@ def test_rendering_works_without_mujoco_gl_set():
             "r = mujoco.Renderer(m, 8, 8); r.render(); print('ok')")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-500:]
+
+
+# ----------------------------------------------------------------------------- a dataset that is what was asked
+
+
+def test_spec_scene_must_be_the_scene_flown(tmp_path):
+    plan = dict(climates=["sunny"], count=1, seed=0, resolution_px=16, views="color_left", out_root="/x")
+    with pytest.raises(ConfigError, match="written for scene 'urban', not 'ci_small'"):
+        plan_jobs(scene="ci_small", flights=["urban_canyon"], **plan)
+    assert {j.scene for j in plan_jobs(scene=None, flights=["urban_canyon"], **plan)} == {"urban"}
+    with pytest.raises(ConfigError, match="different scenes"):
+        plan_jobs(scene=None, flights=["urban_canyon", "ci_explore"], **plan)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(SHORT_FLIGHT.replace("scene: ci_small", "scene: nosuchscene"))
+    with pytest.raises(ConfigError, match="unknown scene 'nosuchscene'"):
+        plan_jobs(scene=None, flights=[str(bad)], **plan)
+    # no --flight: the scene's own flight; no --scene either: ci_small
+    assert [j.flight for j in plan_jobs(scene="outdoor", flights=None, **plan)] == ["outdoor_survey"]
+    assert [(j.scene, j.flight) for j in plan_jobs(scene=None, flights=None, **plan)] == [("ci_small", "ci_small_short")]
+
+
+def test_flight_leaving_the_flyable_box_fails_before_rendering(tmp_path):
+    spec = tmp_path / "far.yaml"  # no scene: key, so it may fly in ci_small, but 30 m out of its 21 m box
+    spec.write_text(SHORT_FLIGHT.replace("scene: ci_small\n", "").replace("[-5.0, -7.0, 3.0]", "[30.0, -7.0, 3.0]"))
+    job = Job("ci_small", str(spec), 0, "sunny", 0, 16, ("color_left",), str(tmp_path / "out"))
+    with pytest.raises(ConfigError, match=r"planned path leaves the scene's flyable box at t = [0-9.]+ s, position \(21\.[0-2]"):  # first sample past x = 21 m
+        fly(job)
+    res = generate([job], show_progress=False)[0]
+    assert res.status == "failed" and "flyable box" in res.message
+    assert not (tmp_path / "out").exists()
+
+
+def _snapshot(climate):
+    return {p.relative_to(climate): p.read_bytes() for p in sorted(climate.rglob("*")) if p.is_file()}
+
+
+def test_adding_other_settings_to_a_dataset_is_refused(tmp_path, flight_yaml):
+    short, other = str(flight_yaml / "short.yaml"), str(flight_yaml / "random.yaml")
+    base = dict(scene="ci_small", flights=[short], climates=["sunny"], count=1, seed=0, resolution_px=16,
+                views="color_left", out_root=tmp_path)
+    assert generate(plan_jobs(**base), show_progress=False)[0].status == "written"
+    climate = tmp_path / "ci_small" / "sunny"
+    recorded, flights = midair.read_settings(climate)
+    assert recorded["resolution_px"] == 16 and recorded["views"] == ["color_left"] and recorded["quality"] == "full"
+    assert recorded["scene"] == "ci_small" and recorded["simvo_version"] and "range" in recorded["depth"]
+    assert flights["trajectory_0000"]["flight"] == "test_short" and flights["trajectory_0000"]["seed"] == 0
+    before = _snapshot(climate)
+    for change, message in ((dict(resolution_px=32), "resolution_px 16 -> 32"),
+                            (dict(views="color_left,depth"), "views"),
+                            (dict(quality="fast"), "quality 'full' -> 'fast'"),
+                            (dict(flights=[other]), "trajectory_0000 holds another flight"),
+                            (dict(seed=1), "seed 0 -> 1")):
+        with pytest.raises(FormatError, match=message):
+            generate(plan_jobs(**{**base, **change}), show_progress=False)
+    assert _snapshot(climate) == before  # nothing rewritten, the sidecar included
+    assert generate(plan_jobs(**base), show_progress=False)[0].status == "skipped"
+    # another flight number with the same settings joins the folder
+    assert generate(plan_jobs(**{**base, "count": 2}), show_progress=False)[1].status == "written"
+    # a folder written without the record (an older simvo) takes nothing
+    import h5py
+
+    with h5py.File(climate / midair.SENSOR_RECORDS, "a") as f:
+        del f.attrs[midair.DATASET_SETTINGS_ATTR]
+    with pytest.raises(FormatError, match="without simvo's settings record"):
+        generate(plan_jobs(**{**base, "count": 3}), show_progress=False)
+
+
+def test_evaluate_and_view_refuse_absurd_ground_truth(tmp_path, dataset):
+    import shutil
+
+    import h5py
+
+    from simvo.evaluate import EvaluateOptions, evaluate
+    from simvo.view import record_dataset
+
+    climate = tmp_path / "ci_small" / "sunny"
+    shutil.copytree(dataset / "ci_small" / "sunny", climate)
+    with h5py.File(climate / midair.SENSOR_RECORDS, "a") as f:
+        f["trajectory_0000/groundtruth/position"][41, 1] = 1e300
+    with pytest.raises(FormatError, match=r"'groundtruth/position' row 41 is absurd"):
+        evaluate([], tmp_path, tmp_path / "eval", EvaluateOptions(baselines=("zero",), plots=False, lengths_m=(5.0,)),
+                 log=lambda s: None)
+    with pytest.raises(FormatError, match="row 41 is absurd"):
+        record_dataset(tmp_path, tmp_path / "v.rrd", show_progress=False)
+    with h5py.File(climate / midair.SENSOR_RECORDS, "a") as f:
+        f["trajectory_0000/groundtruth/position"][41, 1] = np.inf
+    with pytest.raises(FormatError, match="row 41 is NaN or infinite"):
+        midair.open_climate(climate).trajectory(0).read_record()
+    assert not (tmp_path / "eval").exists() and not (tmp_path / "v.rrd").exists()
+
+
+def test_evaluation_ground_truth_check_names_the_frame():
+    from simvo.errors import TrajectoryError
+    from simvo.evaluate import check_groundtruth_positions
+
+    pos = np.zeros((20, 3))
+    check_groundtruth_positions("kitti/07", pos)
+    pos[12, 0] = 2e6
+    with pytest.raises(TrajectoryError, match="kitti/07: ground truth of frame 12"):
+        check_groundtruth_positions("kitti/07", pos)

@@ -64,6 +64,10 @@ def bench_simvo(bundle, qpos: np.ndarray, size_px: int, out_dir: Path) -> float:
 
     from simvo.io.async_writer import AsyncWriter
 
+    from simvo.geometry import intrinsics_from_fov
+    from simvo.sensors import camera
+
+    K = intrinsics_from_fov(size_px, size_px, 90.0)
     data = mujoco.MjData(bundle.model)
     with OffscreenRenderer(bundle.model, size_px, size_px) as r:
         data.qpos[:] = qpos[0]
@@ -76,7 +80,8 @@ def bench_simvo(bundle, qpos: np.ndarray, size_px: int, out_dir: Path) -> float:
                 mujoco.mj_forward(bundle.model, data)
                 v = r.render(data, "color_left", color=True, depth=True)
                 writer.submit(images.write_color_jpeg, out_dir / f"{i:06d}.JPEG", v.color_rgb)
-                writer.submit(images.write_depth_png, out_dir / f"{i:06d}.PNG", v.depth_m)
+                writer.submit(lambda p, z: images.write_depth_png(p, camera.range_from_zdepth(z, K)),
+                              out_dir / f"{i:06d}.PNG", v.depth_m)  # range, as simvo generate writes
         return len(qpos) / (time.perf_counter() - t0)
 
 

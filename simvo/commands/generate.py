@@ -7,14 +7,18 @@ HELP = "render synthetic flights into a Mid-Air-format dataset (default: a short
 DESCRIPTION = (
     "Fly planned flights with the physically simulated quadrotor, render them off-screen and write "
     "<out>/<Scene>/<climate>/sensor_records.hdf5 plus image folders in the Mid-Air layout. Re-running "
-    "skips trajectories that are complete; a killed run leaves nothing half-written."
+    "skips trajectories that are complete; a killed run leaves nothing half-written. A folder keeps the "
+    "settings it was written with: adding other settings (resolution, views, quality, flight) is an error."
 )
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--scene", default="ci_small", help="scene name under scenes/ (ci_small, outdoor, urban)")
+    p.add_argument("--scene", default=None,
+                   help="scene name under scenes/ (ci_small, outdoor, urban); default: the scene the flight specs "
+                        "name, else ci_small. A spec written for another scene is an error")
     p.add_argument("--flight", dest="flights", action="append", default=None,
-                   help="flight spec name under flights/ or a YAML path; repeat for several (default: ci_small_short)")
+                   help="flight spec name under flights/ or a YAML path; repeat for several (default: the scene's own "
+                        "flight: ci_small_short, outdoor_survey, urban_canyon)")
     p.add_argument("--climates", "--conditions", dest="climates", default="sunny",
                    help="comma-separated Mid-Air climates: sunny,sunset,foggy,cloudy and seasons spring,fall,winter")
     p.add_argument("--seasons", default="", help="extra season climates to add (spring,fall,winter)")
@@ -42,7 +46,7 @@ def run(args) -> int:
     if args.recipe:
         jobs = plan_recipe(args.recipe, args.out, shard=parse_shard(args.shard))
     else:
-        jobs = plan_jobs(scene=args.scene, flights=args.flights or ["ci_small_short"], climates=climates,
+        jobs = plan_jobs(scene=args.scene, flights=args.flights, climates=climates,
                          count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
                          out_root=args.out, shard=parse_shard(args.shard), quality=args.quality)
     results = generate(jobs, workers=args.workers, show_progress=not args.quiet)

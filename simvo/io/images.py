@@ -1,8 +1,9 @@
 """Image files as Mid-Air stores them: colour JPEG, float16-in-PNG depth/disparity, class-id PNGs.
 
 Mid-Air depth and stereo disparity are 16-bit PNGs whose raw bits are IEEE float16 values
-(metres for depth, pixels for disparity); this is decoded by viewing the uint16 pixels as
-float16, never by scaling. OpenCV reads and writes the files (it is already a dependency and
+(depth: Euclidean range from the focal point in metres, not planar z-depth; disparity: pixels
+of 1024 px images, see :mod:`simvo.io.midair`); this is decoded by viewing the uint16 pixels
+as float16, never by scaling. :func:`simvo.sensors.camera.zdepth_from_range` gives z-depth. OpenCV reads and writes the files (it is already a dependency and
 is faster than Pillow for JPEG); colour arrays are RGB in and out of this module.
 """
 
@@ -72,10 +73,12 @@ def _read_float16_png(path, what: str) -> np.ndarray:
 
 
 def _encode_float16_png(values: np.ndarray, what: str) -> bytes:
-    v = np.asarray(values, dtype=np.float32)
+    v = np.asarray(values)
+    if v.dtype.kind not in "fiu":
+        raise FormatError(f"{what} must be numbers, got {v.dtype}")
     if v.ndim != 2:
         raise FormatError(f"{what} must be (H, W), got {v.shape}")
-    bits = np.ascontiguousarray(v.astype(np.float16)).view(np.uint16)
+    bits = np.ascontiguousarray(v.astype(np.float16)).view(np.uint16)  # one rounding, from float64 too
     ok, buf = cv2.imencode(".png", bits, _PNG_PARAMS)
     if not ok:
         raise FormatError(f"PNG encoding of {what} failed")
@@ -83,22 +86,25 @@ def _encode_float16_png(values: np.ndarray, what: str) -> bytes:
 
 
 def read_depth(path) -> np.ndarray:
-    """Read a Mid-Air depth PNG as (H, W) float32 metres (float16 precision)."""
+    """Read a Mid-Air depth PNG as (H, W) float32 Euclidean range in metres (float16 precision)."""
     return _read_float16_png(path, "depth")
 
 
-def write_depth_png(path, depth_m: np.ndarray) -> Path:
-    """Write (H, W) depth in metres as a float16-in-PNG file (atomically). Far values saturate at 65504."""
-    return atomic_write_bytes(Path(path), _encode_float16_png(np.minimum(depth_m, 65504.0), "depth"))
+def write_depth_png(path, range_m: np.ndarray) -> Path:
+    """Write (H, W) Euclidean range in metres as a float16-in-PNG file (atomically).
+
+    Far values saturate at 65504 (float16's largest); float64 input is rounded once, to float16.
+    """
+    return atomic_write_bytes(Path(path), _encode_float16_png(np.minimum(range_m, 65504.0), "depth"))
 
 
 def read_disparity(path) -> np.ndarray:
-    """Read a stereo disparity PNG (float16 bits, pixels) as (H, W) float32."""
+    """Read a stereo disparity PNG (float16 bits, pixels at Mid-Air's 1024 px scale) as (H, W) float32."""
     return _read_float16_png(path, "disparity")
 
 
 def write_disparity_png(path, disparity_px: np.ndarray) -> Path:
-    """Write (H, W) disparity in pixels as a float16-in-PNG file (atomically)."""
+    """Write (H, W) disparity in pixels (simvo writes Mid-Air's 1024 px scale) as a float16-in-PNG file."""
     return atomic_write_bytes(Path(path), _encode_float16_png(disparity_px, "disparity"))
 
 

@@ -11,12 +11,23 @@ Conventions, reproduced exactly as on the real file and never "fixed" here:
 * ``groundtruth/angular_velocity`` and ``imu/gyroscope`` are in **world** axes although their
   ``referential`` attribute says 'body' / 'local' (checked on the real file: they equal
   ``log(R_{k+1} R_{k-1}^T) / (2 dt)``); ``imu/accelerometer`` is in body axes;
-* camera frame j is ground-truth row 4j (25 Hz camera, 100 Hz ground truth).
+* camera frame j is ground-truth row 4j (25 Hz camera, 100 Hz ground truth);
+* ``depth`` images hold Euclidean **range** in metres (focal point to surface, the dataset's
+  FAQ), not planar z-depth; ``stereo_disparity`` is in pixels of the 1024 px images whatever the
+  image size: ``f B / z`` with f = :data:`DISPARITY_FOCAL_PX` = 512 px and the stereo baseline B
+  (1 m), so Mid-Air loaders read ``z = 512 / disparity``.
+
+simvo also records what wrote a climate folder (ignored by Mid-Air clients, which only list the
+file's groups): the root attribute :data:`DATASET_SETTINGS_ATTR` holds the settings every
+trajectory of the file shares (scene, resolution, views, quality, simvo version, depth and
+disparity conventions) and each group's attribute :data:`TRAJECTORY_SETTINGS_ATTR` the flight
+it holds, both as JSON text; :func:`write_trajectory` refuses a group written with other settings.
 """
 
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -34,6 +45,15 @@ GT_RATE_HZ = 100.0
 CAMERA_RATE_HZ = 25.0
 GPS_RATE_HZ = 1.0
 GT_ROWS_PER_FRAME = int(GT_RATE_HZ / CAMERA_RATE_HZ)
+#: Stereo disparity files are in pixels of Mid-Air's 1024 px images: f = 512 px (90 degrees).
+DISPARITY_REFERENCE_WIDTH_PX = 1024
+DISPARITY_FOCAL_PX = 512.0
+#: Ground-truth positions beyond this (metres, any axis) are refused as corrupt: Mid-Air's
+#: flights are 4-6 km long, so no real value comes near.
+MAX_ABS_POSITION_M = 1e6
+#: HDF5 attributes (JSON text) recording what wrote a file / a trajectory group (module docstring).
+DATASET_SETTINGS_ATTR = "simvo_dataset"
+TRAJECTORY_SETTINGS_ATTR = "simvo_flight"
 
 #: Views of the real file, in its order, with the image extension each uses.
 VIEW_EXTENSIONS: dict[str, str] = {
@@ -158,8 +178,22 @@ def _require(group: h5py.Group, name: str, shape_tail: tuple, where: str, allow_
         raise FormatError(f"{where}: '{name}' has shape {ds.shape}, expected (N, {', '.join(map(str, shape_tail))})")
     arr = ds[()]
     if not allow_nan and arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
-        raise FormatError(f"{where}: '{name}' contains NaN or infinity")
+        row = int(np.flatnonzero(~np.all(np.isfinite(arr.reshape(arr.shape[0], -1)), axis=1))[0])
+        raise FormatError(f"{where}: '{name}' row {row} is NaN or infinite ({_row_text(arr[row])})")
     return arr
+
+
+def _row_text(row) -> str:
+    return ", ".join(f"{float(x):.6g}" for x in np.ravel(row))
+
+
+def _check_positions(pos: np.ndarray, where: str) -> None:
+    """Refuse absurd ground-truth positions (|x| > :data:`MAX_ABS_POSITION_M`), naming the first row."""
+    bad = np.flatnonzero(np.any(np.abs(pos) > MAX_ABS_POSITION_M, axis=1))
+    if bad.size:
+        r = int(bad[0])
+        raise FormatError(f"{where}: 'groundtruth/position' row {r} is absurd ({_row_text(pos[r])} m; "
+                          f"|x| > {MAX_ABS_POSITION_M:g} m); {bad.size} such row(s)")
 
 
 def safe_relpath(root: Path, rel: str | bytes, where: str) -> Path:
@@ -209,6 +243,7 @@ class MidAirTrajectory:
             raise FormatError(f"{w}: missing group 'groundtruth'")
         gt = g["groundtruth"]
         pos = _require(gt, "position", (3,), w)
+        _check_positions(pos, w)
         n = pos.shape[0]
         arrays = {"position": pos}
         for name, tail in (("velocity", (3,)), ("acceleration", (3,)), ("attitude", (4,)), ("angular_velocity", (3,))):
@@ -439,7 +474,8 @@ class _FileLock:
         self._fh.close()
 
 
-def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: bool = False) -> Path:
+def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: bool = False, *,
+                     dataset_settings: dict | None = None, trajectory_settings: dict | None = None) -> Path:
     """Add one trajectory group to ``<climate_dir>/sensor_records.hdf5`` atomically.
 
     The current file (if any) is copied to a temporary file, the group is written there, and
@@ -447,9 +483,14 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
     writer therefore leaves the previous file intact. Image files are the caller's to write
     first (the group only lists their paths).
 
+    ``dataset_settings`` (JSON-able): the settings the file's trajectories share, recorded in the
+    root attribute :data:`DATASET_SETTINGS_ATTR` by the first writer and checked (under the
+    lock) against every later one; ``trajectory_settings``: recorded on the group.
+
     Raises:
-        FormatError: a shape, dtype or NaN problem in ``rec``, an unsafe image path, or an
-            existing group of that name when ``overwrite`` is False.
+        FormatError: a shape, dtype or NaN problem in ``rec``, an unsafe image path, an
+            existing group of that name when ``overwrite`` is False, or ``dataset_settings``
+            that differ from the file's (:func:`settings_differences`).
     """
     climate_dir = Path(climate_dir)
     path = climate_dir / SENSOR_RECORDS
@@ -463,7 +504,12 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
                     if not overwrite:
                         raise FormatError(f"{path}: trajectory '{name}' exists already")
                     del f[name]
+                if dataset_settings is not None:
+                    check_dataset_settings(path, _settings_of(f.attrs, path), len(f), dataset_settings)
+                    _set_settings(f.attrs, DATASET_SETTINGS_ATTR, dataset_settings)
                 _write_group(f, name, rec)
+                if trajectory_settings is not None:
+                    _set_settings(f[name].attrs, TRAJECTORY_SETTINGS_ATTR, trajectory_settings)
             os.replace(tmp, path)
         finally:
             if tmp.exists():
@@ -481,3 +527,64 @@ def has_trajectory(climate_dir, name: str) -> bool:
             return name in f
     except OSError:
         raise FormatError(f"{path}: not a readable HDF5 file") from None
+
+
+# ----------------------------------------------------------------------------- recorded settings
+
+
+def _set_settings(attrs, key: str, settings: dict) -> None:
+    attrs.create(key, json.dumps(settings, sort_keys=True), dtype=h5py.string_dtype("utf-8"))
+
+
+def _settings_of(attrs, where, key: str = DATASET_SETTINGS_ATTR) -> dict | None:
+    if key not in attrs:
+        return None
+    raw = attrs[key]
+    try:
+        out = json.loads(raw.decode("utf-8") if isinstance(raw, bytes) else str(raw))
+    except ValueError:
+        raise FormatError(f"{where}: attribute '{key}' is not JSON") from None
+    if not isinstance(out, dict):
+        raise FormatError(f"{where}: attribute '{key}' is not a JSON object")
+    return out
+
+
+def read_settings(climate_dir) -> tuple[dict | None, dict[str, dict | None]]:
+    """(dataset settings, trajectory name -> its flight settings) recorded in a climate folder.
+
+    ``(None, {})`` when there is no ``sensor_records.hdf5``; None entries where nothing was
+    recorded (a file not written by simvo, or by a simvo older than these records).
+    """
+    path = Path(climate_dir) / SENSOR_RECORDS
+    if not path.is_file():
+        return None, {}
+    try:
+        with h5py.File(path, "r") as f:
+            return (_settings_of(f.attrs, path),
+                    {n: _settings_of(g.attrs, f"{path}:{n}", TRAJECTORY_SETTINGS_ATTR) for n, g in f.items()})
+    except OSError:
+        raise FormatError(f"{path}: not a readable HDF5 file") from None
+
+
+def settings_differences(recorded: dict, wanted: dict) -> list[str]:
+    """``key: recorded -> wanted`` for every key whose value differs (a key missing on one side too)."""
+    wanted = json.loads(json.dumps(wanted, sort_keys=True))  # tuples -> lists, as recorded
+    return [f"{k} {recorded.get(k, '(none)')!r} -> {wanted.get(k, '(none)')!r}"
+            for k in sorted(set(recorded) | set(wanted)) if recorded.get(k) != wanted.get(k)]
+
+
+def check_dataset_settings(path, recorded: dict | None, num_trajectories: int, wanted: dict) -> None:
+    """Raise FormatError unless trajectories with ``wanted`` settings may join the file at ``path``.
+
+    They may when the file is new or empty, or records the same settings; a file with
+    trajectories but no record (another writer, or an older simvo) takes none.
+    """
+    if recorded is None:
+        if num_trajectories:
+            raise FormatError(f"{path}: holds {num_trajectories} trajectories without simvo's settings record "
+                              "(another writer or an older simvo); write to a new --out folder")
+        return
+    diff = settings_differences(recorded, wanted)
+    if diff:
+        raise FormatError(f"{path}: was written with other settings ({'; '.join(diff)}); adding to it would mix "
+                          "datasets - write to a new --out folder (or delete this one to re-render)")

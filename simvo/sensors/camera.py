@@ -1,18 +1,63 @@
-"""Camera products derived from rendered depth (numpy only): stereo disparity, occlusion, normals.
+"""Camera products derived from rendered depth (numpy only): range, stereo disparity, occlusion, normals.
 
-Cameras follow OpenCV axes (x right, y down, z forward) with intrinsics K. The stereo pair is
-rectified by construction (both cameras share orientation and intrinsics; the right camera sits
-``baseline_m`` along the left camera's +x), so a left pixel (u, v) at depth Z appears in the
-right image at (u - f B / Z, v).
+Cameras follow OpenCV axes (x right, y down, z forward) with intrinsics K; pixel (row i,
+column j) has its centre at (u, v) = (j + 0.5, i + 0.5) (corners at integers, as K's principal
+point W/2, H/2 assumes). The stereo pair is rectified by construction (both cameras share
+orientation and intrinsics; the right camera sits ``baseline_m`` along the left camera's +x),
+so a left pixel (u, v) at depth Z appears in the right image at (u - f B / Z, v).
+
+Two depths: *planar* z-depth Z (what MuJoCo renders, along the optical axis) and *range* d,
+the Euclidean distance from the focal point to the surface (what Mid-Air's depth maps hold).
+Along the ray of pixel (u, v): ``d = Z sqrt(((u - cx) / fx)^2 + ((v - cy) / fy)^2 + 1)``.
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
+def ray_length_factors(K: np.ndarray, height_px: int, width_px: int) -> np.ndarray:
+    """(H, W) float64 range / z-depth of every pixel centre: ``sqrt(((u-cx)/fx)^2 + ((v-cy)/fy)^2 + 1)``.
+
+    1 at the principal point; sqrt(3) = 1.732 at the corners of a 90 degree square image.
+    """
+    K = np.asarray(K, dtype=np.float64)
+    return _ray_length_factors(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
+                               int(height_px), int(width_px))
+
+
+@functools.lru_cache(maxsize=8)
+def _ray_length_factors(fx: float, fy: float, cx: float, cy: float, h: int, w: int) -> np.ndarray:
+    u = (np.arange(w) + 0.5 - cx) / fx
+    v = (np.arange(h) + 0.5 - cy) / fy
+    out = np.sqrt(v[:, None] ** 2 + u[None, :] ** 2 + 1.0)
+    out.flags.writeable = False  # shared by every caller (cached per camera)
+    return out
+
+
+def range_from_zdepth(zdepth_m: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Euclidean range (H, W) float64 metres from planar z-depth (H, W) metres, per pixel, in float64."""
+    z = np.asarray(zdepth_m, dtype=np.float64)
+    return z * ray_length_factors(K, *z.shape)
+
+
+def zdepth_from_range(range_m: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Planar z-depth (H, W) float64 metres from Euclidean range (H, W) metres (Mid-Air depth maps).
+
+    The public Mid-Air loaders' conversion, ``z = d f / sqrt((u - cx)^2 + (v - cy)^2 + f^2)``.
+    """
+    d = np.asarray(range_m, dtype=np.float64)
+    return d / ray_length_factors(K, *d.shape)
+
+
 def disparity_from_depth(depth_m: np.ndarray, focal_px: float, baseline_m: float) -> np.ndarray:
-    """Left-image disparity (H, W) float32 pixels, ``f B / Z``; 0 where depth is not positive."""
+    """Left-image disparity (H, W) float32 pixels, ``f B / Z`` of planar depth Z; 0 where Z is not positive.
+
+    ``focal_px`` sets the pixel scale: the image's own f for matching pixels, or
+    :data:`simvo.io.midair.DISPARITY_FOCAL_PX` (512, Mid-Air's 1024 px scale) for the files.
+    """
     z = np.asarray(depth_m, dtype=np.float64)
     with np.errstate(divide="ignore"):
         d = np.where(z > 0, focal_px * baseline_m / z, 0.0)

@@ -305,14 +305,31 @@ def parse_flight_spec(data: Any, source: str = "flight spec") -> FlightSpec:
     return spec
 
 
-def load_flight_spec(path_or_name: str | Path) -> FlightSpec:
-    """Read a flight spec from a YAML file, or by preset name from ``flights/`` (e.g. ``ci_small_short``)."""
+def _read_flight_yaml(path_or_name: str | Path) -> tuple[Path, Any]:
     path = Path(path_or_name)
     if path.suffix == "" and len(path.parts) == 1:
         path = FLIGHTS_DIR / f"{path_or_name}.yaml"
     presets = sorted(p.stem for p in FLIGHTS_DIR.glob("*.yaml")) if FLIGHTS_DIR.is_dir() else []
-    data = read_yaml(path, "flight spec", f"; presets: {', '.join(presets)}" if presets else "")
+    return path, read_yaml(path, "flight spec", f"; presets: {', '.join(presets)}" if presets else "")
+
+
+def load_flight_spec(path_or_name: str | Path) -> FlightSpec:
+    """Read a flight spec from a YAML file, or by preset name from ``flights/`` (e.g. ``ci_small_short``)."""
+    path, data = _read_flight_yaml(path_or_name)
     return parse_flight_spec(data, source=str(path))
+
+
+def flight_spec_digest(path_or_name: str | Path) -> str:
+    """SHA-256 (hex) of a flight spec's parsed content (canonical JSON: comments and layout do not count).
+
+    Two specs with the same digest fly the same flight for the same seed and scene.
+    """
+    import hashlib
+    import json
+
+    path, data = _read_flight_yaml(path_or_name)
+    parse_flight_spec(data, source=str(path))  # only valid specs get a digest
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode("utf-8")).hexdigest()
 
 
 # ----------------------------------------------------------------------------- missions
