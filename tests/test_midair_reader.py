@@ -77,7 +77,8 @@ def _copy_with(tmp_path, midair_fixture, edit):
     (lambda g: g.__delitem__("groundtruth/attitude"), "missing dataset 'attitude'"),
     (lambda g: (g["groundtruth"].__delitem__("position"),
                 g["groundtruth"].create_dataset("position", data=np.zeros((10, 2)))), "shape"),
-    (lambda g: g["groundtruth/velocity"].__setitem__((5, 0), np.nan), "NaN"),
+    (lambda g: g["groundtruth/velocity"].__setitem__((5, 0), np.nan), "'velocity' row 5 is NaN"),
+    (lambda g: g["groundtruth/position"].__setitem__((7, 2), 1e300), "'groundtruth/position' row 7 is absurd"),
     (lambda g: g.__delitem__("imu"), "missing group 'imu'"),
 ])
 def test_malformed_files_raise_format_error(tmp_path, midair_fixture, edit, message):
