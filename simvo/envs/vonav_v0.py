@@ -466,8 +466,21 @@ class VONavEnv(gym.Env):
         rec = build_trajectory_record(gt, imu_r, gps_r, name=name, views=("color_left",), n_frames=n_frames,
                                       local_positions=camera_local_positions(self.bundle.model),
                                       camera_rate_hz=self.camera_rate_hz)
-        midair.write_trajectory(climate_dir, name, rec)
+        midair.write_trajectory(climate_dir, name, rec, dataset_settings=self.recording_settings(climate),
+                                trajectory_settings={"mission": self.mission.name, "nav_source": self.nav_source,
+                                                     "checkpoint": self.checkpoint, "episode_seed": seed})
         return climate_dir / name
+
+    def recording_settings(self, climate: str) -> dict:
+        """What every closed-loop recording of one climate folder shares (see :mod:`simvo.io.midair`):
+        a folder of generated flights, or of recordings made with another camera, refuses them."""
+        from simvo import __version__
+        from simvo.generate import FOV_DEG
+
+        return {"scene": self.scene_name, "climate": climate, "resolution_px": self.resolution_px,
+                "views": ["color_left"], "quality": "full", "simvo_version": __version__, "fov_deg": FOV_DEG,
+                "camera_rate_hz": float(self.camera_rate_hz), "groundtruth_rate_hz": MIDAIR_GT_RATE_HZ,
+                "source": "simvo/VONav-v0 closed-loop recording"}
 
     def close(self):
         if getattr(self, "renderer", None) is not None:
