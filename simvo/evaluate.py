@@ -52,11 +52,13 @@ import numpy as np
 from simvo import __version__
 from simvo.baselines.classical_vo import SCALE_POLICIES, ClassicalVOConfig, ScalePolicy
 from simvo.baselines.runner import BASELINES, baseline_entries, run_baselines
-from simvo.errors import ConfigError, TrajectoryError
+from simvo.errors import ConfigError, SimvoError, TrajectoryError
 from simvo.metrics import KITTI_LENGTHS_M, AlignmentError, ate, default_step_frames, kitti_drift, rpe
 from simvo.trajectory import Trajectory
 
 DOC_FORMAT = "simvo-evaluation"
+#: The output-policy kind of an evaluation folder (:mod:`simvo.io.output_policy`).
+OUTPUT_KIND = "evaluation"
 
 
 @dataclass
@@ -372,35 +374,45 @@ def _estimate_models(models: list[LoadedModel], seq: EvalSequence, corruptions, 
     return out
 
 
-def _check_out_dir(out: Path) -> None:
-    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "metrics.json").is_file())):
-        raise ConfigError(f"{out} exists and is not an earlier evaluation output (no metrics.json); "
-                          "refusing to replace it - choose a new --out folder")
+def dataset_inputs(data) -> list[Path]:
+    """What an evaluation of ``data`` reads, for the output policy: its Mid-Air climate folders, or
+    the folder itself (KITTI)."""
+    from simvo.io import midair
+
+    data = Path(data)
+    try:
+        return midair.find_climates(data) or [data]
+    except SimvoError:
+        return [data]
 
 
 def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None = None,
-             log: Callable[[str], None] = print) -> dict:
+             log: Callable[[str], None] = print, overwrite: bool = False) -> dict:
     """Run the whole evaluation and write its output folder (see the module docstring).
 
     Args:
         checkpoints: simvo checkpoint files (may be empty: baselines only).
         data: Mid-Air-format root or KITTI sequence folder.
-        out: output folder; replaced atomically when the run completes (an existing folder must
-            be an earlier evaluation output).
+        out: output folder; replaced atomically when the run completes. An existing folder must
+            be an earlier evaluation that nothing was added to, or ``overwrite`` be given
+            (:mod:`simvo.io.output_policy`); it may not hold or be inside the data or a checkpoint.
         options: :class:`EvaluateOptions`.
         log: progress printer.
+        overwrite: replace an existing ``out`` that simvo did not write.
 
     Returns:
         The evaluation document (also written as ``metrics.json``).
     """
     from simvo.inference.corruption import parse_corruption
     from simvo.io.atomic import atomic_dir
+    from simvo.io.output_policy import check_output, os_errors, write_folder_marker
     from simvo.report.outputs import write_overall_outputs, write_trajectory_outputs
 
     opts = options or EvaluateOptions()
     opts.check()
-    out = Path(out)
-    _check_out_dir(out)
+    check = check_output(out, kind=OUTPUT_KIND, folder=True, inputs=[*dataset_inputs(data), *checkpoints],
+                         overwrite=overwrite)
+    out = check.path
     if not checkpoints and not opts.baselines:
         raise ConfigError("nothing to evaluate: no --checkpoint and --baselines none")
     corruptions = [parse_corruption(s) for s in opts.corruptions]
@@ -442,7 +454,9 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
 
     figures: dict[str, dict[str, str]] = {}
     traj_slugs: set[str] = set()
-    with atomic_dir(out) as tmp:
+    if check.note:
+        log(check.note)
+    with os_errors(f"--out {out}"), atomic_dir(out) as tmp:
         for k, full in enumerate(sequences):
             seq = truncate_sequence(full, opts.max_length_m)
             slug = slugify(seq.name)
@@ -489,5 +503,6 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
             notes.append(msg)
             log(f"note: {msg}")
         write_overall_outputs(tmp, doc, figures, plots=opts.plots)
+        write_folder_marker(tmp, OUTPUT_KIND)
     log(f"wrote {out}/report.md and {out}/metrics.json")
     return doc

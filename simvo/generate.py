@@ -119,6 +119,15 @@ def plan_jobs(*, scene: str, flights: Sequence[str], climates: Sequence[str], co
     """
     if count < 1:
         raise ConfigError("--count must be at least 1")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"--seed must be a whole number >= 0, got {seed!r}")
+    from simvo.io.output_policy import safe_name
+    from simvo.sim.scene import SCENE_NAMES
+
+    if safe_name(scene, "scene") not in SCENE_NAMES:
+        raise ConfigError(f"unknown scene {scene!r}; choose from {', '.join(SCENE_NAMES)}")
+    if not flights:
+        raise ConfigError("no flights to fly")
     if count * len(flights) > 1000:
         raise ConfigError("at most 1000 flights per climate (Mid-Air numbers them 000-999)")
     if not 16 <= resolution_px <= 4096:
@@ -159,11 +168,28 @@ def plan_recipe(path, out_root, shard: tuple[int, int] = (0, 1)) -> list[Job]:
     unknown = set(data) - {"name", "scene", "resolution_px", "views", "quality", "splits", "description"}
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {sorted(unknown)}")
+    from simvo.io.output_policy import safe_name
+
     jobs: list[Job] = []
     for split, spec in data["splits"].items():
+        safe_name(split, f"{path}: split name")  # it becomes <out_root>/<split>/
         if not isinstance(spec, dict) or not {"flights", "seeds", "climates"} <= set(spec):
             raise ConfigError(f"{path}: split {split!r} needs flights, seeds and climates")
+        for key in ("flights", "seeds", "climates"):
+            if not isinstance(spec[key], list) or not spec[key]:
+                raise ConfigError(f"{path}: split {split!r}: {key} must be a non-empty list, got {spec[key]!r}")
         flights, seeds = list(spec["flights"]), list(spec["seeds"])
+        bad = [f for f in flights if not isinstance(f, str)]
+        if bad:
+            raise ConfigError(f"{path}: split {split!r}: flights must be names or paths, got {bad[0]!r}")
+        bad = [v for v in seeds if isinstance(v, bool) or not isinstance(v, int) or v < 0]
+        if bad:
+            raise ConfigError(f"{path}: split {split!r}: seeds must be whole numbers >= 0, got {bad[0]!r}")
+        bad = [c for c in spec["climates"] if not isinstance(c, str)]
+        if bad:
+            raise ConfigError(f"{path}: split {split!r}: climates must be names, got {bad[0]!r}")
+        if not isinstance(data.get("resolution_px", 128), int) or isinstance(data.get("resolution_px"), bool):
+            raise ConfigError(f"{path}: resolution_px must be a whole number of pixels, got {data['resolution_px']!r}")
         if len(seeds) % len(flights):
             raise ConfigError(f"{path}: split {split!r}: the seeds must divide evenly among the flights")
         jobs += plan_jobs(scene=data.get("scene", "ci_small"), flights=flights, climates=list(spec["climates"]),
@@ -241,23 +267,69 @@ def build_trajectory_record(gt, imu_r, gps_r, *, name: str, views: Sequence[str]
 
 
 class ImageFolders:
-    """Hidden temporary image folders of one trajectory, renamed into place by :meth:`commit`."""
+    """Hidden temporary image folders of one trajectory, renamed into place by :meth:`commit`.
+
+    The temporary folders are ``<view>/.trajectory_XXXX.tmp-<pid>``; entering removes those that
+    a killed run (a process no longer running) left. :meth:`commit` runs under the climate's
+    HDF5 lock (:func:`simvo.io.midair.climate_lock`), so two runs into one folder never mix: it
+    writes a journal (``.simvo-commit-trajectory_XXXX.json``) naming the folders it is about to
+    rename, and :meth:`done` removes it once the HDF5 group is written. A final folder that
+    exists is replaced only when it is empty or a journal shows a killed commit left it;
+    any other folder there was not written by simvo and is never touched.
+    """
 
     def __init__(self, climate_dir: Path, traj_name: str, views: Sequence[str]):
+        self.climate_dir = Path(climate_dir)
         self.final = {v: Path(climate_dir) / v / traj_name for v in views}
         self.tmp = {v: d.with_name(f".{d.name}.tmp-{os.getpid()}") for v, d in self.final.items()}
+        self.journal = Path(climate_dir) / f".simvo-commit-{traj_name}.json"
 
     def __enter__(self) -> dict[str, Path]:
+        from simvo.io.atomic import remove_stale_temps
+
         for d in self.tmp.values():
+            d.parent.mkdir(parents=True, exist_ok=True)
+            remove_stale_temps(d.parent, d.name.split(".tmp-")[0][1:])  # what killed runs left
             shutil.rmtree(d, ignore_errors=True)
             d.mkdir(parents=True)
         return self.tmp
 
+    def _journal_folders(self) -> set[Path]:
+        import json
+
+        try:
+            return {Path(p) for p in json.loads(self.journal.read_text(encoding="utf-8"))["folders"]}
+        except (OSError, ValueError, KeyError, TypeError):
+            return set()
+
     def commit(self) -> None:
+        """Rename the temporary folders into place (the caller holds the climate lock).
+
+        Raises:
+            FormatError: a final folder exists that simvo did not write (nothing is changed).
+        """
+        import json
+
+        from simvo.errors import FormatError
+        from simvo.io.atomic import atomic_write_text
+
+        left = self._journal_folders()
+        for d in self.final.values():
+            if d.exists() and not (d in left or (d.is_dir() and not any(d.iterdir()))):
+                raise FormatError(f"{d} exists but no HDF5 group lists it and simvo did not leave it; refusing to "
+                                  "replace it - move it away or choose another --out")
+        atomic_write_text(self.journal, json.dumps({"folders": [str(d) for d in self.final.values()]}) + "\n")
         for v, d in self.final.items():
             if d.exists():
-                shutil.rmtree(d)  # left by a run killed between renaming and writing the group
+                shutil.rmtree(d)  # empty, or left by a commit killed before its HDF5 group was written
             os.replace(self.tmp[v], d)
+
+    def done(self) -> None:
+        """The HDF5 group lists the folders now: the journal is no longer needed."""
+        try:
+            self.journal.unlink()
+        except FileNotFoundError:
+            pass
 
     def __exit__(self, *exc) -> None:
         for d in self.tmp.values():
@@ -347,12 +419,19 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
                 _write_frame_views(renderer, bundle, data, tmp_dirs, frame, K, baseline_m, writer)
                 if progress is not None:
                     progress(1)
-        folders.commit()
-    n_frames = len(flight.frame_rows)
-    rec = build_trajectory_record(flight.gt, flight.imu, flight.gps, name=job.trajectory, views=job.views,
-                                  n_frames=n_frames, local_positions=local)
-    midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False)
-    _write_scene_sidecar(climate_dir, job, bundle)
+        n_frames = len(flight.frame_rows)
+        rec = build_trajectory_record(flight.gt, flight.imu, flight.gps, name=job.trajectory, views=job.views,
+                                      n_frames=n_frames, local_positions=local)
+        # Image folders, HDF5 group and sidecar are committed together under the lock that guards the
+        # HDF5 file: a second run into the same folder waits here, then finds the group and stops.
+        with midair.climate_lock(climate_dir):
+            if midair.has_trajectory(climate_dir, job.trajectory):
+                folders.done()
+                return JobResult(job, "skipped", message="written meanwhile by another run")
+            folders.commit()
+            midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False, lock=False)
+            _write_scene_sidecar(climate_dir, job, bundle)
+            folders.done()
     return JobResult(job, "written", n_frames, time.perf_counter() - t0)
 
 
@@ -372,9 +451,14 @@ def _write_scene_sidecar(climate_dir: Path, job: Job, bundle) -> None:
     atomic_write_text(climate_dir / "simvo_scene.json", json.dumps(meta, indent=2) + "\n")
 
 
-def _run_job_safely(job: Job) -> JobResult:
+def _run_job_safely(job: Job, progress: Callable[[int], None] | None = None) -> JobResult:
+    """:func:`run_job` with bad input and unwritable outputs (full disk, read-only, ``/proc``, a file
+    where a folder belongs) reported in the result, one line, instead of raised."""
+    from simvo.io.output_policy import os_errors
+
     try:
-        return run_job(job)
+        with os_errors(f"--out {job.out_root}"):
+            return run_job(job, progress=progress)
     except SimvoError as exc:
         return JobResult(job, "failed", message=str(exc))
 
@@ -389,10 +473,7 @@ def generate(jobs: Iterable[Job], workers: int = 1, show_progress: bool = True) 
         for job in jobs:
             desc = f"{job.scene}/{job.climate}/{job.trajectory}"
             with tqdm(desc=desc, unit="frame", disable=not show_progress, leave=True) as bar:
-                try:
-                    results.append(run_job(job, progress=bar.update))
-                except SimvoError as exc:
-                    results.append(JobResult(job, "failed", message=str(exc)))
+                results.append(_run_job_safely(job, progress=bar.update))
         return results
     import multiprocessing as mp
 

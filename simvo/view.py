@@ -1,7 +1,7 @@
 """A rerun recording of a Mid-Air-format dataset folder (the ``simvo view`` job).
 
-Logs, over a ``frame`` timeline at camera rate: the colour image (JPEG bytes, not re-encoded),
-depth in metres, segmentation, the ground-truth camera pose with its pinhole frustum, and the
+Logs, over a ``frame`` timeline at camera rate: the colour image (decoded, then encoded again as
+JPEG, so only pixels of a real image reach the recording), depth in metres, segmentation, the ground-truth camera pose with its pinhole frustum, and the
 whole ground-truth path. World axes are Mid-Air's NED (rerun: right-handed, z down); the camera
 uses OpenCV axes (rerun's RDF).
 """
@@ -32,32 +32,58 @@ def _select(root: Path, trajectory: str | None) -> list[tuple[Path, str]]:
     return out
 
 
+#: The output-policy kind of a ``simvo view`` recording (:mod:`simvo.io.output_policy`).
+OUTPUT_KIND = "view-recording"
+
+
+def default_output(root) -> Path:
+    """``<root>/view.rrd`` for a dataset root; ``<climate>_view.rrd`` beside a climate folder given
+    itself (an output never goes inside the data it shows)."""
+    root = Path(root)
+    if (root / midair.SENSOR_RECORDS).is_file():
+        return root.parent / f"{root.name}_view.rrd"
+    return root / "view.rrd"
+
+
 def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_frames: int | None = None,
-                   every: int = 1, spawn: bool = False, show_progress: bool = True) -> Path | None:
+                   every: int = 1, spawn: bool = False, show_progress: bool = True,
+                   overwrite: bool = False, log=print) -> Path | None:
     """Write a ``.rrd`` recording of every (or one) trajectory under ``root``; returns its path.
 
     Args:
         root: a dataset root or one climate folder.
-        out_rrd: output file (default ``<root>/view.rrd``); ignored when ``spawn`` is True.
+        out_rrd: output file (default :func:`default_output`); ignored when ``spawn`` is True. It
+            may not be inside a climate folder; an existing file is replaced only when it is an
+            earlier ``simvo view`` recording or ``overwrite`` is given (:mod:`simvo.io.output_policy`).
         trajectory: only this trajectory name.
         max_frames: stop each trajectory after this many frames.
         every: log every n-th frame.
         spawn: open a rerun viewer instead of writing a file (needs a display).
+        overwrite: replace an existing file simvo did not write.
+        log: where the note about replacing an earlier recording goes.
     """
     import rerun as rr
     from tqdm import tqdm
 
     from simvo.io.atomic import atomic_path
+    from simvo.io.output_policy import check_output, os_errors, write_file_marker
 
     root = Path(root)
     selection = _select(root, trajectory)
-    rr.init("simvo_view", spawn=spawn)
     out_path = None
     tmp_ctx = None
     if not spawn:
-        out_path = Path(out_rrd) if out_rrd else root / "view.rrd"
-        tmp_ctx = atomic_path(out_path)
-        tmp = tmp_ctx.__enter__()
+        given = out_rrd if out_rrd else default_output(root)
+        check = check_output(given, kind=OUTPUT_KIND, folder=False, inputs=sorted({c for c, _ in selection}),
+                             overwrite=overwrite)
+        if check.note:
+            log(check.note)
+        out_path = check.path
+        with os_errors(f"--out {given}"):
+            tmp_ctx = atomic_path(out_path)
+            tmp = tmp_ctx.__enter__()
+    rr.init("simvo_view", spawn=spawn)
+    if tmp_ctx is not None:
         rr.save(str(tmp))
     try:
         rr.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
@@ -82,7 +108,8 @@ def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_fra
                     rr.log(f"{base}/camera", rr.Transform3D(translation=T_w_cam[j, :3, 3], mat3x3=T_w_cam[j, :3, :3]))
                     rr.log(f"{base}/camera/image", rr.Pinhole(image_from_camera=K, resolution=[w, h],
                                                               camera_xyz=rr.ViewCoordinates.RDF))
-                    rr.log(f"{base}/camera/image/rgb", rr.EncodedImage(contents=color[j].read_bytes(), media_type="image/jpeg"))
+                    rgb = images.encode_color_jpeg(images.read_color(color[j]))  # decoded: pixels only
+                    rr.log(f"{base}/camera/image/rgb", rr.EncodedImage(contents=rgb, media_type="image/jpeg"))
                     if depth is not None:
                         rr.log(f"{base}/camera/image/depth", rr.DepthImage(images.read_depth(depth[j]), meter=1.0))
                     if seg is not None:
@@ -90,7 +117,9 @@ def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_fra
                     rr.log(f"{base}/position", rr.Points3D([gt.positions_xyz[j]], radii=[0.2], colors=[[255, 80, 40]]))
         if tmp_ctx is not None:
             rr.disconnect() if hasattr(rr, "disconnect") else None
-            tmp_ctx.__exit__(None, None, None)
+            with os_errors(f"--out {out_path}"):
+                tmp_ctx.__exit__(None, None, None)
+                write_file_marker(out_path, OUTPUT_KIND)
     except BaseException as exc:
         if tmp_ctx is not None:
             tmp_ctx.__exit__(type(exc), exc, exc.__traceback__)

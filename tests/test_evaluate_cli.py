@@ -179,7 +179,13 @@ def test_rerunning_replaces_an_earlier_output(tmp_path, tiny):
     data, _ = tiny
     out = tmp_path / "out"
     assert run_cli("--data", data, "--out", out, "--baselines", "zero,classical", "--no-plots", "--lengths", "0.2") == 0
-    (out / "stale.txt").write_text("old")
     assert run_cli("--data", data, "--out", out, "--baselines", "zero", "--no-plots", "--lengths", "0.2") == 0
     doc = json.loads((out / "metrics.json").read_text())
-    assert list(doc["estimators"]) == ["zero motion"] and not (out / "stale.txt").exists()
+    assert list(doc["estimators"]) == ["zero motion"]
+    # a file the user added is never deleted by a rerun, unless they say --overwrite
+    (out / "notes.txt").write_text("mine")
+    assert run_cli("--data", data, "--out", out, "--baselines", "zero", "--no-plots", "--lengths", "0.2") == 2
+    assert (out / "notes.txt").read_text() == "mine"
+    assert run_cli("--data", data, "--out", out, "--baselines", "zero", "--no-plots", "--lengths", "0.2",
+                   "--overwrite") == 0
+    assert not (out / "notes.txt").exists() and (out / "metrics.json").is_file()

@@ -201,18 +201,18 @@ def test_video_file_matches_offline_on_the_decoded_frames(tmp_path, tiny, capsys
     assert "end of file (40 frames)" in capsys.readouterr().err
 
 
-def test_source_that_breaks_mid_way_ends_cleanly_with_every_pose_so_far(tmp_path, tiny, capsys):
+def test_source_that_breaks_mid_way_keeps_every_pose_so_far_and_exits_non_zero(tmp_path, tiny, capsys):
     climate, ckpt = tiny
     folder = tmp_path / "frames"
     shutil.copytree(climate / "color_left" / "trajectory_0000", folder)
     (folder / "000025.JPEG").write_bytes(b"not a jpeg")  # the stream breaks at frame 25
     T_off, p_off = offline(ckpt, [read_color(p) for p in sorted(folder.glob("*.JPEG"))[:25]])
     out = tmp_path / "broken.jsonl"
-    assert main(["stream", str(folder), "--checkpoint", str(ckpt), "--out", str(out), *COMMON]) == 0
+    assert main(["stream", str(folder), "--checkpoint", str(ckpt), "--out", str(out), *COMMON]) == 2
     assert_matches_offline(read_lines(out), T_off, p_off)  # 25 poses: the short last window ran at the end
     err = capsys.readouterr().err
     assert "unreadable image at frame 25" in err and "25 final poses written" in err
-    assert "Traceback" not in err
+    assert "simvo: error:" in err and "ended in error" in err and "Traceback" not in err
 
 
 def test_dropping_frames_keeps_indices_dense_and_counts_drops(tmp_path, tiny, capsys):

@@ -52,7 +52,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--data", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
                         help="Mid-Air-format root (every climate and trajectory) or KITTI sequence folder")
     parser.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
-                        help="output folder (replaced atomically at the end; must be new or an earlier evaluation)")
+                        help="output folder (written atomically at the end; must be new, empty or an earlier simvo "
+                             "evaluation that nothing was added to)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --out folder that simvo did not write (never the data)")
     parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")
     parser.add_argument("--overlap", type=positive_int, default=15, metavar="FRAMES",
                         help="frames shared by consecutive windows (1 .. window-1)")
@@ -97,7 +100,7 @@ def run(args) -> int:
         rerun=args.rerun, plots=getattr(args, "plots", True), batch_windows=args.batch_windows, device=args.device,
         seed=args.seed,
     )
-    doc = evaluate(getattr(args, "checkpoint", []), args.data, args.out, opts)
+    doc = evaluate(getattr(args, "checkpoint", []), args.data, args.out, opts, overwrite=args.overwrite)
     print()
     for name, est in doc["estimators"].items():
         m = est["mean"]

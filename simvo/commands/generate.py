@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from simvo.commands.argtypes import nonnegative_int, positive_int
+
 NAME = "generate"
 HELP = "render synthetic flights into a Mid-Air-format dataset (default: a short ci_small flight into ./data)"
 DESCRIPTION = (
@@ -18,15 +20,15 @@ def add_arguments(p) -> None:
     p.add_argument("--climates", "--conditions", dest="climates", default="sunny",
                    help="comma-separated Mid-Air climates: sunny,sunset,foggy,cloudy and seasons spring,fall,winter")
     p.add_argument("--seasons", default="", help="extra season climates to add (spring,fall,winter)")
-    p.add_argument("--resolution", type=int, default=256, help="square image size in pixels (Mid-Air: 1024)")
+    p.add_argument("--resolution", type=positive_int, default=256, help="square image size in pixels (Mid-Air: 1024)")
     p.add_argument("--quality", choices=("full", "fast"), default="full",
                    help="full: the scene's shadows and multisampling (Mid-Air look); fast: neither (outdoor ~4x faster)")
     p.add_argument("--views", default=",".join(("color_left", "depth", "segmentation")),
                    help="comma-separated views, or 'all' (adds color_right, color_down, normals, stereo_disparity, stereo_occlusion)")
-    p.add_argument("--seed", type=int, default=0, help="seed of flight i is seed + i (random flights, sensor noise)")
-    p.add_argument("--count", type=int, default=1, help="flights per flight spec (random specs draw a new path each)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of flight i is seed + i (random flights, sensor noise)")
+    p.add_argument("--count", type=positive_int, default=1, help="flights per flight spec (random specs draw a new path each)")
     p.add_argument("--out", default="data", help="dataset root")
-    p.add_argument("--workers", type=int, default=1, help="parallel processes (one trajectory each)")
+    p.add_argument("--workers", type=positive_int, default=1, help="parallel processes (one trajectory each)")
     p.add_argument("--shard", default=None, help="i/N: only this share of the job list (cluster job arrays)")
     p.add_argument("--recipe", default=None,
                    help="a dataset recipe YAML (e.g. model/ci/recipe.yaml): its splits replace the flight options")
@@ -37,6 +39,7 @@ def run(args) -> int:
     import sys
 
     from simvo.generate import generate, parse_shard, plan_jobs, plan_recipe
+    from simvo.io.output_policy import check_dataset_root
 
     climates = [c for c in args.climates.split(",") if c] + [s for s in args.seasons.split(",") if s]
     if args.recipe:
@@ -45,6 +48,8 @@ def run(args) -> int:
         jobs = plan_jobs(scene=args.scene, flights=args.flights or ["ci_small_short"], climates=climates,
                          count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
                          out_root=args.out, shard=parse_shard(args.shard), quality=args.quality)
+    for root in sorted({j.out_root for j in jobs}):
+        check_dataset_root(root)
     results = generate(jobs, workers=args.workers, show_progress=not args.quiet)
     failed = [r for r in results if r.status == "failed"]
     for r in results:

@@ -22,7 +22,10 @@ DESCRIPTION = (
     "poses come when the window owning them completes: in batches of window-overlap frames (15 with 30/15, up to "
     "14 frames = 0.56 s late at 25 fps); --emit provisional adds an immediate per-frame estimate. Live fps and "
     "latency go to stderr. A stalled network stream is reopened up to --retries times, then the run ends cleanly "
-    "with every pose so far written (exit 0); a source that cannot be opened at all is an error."
+    "with every pose so far written (exit 0); a source that cannot be opened at all is an error (exit 2), and so is "
+    "one that ends in error - an unreadable, missing or truncated image or video, or no frame at all - after "
+    "every pose so far is written (exit 2). An existing --out or --rerun file is replaced only when simvo wrote it "
+    "(or with --overwrite), never when it is an input."
 )
 
 
@@ -40,6 +43,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default="-", metavar="FILE|udp://HOST:PORT|-",
                         help="where the JSON lines go: a file, a UDP address or - for stdout")
     parser.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd", help="also write a rerun recording")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --out / --rerun file that simvo did not write (never an input)")
     parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")
     parser.add_argument("--overlap", type=positive_int, default=15, metavar="FRAMES",
                         help="frames shared by consecutive windows (1 .. window-1)")
@@ -93,7 +98,8 @@ def run(args) -> int:
     from simvo.stream.engine import StreamingEngine, emission_note
     from simvo.stream.precision import PrecisionConfig, precision_warnings
     from simvo.stream.runner import run_stream
-    from simvo.stream.sinks import RerunSink, open_pose_sink
+    from simvo.io.output_policy import check_output
+    from simvo.stream.sinks import RECORDING_KIND, RerunSink, open_pose_sink
     from simvo.stream.sources import open_source
     from simvo.training.checkpoints import load_model
 
@@ -118,9 +124,19 @@ def run(args) -> int:
 
     engine = StreamingEngine(model, window=args.window, overlap=args.overlap, emit=args.emit, precision=cfg,
                              pair_batch=args.pair_batch)
-    sinks = [open_pose_sink(args.out)]
+    inputs = (*source.inputs, args.checkpoint)
     if args.rerun is not None:
-        sinks.append(RerunSink(args.rerun, recording_name=source.description))
+        inputs_rerun = inputs + ((args.out,) if str(args.out) != "-" and "://" not in str(args.out) else ())
+        check_output(args.rerun, kind=RECORDING_KIND, folder=False, inputs=inputs_rerun, overwrite=args.overwrite,
+                     what="--rerun")  # both outputs are checked before either is opened
+    sinks = [open_pose_sink(args.out, inputs=inputs, overwrite=args.overwrite, log=log)]
+    if args.rerun is not None:
+        try:
+            sinks.append(RerunSink(args.rerun, recording_name=source.description, inputs=inputs_rerun,
+                                   overwrite=args.overwrite, log=log))
+        except BaseException:
+            sinks[0].close()
+            raise
     log(f"{source.description} -> {sinks[0].description}; {type(model).__name__} ({meta.preset.name}, {w}x{h}), "
         f"window {args.window} / overlap {args.overlap}, {cfg.describe()}, emit {args.emit}")
     log(emission_note(args.window, args.overlap, source.rate_hz or 25.0))
@@ -134,4 +150,11 @@ def run(args) -> int:
         for sink in sinks:
             sink.close()
     log(summary.line())
-    return 130 if summary.interrupted else 0
+    if summary.interrupted:
+        return 130
+    if summary.failed:
+        print(f"simvo: error: {source.description}: the stream ended in error ({summary.end_reason}); "
+              f"the {summary.poses_written} final poses read before it are written to {sinks[0].description}",
+              file=sys.stderr)
+        return 2
+    return 0

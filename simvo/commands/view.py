@@ -8,7 +8,11 @@ HELP = "write a rerun recording (.rrd) of a Mid-Air-format dataset: images, dept
 
 def add_arguments(p) -> None:
     p.add_argument("path", help="dataset root or one <Scene>/<climate> folder")
-    p.add_argument("--out", default=None, help="output .rrd (default: <path>/view.rrd); open it with `rerun FILE`")
+    p.add_argument("--out", default=None,
+                   help="output .rrd (default: <path>/view.rrd, or <climate>_view.rrd beside a climate folder); "
+                        "open it with `rerun FILE`")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing --out file that simvo did not write (never a file of the dataset)")
     p.add_argument("--trajectory", default=None, help="only this trajectory, e.g. trajectory_0000")
     p.add_argument("--max-frames", type=int, default=None, help="at most this many frames per trajectory")
     p.add_argument("--every", type=int, default=1, help="log every n-th frame")
@@ -19,7 +23,7 @@ def run(args) -> int:
     from simvo.view import record_dataset
 
     out = record_dataset(args.path, args.out, trajectory=args.trajectory, max_frames=args.max_frames,
-                         every=max(1, args.every), spawn=args.spawn)
+                         every=max(1, args.every), spawn=args.spawn, overwrite=args.overwrite)
     if out is not None:
         print(f"wrote {out} (open it with: rerun {out})")
     return 0

@@ -16,6 +16,7 @@ Conventions, reproduced exactly as on the real file and never "fixed" here:
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import shutil
@@ -439,13 +440,24 @@ class _FileLock:
         self._fh.close()
 
 
-def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: bool = False) -> Path:
+@contextlib.contextmanager
+def climate_lock(climate_dir):
+    """Hold the lock that serialises every writer of ``<climate_dir>/sensor_records.hdf5`` (and of
+    the image folders its groups list; see :func:`simvo.generate.run_job`). Not re-entrant: inside
+    it call :func:`write_trajectory` with ``lock=False``."""
+    with _FileLock(Path(climate_dir) / SENSOR_RECORDS):
+        yield
+
+
+def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: bool = False, *,
+                     lock: bool = True) -> Path:
     """Add one trajectory group to ``<climate_dir>/sensor_records.hdf5`` atomically.
 
     The current file (if any) is copied to a temporary file, the group is written there, and
     the copy replaces the original by rename; a lock serialises parallel writers. A killed
-    writer therefore leaves the previous file intact. Image files are the caller's to write
-    first (the group only lists their paths).
+    writer therefore leaves the previous file intact (and its temporary copy is removed by the
+    next writer). Image files are the caller's to write first (the group only lists their paths).
+    ``lock=False``: the caller holds :func:`climate_lock` already.
 
     Raises:
         FormatError: a shape, dtype or NaN problem in ``rec``, an unsafe image path, or an
@@ -454,7 +466,10 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
     climate_dir = Path(climate_dir)
     path = climate_dir / SENSOR_RECORDS
     tmp = path.with_name(f".{SENSOR_RECORDS}.tmp-{os.getpid()}")
-    with _FileLock(path):
+    with _FileLock(path) if lock else contextlib.nullcontext():
+        from simvo.io.atomic import remove_stale_temps
+
+        remove_stale_temps(climate_dir, SENSOR_RECORDS)
         try:
             if path.exists():
                 shutil.copyfile(path, tmp)

@@ -133,6 +133,7 @@ class StreamSummary:
     wall_s: float = 0.0
     latencies_s: list[float] = field(default_factory=list)
     end_reason: str = ""
+    failed: bool = False
     interrupted: bool = False
     reconnects: int = 0
 
@@ -195,7 +196,9 @@ def run_stream(source: FrameSource, engine: WindowedStream, sinks: Sequence, *, 
 
     Raises:
         StreamError: the source could not be opened (nothing was read); a source that fails
-            later ends the run cleanly with the reason in the summary.
+            later ends the run with every pose so far written, the reason in the summary and
+            ``summary.failed`` set (as when the source itself reports an error end or reads
+            no frame at all).
     """
     if drop_policy not in DROP_POLICIES:
         raise ConfigError(f"drop policy must be one of {', '.join(DROP_POLICIES)}, got {drop_policy!r}")
@@ -266,6 +269,11 @@ def run_stream(source: FrameSource, engine: WindowedStream, sinks: Sequence, *, 
         if not isinstance(error, SimvoError) or summary.frames_processed == 0:
             raise error  # nothing read (a clear StreamError), or a bug (keeps its traceback)
         summary.end_reason = f"source failed: {error}"
+        summary.failed = True
     if not summary.end_reason:
         summary.end_reason = source.end_reason or "end of stream"
+        summary.failed = bool(getattr(source, "failed", False))
+    if summary.frames_read == 0 and not summary.interrupted and not summary.failed:
+        summary.end_reason = f"no frame read ({summary.end_reason})"
+        summary.failed = True
     return summary

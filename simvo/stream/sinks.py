@@ -15,7 +15,10 @@ dropped). ``final`` is false for provisional poses (``--emit provisional``); the
 that index follows. ``latency_s``: from the frame being read to its line being written.
 
 Files and stdout are flushed after every line, so a killed run keeps every pose written so far;
-UDP sends one datagram per line (lines are small: about 300 bytes).
+UDP sends one datagram per line (lines are small: about 300 bytes). Files follow the output
+policy (:mod:`simvo.io.output_policy`): an existing file is replaced only when it is an earlier
+``simvo stream`` output (its marker says so) or ``overwrite`` is given, never when it is an
+input of the run; the marker is written when the file is opened and completed when it is closed.
 """
 
 from __future__ import annotations
@@ -30,6 +33,11 @@ import numpy as np
 
 from simvo import geometry as geo
 from simvo.errors import ConfigError
+from simvo.io.output_policy import check_output, os_errors, write_file_marker
+
+#: Output-policy kinds of the pose file and the recording.
+POSES_KIND = "stream-poses"
+RECORDING_KIND = "stream-recording"
 
 if TYPE_CHECKING:  # the engine imports torch; sinks do not need it
     from simvo.stream.engine import FramePose
@@ -60,18 +68,23 @@ class PoseSink(Protocol):
 class JsonLinesSink:
     """JSON lines to a text stream (stdout) or a file, flushed per line."""
 
-    def __init__(self, target: str | Path | TextIO):
+    def __init__(self, target: str | Path | TextIO, *, inputs=(), overwrite: bool = False, log=None):
+        self.path: Path | None = None
         if hasattr(target, "write"):
             self._f, self._own = target, False
             self.description = getattr(target, "name", "stream")
         elif str(target) == "-":
             self._f, self._own, self.description = sys.stdout, False, "stdout"
         else:
-            path = Path(target)
-            if path.is_dir():
-                raise ConfigError(f"--out {path} is a folder; give a file name, '-' or udp://host:port")
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._f, self._own, self.description = open(path, "w", encoding="utf-8", buffering=1), True, str(path)
+            check = check_output(target, kind=POSES_KIND, folder=False, inputs=inputs, overwrite=overwrite)
+            if check.note and log is not None:
+                log(check.note)
+            self.path = check.path
+            with os_errors(f"--out {target}"):
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._f = open(self.path, "w", encoding="utf-8", buffering=1)
+                write_file_marker(self.path, POSES_KIND, complete=False)
+            self._own, self.description = True, str(target)
         self.lines = 0
 
     def write(self, record: dict, pose: FramePose | None = None) -> None:
@@ -80,8 +93,10 @@ class JsonLinesSink:
         self.lines += 1
 
     def close(self) -> None:
-        if self._own:
+        if self._own and not self._f.closed:
             self._f.close()
+            with os_errors(f"--out {self.description}"):
+                write_file_marker(self.path, POSES_KIND)
 
 
 def parse_udp_address(text: str) -> tuple[str, int]:
@@ -129,12 +144,20 @@ class RerunSink:
     and ``time`` (timestamp_s).
     """
 
-    def __init__(self, path: str | Path, recording_name: str = ""):
+    def __init__(self, path: str | Path, recording_name: str = "", *, inputs=(), overwrite: bool = False, log=None):
         import rerun as rr
 
         self._rr = rr
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        check = check_output(path, kind=RECORDING_KIND, folder=False, inputs=inputs, overwrite=overwrite,
+                             what="--rerun")
+        if check.note and log is not None:
+            log(check.note)
+        self.path = check.path
+        with os_errors(f"--rerun {path}"):
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with open(self.path, "ab"):  # fails here, in words, where the recording cannot be written
+                pass
+            write_file_marker(self.path, RECORDING_KIND, complete=False)
         self._rec = rr.RecordingStream("simvo_stream")
         self._rec.save(str(self.path))
         if recording_name:
@@ -169,11 +192,14 @@ class RerunSink:
         self.flush_path()
         self._rec.flush()
         self._rec.disconnect()
+        with os_errors(f"--rerun {self.path}"):
+            write_file_marker(self.path, RECORDING_KIND)
 
 
-def open_pose_sink(out: str | Path) -> JsonLinesSink | UdpJsonSink:
-    """``-`` (stdout), ``udp://host:port`` or a file path."""
+def open_pose_sink(out: str | Path, *, inputs=(), overwrite: bool = False, log=None) -> JsonLinesSink | UdpJsonSink:
+    """``-`` (stdout), ``udp://host:port`` or a file path (``inputs``, ``overwrite``: the output
+    policy, see the module docstring)."""
     text = str(out)
     if text.lower().startswith("udp://"):
         return UdpJsonSink(text)
-    return JsonLinesSink(text)
+    return JsonLinesSink(text, inputs=inputs, overwrite=overwrite, log=log)

@@ -2,7 +2,10 @@
 
 Every source yields :class:`Frame` objects (RGB uint8, a timestamp in seconds since the
 source's first frame, the source's own frame number) from :meth:`FrameSource.frames`, and ends
-cleanly at the end of its data; the reason is left in :attr:`FrameSource.end_reason`.
+at the end of its data; the reason is left in :attr:`FrameSource.end_reason`, and
+:attr:`FrameSource.failed` says whether it ended in error (an unreadable, missing or truncated
+image, a video file that ends before the frames it announced, no frame at all) rather than
+cleanly (the end of the data, a stop, a live stream lost after its reconnect attempts).
 
 * image folder: the folder's ``.jpg/.jpeg/.png/.bmp`` files in name order, at ``rate_hz``
   (default 25) - this is how a Mid-Air ``color_left/trajectory_XXXX`` folder streams;
@@ -67,7 +70,9 @@ class FrameSource:
         description: what is being read, for messages.
         rate_hz: nominal frame rate (None when unknown).
         end_reason: why the iteration stopped, once it has.
+        failed: the iteration ended in error (module docstring), not cleanly.
         reconnects: successful reopenings of a network stream.
+        inputs: the local files or folders read (the output policy keeps outputs away from them).
     """
 
     kind: SourceKind = "folder"
@@ -77,8 +82,13 @@ class FrameSource:
         self.description = description
         self.rate_hz = rate_hz
         self.end_reason: str | None = None
+        self.failed = False
         self.reconnects = 0
+        self.inputs: tuple[Path, ...] = ()
         self._stop = False
+
+    def _fail(self, reason: str) -> None:
+        self.end_reason, self.failed = reason, True
 
     def open(self) -> None:
         """Open the device or stream (idempotent; :meth:`frames` opens it too).
@@ -121,7 +131,7 @@ class ImageSequenceSource(FrameSource):
             try:
                 rgb = read_color(path)
             except FormatError as exc:
-                self.end_reason = f"unreadable image at frame {j}: {exc}"
+                self._fail(f"unreadable image at frame {j}: {exc}")
                 return
             yield Frame(j, j / self.rate_hz, rgb, time.monotonic())
         self.end_reason = f"end of {self.kind} ({len(self.paths)} frames)"
@@ -232,8 +242,11 @@ class VideoCaptureSource(FrameSource):
                     continue
                 if self.kind == "file":
                     short = self.frame_count is not None and index < self.frame_count - 1
-                    self.end_reason = (f"video file ended at frame {index} of {self.frame_count} announced "
-                                       "(truncated or undecodable)" if short else f"end of file ({index} frames)")
+                    if short or index == 0:
+                        self._fail(f"video file ended at frame {index} of {self.frame_count or 'unknown'} announced "
+                                   "(truncated or undecodable)")
+                    else:
+                        self.end_reason = f"end of file ({index} frames)"
                     return
                 if self.frame_count is not None and offset_s == 0.0 and index >= self.frame_count - 1:
                     self.end_reason = f"end of stream ({index} frames, as announced)"  # e.g. an HLS VOD playlist
@@ -298,7 +311,9 @@ def _midair_source(climate_dir: Path, trajectory: str | None) -> ImageSequenceSo
         paths = climate.trajectory(trajectory).image_paths("color_left")
     except FormatError as exc:
         raise StreamError(f"cannot read Mid-Air trajectory: {exc}") from None
-    return ImageSequenceSource(paths, MIDAIR_RATE_HZ, f"Mid-Air {climate_dir}/{trajectory} (color_left)", "midair")
+    source = ImageSequenceSource(paths, MIDAIR_RATE_HZ, f"Mid-Air {climate_dir}/{trajectory} (color_left)", "midair")
+    source.inputs = (climate_dir,)
+    return source
 
 
 def open_source(spec: str, *, trajectory: str | None = None, rate_hz: float | None = None, timeout_s: float = 5.0,
@@ -335,8 +350,14 @@ def open_source(spec: str, *, trajectory: str | None = None, rate_hz: float | No
     if not path.exists() and _TRAJ_RE.match(path.name) and (path.parent / "sensor_records.hdf5").is_file():
         return _midair_source(path.parent, path.name)
     if path.is_dir():
-        return ImageSequenceSource(_image_files(path), rate_hz or DEFAULT_RATE_HZ, f"image folder {path}", "folder")
-    if path.is_file():
-        return VideoCaptureSource(str(path), "file", timeout_s=timeout_s, retries=0, log=log)
+        source: FrameSource = ImageSequenceSource(_image_files(path), rate_hz or DEFAULT_RATE_HZ,
+                                                  f"image folder {path}", "folder")
+    elif path.is_file():
+        source = VideoCaptureSource(str(path), "file", timeout_s=timeout_s, retries=0, log=log)
+    else:
+        source = None
+    if source is not None:
+        source.inputs = (path,)
+        return source
     raise StreamError(f"source not found: {text} (expected a video file, an image folder, a Mid-Air climate folder "
                       "or <climate>/trajectory_XXXX, a camera index, or a udp:// rtsp:// http(s):// URL)")
