@@ -45,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except SimvoError as exc:
-        print(f"simvo: error: {exc}", file=sys.stderr)
+        # a path that is not valid UTF-8 (surrogate escapes) is shown escaped rather than crash the print
+        print(f"simvo: error: {exc}".encode("utf-8", "backslashreplace").decode("utf-8"), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("simvo: interrupted", file=sys.stderr)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 from simvo.commands.argtypes import positive_float, positive_int
@@ -215,9 +216,29 @@ def format_table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def _json_finite(obj, where: str = "") -> tuple[object, list[str]]:
+    """``obj`` with every NaN or infinity replaced by None (JSON has neither), and where they were."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None, [where or "value"]
+    if isinstance(obj, dict):
+        out, bad = {}, []
+        for k, v in obj.items():
+            out[k], b = _json_finite(v, f"{where}.{k}" if where else str(k))
+            bad += b
+        return out, bad
+    if isinstance(obj, (list, tuple)):
+        pairs = [_json_finite(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+        return [p[0] for p in pairs], [b for p in pairs for b in p[1]]
+    return obj, []
+
+
 def run(args) -> int:
     res = evaluate(args)
     if args.json:
+        res, bad = _json_finite(res)
+        if bad:
+            print(f"simvo metrics: note: {', '.join(bad[:4])}{' ...' if len(bad) > 4 else ''} not finite (the estimate "
+                  "diverged); written as null", file=sys.stderr)
         print(json.dumps(res, indent=1, allow_nan=False))
     else:
         print(format_table(res))

@@ -27,10 +27,22 @@ def _imread(path, flags) -> np.ndarray:
     if not path.is_file():
         raise FormatError(f"image not found: {path}")
     data = np.fromfile(str(path), dtype=np.uint8)
+    if _truncated(data):  # OpenCV decodes a cut JPEG into grey rows without complaint
+        raise FormatError(f"truncated image (no end marker): {path}")
     img = cv2.imdecode(data, flags) if data.size else None
     if img is None:
         raise FormatError(f"cannot decode image: {path}")
     return img
+
+
+def _truncated(data: np.ndarray) -> bool:
+    """A JPEG without its end-of-image marker (FF D9) or a PNG without its IEND chunk in the last bytes."""
+    head, tail = data[:8].tobytes(), data[-64:].tobytes()
+    if head[:2] == b"\xff\xd8":
+        return b"\xff\xd9" not in tail
+    if head == b"\x89PNG\r\n\x1a\n":
+        return b"IEND" not in tail
+    return False
 
 
 def decode_color(data: bytes | np.ndarray) -> np.ndarray:

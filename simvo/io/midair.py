@@ -164,13 +164,35 @@ def _require(group: h5py.Group, name: str, shape_tail: tuple, where: str, allow_
 
 
 def safe_relpath(root: Path, rel: str | bytes, where: str) -> Path:
-    """Resolve a relative image path under ``root``; reject absolute paths and '..' components."""
+    """Resolve a relative image path under ``root``; reject absolute paths, '..' components, text
+    that is not UTF-8, and paths whose real location (symlinks followed) is outside ``root``.
+
+    Returns ``root / rel`` (not resolved, so messages show the dataset's own names).
+    """
+    from simvo.io.output_policy import require_inside
+
+    rel = decode_path(rel, where)
+    _check_relpath_text(rel, where)
+    return require_inside(Path(root).joinpath(*PurePosixPath(rel.replace("\\", "/")).parts), Path(root), where)
+
+
+def decode_path(rel: str | bytes, where: str) -> str:
+    """An HDF5 path string as text; FormatError when it is not UTF-8."""
     if isinstance(rel, bytes):
-        rel = rel.decode("utf-8", errors="strict")
-    p = PurePosixPath(rel.replace("\\", "/"))
-    if p.is_absolute() or rel.startswith("/") or any(part == ".." for part in p.parts) or not p.parts:
+        try:
+            return rel.decode("utf-8", errors="strict")
+        except UnicodeDecodeError:
+            raise FormatError(f"{where}: image path {rel[:60]!r} is not UTF-8 text") from None
+    if not isinstance(rel, str):
+        raise FormatError(f"{where}: image path {rel!r} is not text")
+    return rel
+
+
+def _check_relpath_text(rel: str, where: str) -> None:
+    """The text checks of :func:`safe_relpath` (for the writer: no files to resolve yet)."""
+    p = PurePosixPath(decode_path(rel, where).replace("\\", "/"))
+    if p.is_absolute() or rel.startswith("/") or any(part == ".." for part in p.parts) or not p.parts or "\0" in rel:
         raise FormatError(f"{where}: unsafe image path {rel!r} (absolute or contains '..')")
-    return root.joinpath(*p.parts)
 
 
 class MidAirTrajectory:
@@ -223,7 +245,7 @@ class MidAirTrajectory:
             for view, ds in g["camera_data"].items():
                 if ds.ndim != 1:
                     raise FormatError(f"{w}: camera_data/{view} must be 1-D, got shape {ds.shape}")
-                paths[view] = [p.decode("utf-8") if isinstance(p, bytes) else str(p) for p in ds[()]]
+                paths[view] = [decode_path(p, f"{w}: camera_data/{view}") for p in ds[()]]
                 local[view] = np.asarray(ds.attrs.get("local_position", np.zeros(3)), dtype=np.float64)
         return TrajectoryRecord(
             position=pos, velocity=arrays["velocity"], acceleration=arrays["acceleration"],
@@ -416,7 +438,7 @@ def _write_group(f: h5py.File, name: str, rec: TrajectoryRecord) -> None:
     for view in sorted(rec.camera_paths):
         paths = list(rec.camera_paths[view])
         for p in paths:
-            safe_relpath(Path("."), p, f"camera_data/{view}")
+            _check_relpath_text(p, f"camera_data/{view}")
         ds = cam.create_dataset(view, data=np.array([p.encode("utf-8") for p in paths], dtype=object),
                                 dtype=h5py.string_dtype("utf-8"))
         local = rec.camera_local_positions.get(view, np.zeros(3))

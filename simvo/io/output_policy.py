@@ -1,4 +1,6 @@
-"""The one output policy of every command: what simvo may write, and what it may replace.
+"""The one output policy of every command: what simvo may write, and what it may replace
+(and its counterpart for inputs: :func:`require_inside`, every file a dataset names is read from
+inside the dataset).
 
 Rules (the same for ``evaluate``, ``view``, ``stream`` and ``generate``):
 
@@ -59,6 +61,21 @@ def resolved(path) -> Path:
 def is_within(path: Path, folder: Path) -> bool:
     """True when resolved ``path`` is ``folder`` or inside it."""
     return path == folder or folder in path.parents
+
+
+def require_inside(path, root, where: str) -> Path:
+    """``path`` (unchanged) when its real location, symlinks followed, is inside ``root``'s: every
+    file a dataset names is read only from inside the dataset.
+
+    Raises:
+        FormatError: it leads outside (a symlink to a file elsewhere, a linked folder).
+    """
+    from simvo.errors import FormatError
+
+    real_root, real = Path(os.path.realpath(root)), Path(os.path.realpath(path))
+    if not is_within(real, real_root):
+        raise FormatError(f"{where}: {path} leads outside the dataset folder {root} (to {real}); refusing to read it")
+    return Path(path)
 
 
 def file_marker_path(path) -> Path:

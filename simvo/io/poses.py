@@ -152,7 +152,10 @@ def read_kitti_sequence(sequence_dir, poses_file=None) -> KittiSequence:
     img_dir = seq / "image_2"
     if not img_dir.is_dir():
         raise FormatError(f"{seq}: not a KITTI sequence folder (no image_2/)")
-    images = tuple(sorted(p for p in img_dir.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg")))
+    from simvo.io.output_policy import require_inside
+
+    images = tuple(require_inside(p, seq, str(seq)) for p in
+                   sorted(p for p in img_dir.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg")))
     if not images:
         raise FormatError(f"{img_dir}: no images")
     times_file = seq / "times.txt"

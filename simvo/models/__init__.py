@@ -10,7 +10,7 @@ from __future__ import annotations
 from simvo.errors import ConfigError
 from simvo.models.base import POSE6_NAMES, VOModel
 from simvo.models.deepvo import DeepVO
-from simvo.models.presets import MODEL_KINDS, ModelKind, ModelPreset, load_preset
+from simvo.models.presets import MODEL_KINDS, ModelKind, ModelPreset, check_model_size, load_preset
 from simvo.models.selfattention_vo import SelfAttentionVO
 
 _CLASSES: dict[str, type[VOModel]] = {"selfattention": SelfAttentionVO, "deepvo": DeepVO}
@@ -25,7 +25,9 @@ def build_model(kind: ModelKind | str, preset: str | ModelPreset = "small") -> V
     """
     if kind not in _CLASSES:
         raise ConfigError(f"unknown model {kind!r}; choose one of {', '.join(MODEL_KINDS)}")
-    return _CLASSES[kind](load_preset(preset))
+    preset = load_preset(preset)
+    check_model_size(preset)
+    return _CLASSES[kind](preset)
 
 
 __all__ = ["POSE6_NAMES", "MODEL_KINDS", "DeepVO", "ModelKind", "ModelPreset", "SelfAttentionVO", "VOModel",

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, get_args
 
-import yaml
 
 from simvo.errors import ConfigError
 from simvo.resources import data_dir
@@ -24,6 +23,19 @@ MODEL_KINDS: tuple[str, ...] = get_args(ModelKind)
 
 #: ``<repo>/model/presets`` (the folder this module's presets live in).
 PRESET_DIR = data_dir("model") / "presets"
+
+
+#: Upper bounds of a preset's sizes, so that a typo or a hostile checkpoint cannot ask for
+#: gigabytes: input sides up to 2048 px (Mid-Air's native frames are 1024 px, KITTI's 1241 x 376;
+#: the paper resizes to 608 x 184), 4096 LSTM units (the paper: 1000), 8 LSTM layers (2), 16
+#: attention layers (3), 64 heads (8), a 4096-unit head (256).
+MAX_SIZES: dict[str, int] = {
+    "image_width_px": 2048, "image_height_px": 2048, "rnn_hidden_size": 4096, "rnn_num_layers": 8,
+    "attention_layers": 16, "attention_heads": 64, "head_hidden_size": 4096,
+}
+#: At most this many weights (about 3x the paper's SelfAttentionVO, 341 M; 4 GB in float32, as much
+#: again for the optimiser's state): checked by :func:`check_model_size` before a model is built.
+MAX_PARAMETERS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -74,6 +86,9 @@ class ModelPreset:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"{where}: {key} must be a positive integer, got {v!r}")
+            if v > MAX_SIZES[key]:
+                raise ConfigError(f"{where}: {key} {v} is above the limit {MAX_SIZES[key]} (the paper's model needs "
+                                  f"{_PAPER_SIZES[key]})")
         if self.image_width_px < 64 or self.image_height_px < 64:
             raise ConfigError(f"{where}: input {self.image_width_px}x{self.image_height_px} px is below the 64 px "
                               "the six stride-2 convolutions need")
@@ -102,6 +117,31 @@ class ModelPreset:
 
 
 _FIELDS = {f.name: f for f in dataclasses.fields(ModelPreset)}
+_PAPER_SIZES = {"image_width_px": 608, "image_height_px": 184, "rnn_hidden_size": 1000, "rnn_num_layers": 2,
+                "attention_layers": 3, "attention_heads": 8, "head_hidden_size": 256}
+
+
+def estimated_parameters(preset: ModelPreset) -> int:
+    """Weights of the recurrent, attention and head layers a preset asks for (they dominate; the
+    encoder adds about 14 M at full width), counting the LSTM as bidirectional (SelfAttentionVO):
+    the paper preset gives 326 M of its 341 M."""
+    from simvo.models.flownet import conv_output_hw, scaled_widths
+
+    h6, w6 = conv_output_hw(preset.image_height_px, preset.image_width_px)
+    features = scaled_widths(preset.channel_multiplier)[-1] * h6 * w6
+    H, embed = preset.rnn_hidden_size, 2 * preset.rnn_hidden_size
+    lstm = 2 * (4 * H * (features + H + 2) + (preset.rnn_num_layers - 1) * 4 * H * (embed + H + 2))
+    attention = preset.attention_layers * (4 * embed * embed + 4 * embed)
+    head = embed * preset.head_hidden_size + preset.head_hidden_size * 7
+    return int(lstm + attention + head)
+
+
+def check_model_size(preset: ModelPreset) -> None:
+    """Raise :class:`ConfigError` when a preset asks for more than :data:`MAX_PARAMETERS` weights."""
+    n = estimated_parameters(preset)
+    if n > MAX_PARAMETERS:
+        raise ConfigError(f"model preset {preset.name!r} asks for about {n / 1e6:,.0f} M weights, above the limit of "
+                          f"{MAX_PARAMETERS / 1e6:,.0f} M (the paper's model has 341 M)")
 
 
 def preset_from_dict(data: dict[str, Any], where: str = "model preset") -> ModelPreset:
@@ -141,10 +181,9 @@ def load_preset(name_or_path: str | Path | ModelPreset) -> ModelPreset:
                               "(or give a path to a YAML file)")
     if not path.is_file():
         raise ConfigError(f"model preset file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: invalid YAML ({exc.__class__.__name__})") from None
+    from simvo.config import parse_yaml_text
+
+    data = parse_yaml_text(path, "model preset")
     if isinstance(data, dict):
         data.setdefault("name", path.stem)
     return preset_from_dict(data, where=str(path))

@@ -31,6 +31,13 @@ from simvo.resources import data_dir
 #: The repository's flights/ folder (presets).
 FLIGHTS_DIR = data_dir("flights")
 
+#: Longest flight simvo plans, seconds: 20 minutes, about twice the longest Mid-Air-like flight
+#: (4-6 km paths at 3-22 m/s, FACTS section 1) and about a quadrotor battery's endurance.
+MAX_FLIGHT_DURATION_S = 1200.0
+#: Most physics steps of one flight: 20 minutes at the default 500 Hz (600,000 steps; a 12 s CI
+#: flight has 6,000). Faster physics shortens the longest flight accordingly.
+MAX_PHYSICS_STEPS = 600_000
+
 YawModeName = Literal["velocity", "fixed", "lookat"]
 YAW_MODES: tuple[str, ...] = ("velocity", "fixed", "lookat")
 
@@ -302,7 +309,39 @@ def parse_flight_spec(data: Any, source: str = "flight spec") -> FlightSpec:
         if spec.duration_s < 2 * spec.waypoint_interval_s:
             raise ConfigError(f"{source}: duration_s must cover at least two waypoint intervals")
     root.finish()
+    _check_length(spec, source)
     return spec
+
+
+def planned_duration_lower_bound_s(spec: FlightSpec) -> float:
+    """A lower bound of the flight's planned duration, seconds (cheap, before any planning).
+
+    Random flights: ``duration_s``. Waypoint flights: the larger of the legs flown at their
+    cruise speeds (sum of ``length / speed_mps``) and a rest-to-rest bang-bang flight of the whole
+    path at the planner's tangential acceleration (75 % of ``max_accel_mps2``).
+    """
+    if isinstance(spec, RandomExploreFlight):
+        return float(spec.duration_s)
+    pts = np.array([w.position_xyz for w in spec.waypoints])
+    legs_m = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    speeds = np.array([w.speed_mps for w in spec.waypoints[1:]], float)
+    cruise_s = float(np.sum(legs_m / speeds))
+    accel_s = 2.0 * math.sqrt(float(legs_m.sum()) / (0.75 * spec.max_accel_mps2))
+    return max(cruise_s, accel_s)
+
+
+def _check_length(spec: FlightSpec, source: str) -> None:
+    """Bound the planned duration and the number of physics steps (:data:`MAX_FLIGHT_DURATION_S`,
+    :data:`MAX_PHYSICS_STEPS`), so a tiny speed or acceleration cannot plan a flight of days."""
+    t_s = planned_duration_lower_bound_s(spec)
+    if t_s > MAX_FLIGHT_DURATION_S:
+        why = "duration_s" if isinstance(spec, RandomExploreFlight) else "its speeds and max_accel_mps2"
+        raise ConfigError(f"{source}: the flight would last at least {t_s:,.0f} s ({why}); the limit is "
+                          f"{MAX_FLIGHT_DURATION_S:g} s (20 min)")
+    steps = t_s * spec.rates.physics_hz
+    if steps > MAX_PHYSICS_STEPS:
+        raise ConfigError(f"{source}: at least {steps:,.0f} physics steps ({t_s:,.0f} s at {spec.rates.physics_hz} Hz); "
+                          f"the limit is {MAX_PHYSICS_STEPS:,} - lower rates.physics_hz or fly a shorter flight")
 
 
 def load_flight_spec(path_or_name: str | Path) -> FlightSpec:

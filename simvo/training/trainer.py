@@ -167,7 +167,15 @@ def _loader(ds, sampler, cfg: TrainConfig, ctx: dd.DistContext):
         pin_memory=ctx.device.type == "cuda", generator=torch.Generator().manual_seed(cfg.seed))
 
 
+#: What ``last.pt`` must hold to be resumed (an exported checkpoint has no optimiser or RNG state).
+_RESUME_KEYS = ("optimizer_state", "rng_states", "epoch", "best_val_loss", "best_epoch", "epochs_without_improvement")
+
+
 def _check_resume(cfg: TrainConfig, ckpt: dict, path: Path) -> None:
+    missing = [k for k in _RESUME_KEYS if k not in ckpt]
+    if missing:
+        raise ConfigError(f"--resume: {path} cannot be resumed (it lacks {', '.join(missing)}: an exported model, "
+                          "not a training run's last.pt); start from its weights with --init instead")
     saved = ckpt.get("train_config", {})
     now = cfg.to_dict()
     diff = [f"{k}: {saved.get(k)!r} -> {now[k]!r}" for k in _RESUME_FIXED if k in saved and saved[k] != now[k]]
