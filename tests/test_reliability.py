@@ -449,6 +449,24 @@ def test_generate_output_paths_are_one_line(tmp_path, capsys):
     assert_one_line_error(code, err, "--seed")
 
 
+def test_generate_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path):
+    """A full disk, simulated with a 600-byte file-size limit (writes fail with EFBIG, as they would with ENOSPC)."""
+    import resource
+    import signal
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (600, 600))
+
+    flight = tmp_path / "short.yaml"
+    flight.write_text(SHORT_FLIGHT)
+    out = tmp_path / "out"
+    proc = subprocess.run(_generate_cmd(flight, out, 32), cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          preexec_fn=limit)
+    assert_one_line_error(proc.returncode, proc.stderr, "cannot write --out")
+    assert [p for p in out.rglob("*") if p.is_file()] == []
+
+
 def test_stream_output_paths_are_one_line(tmp_path, tiny, capsys):
     _, climate, ckpt = tiny
     a_file = tmp_path / "file"
