@@ -65,7 +65,7 @@ def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_fra
     import rerun as rr
     from tqdm import tqdm
 
-    from simvo.io.atomic import atomic_path
+    from simvo.io.atomic import atomic_path, remove_stale_temps
     from simvo.io.output_policy import check_output, os_errors, write_file_marker
 
     root = Path(root)
@@ -80,6 +80,8 @@ def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_fra
             log(check.note)
         out_path = check.path
         with os_errors(f"--out {given}"):
+            out_path.parent.mkdir(parents=True, exist_ok=True)
+            remove_stale_temps(out_path.parent, out_path.name)  # what a killed run left
             tmp_ctx = atomic_path(out_path)
             tmp = tmp_ctx.__enter__()
     rr.init("simvo_view", spawn=spawn)

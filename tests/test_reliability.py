@@ -484,6 +484,20 @@ def test_stream_output_paths_are_one_line(tmp_path, tiny, capsys):
     assert a_file.read_text() == "mine"
 
 
+def test_a_file_where_a_folder_belongs_is_one_line(tmp_path, tiny, capsys):
+    data, _, _ = tiny
+    a_file = tmp_path / "file"
+    a_file.write_text("mine")
+    for argv, needle in ((("train", "--data", data, "--out", a_file, "--epochs", "1", "--workers", "0"), "is a file"),
+                         (("train", "--data", data, "--out", "/proc/simvo-run", "--epochs", "1", "--workers", "0"),
+                          "cannot write"),
+                         (("stats", "--data", a_file), "is a file"),
+                         (("evaluate", "--data", a_file, "--out", tmp_path / "e", *EVAL), "is a file")):
+        code, err = cli(capsys, *argv)
+        assert_one_line_error(code, err, needle)
+    assert a_file.read_text() == "mine"
+
+
 def test_metrics_json_with_a_diverged_estimate_writes_null(tmp_path, capsys):
     from simvo.io.poses import write_kitti_poses
 

@@ -79,6 +79,8 @@ def discover_sequences(root, view: str = "color_left") -> list[FrameSequence]:
         FormatError: ``root`` missing, or nothing usable under it.
     """
     root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise FormatError(f"{root} is a file, not a dataset folder (Mid-Air climates or KITTI sequences)")
     climates = midair.find_climates(root)
     if climates:
         seqs = _midair_sequences(root, climates, view)

@@ -64,10 +64,13 @@ def remove_stale_temps(folder, name: str | None = None) -> list[Path]:
 
 @contextlib.contextmanager
 def atomic_path(path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds.
+
+    (Stale temporaries are not looked for here - this runs once per image file; the commands call
+    :func:`remove_stale_temps` for their outputs.)
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temps(path.parent, path.name)
     tmp = _tmp_name(path)
     try:
         yield tmp

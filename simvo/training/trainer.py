@@ -30,6 +30,8 @@ from simvo import __version__
 from simvo.data import (AugmentConfig, FrameCache, LengthGroupedBatchSampler, Normalization, SegmentDataset,
                         compute_stats, discover_sequences, load_stats, save_stats, split_validation)
 from simvo.errors import ConfigError
+from simvo.io.atomic import remove_stale_temps
+from simvo.io.output_policy import os_errors
 from simvo.models import MODEL_KINDS, VOModel, build_model, load_preset
 from simvo.models.loss import segment_losses
 from simvo.models.weights import load_pretrained
@@ -231,8 +233,12 @@ def _train(cfg: TrainConfig, ctx: dd.DistContext) -> TrainResult:
         _log(ctx, f"--resume: no {last_path} yet, starting a new run")
     elif last_path.is_file():
         raise ConfigError(f"{out} already holds a run ({LAST}); pass --resume to continue it or choose another --out")
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; give a run folder")
     if ctx.is_main:
-        out.mkdir(parents=True, exist_ok=True)
+        with os_errors(f"--out {out}"):
+            out.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(out)  # checkpoints half-saved by a killed run
 
     preset = load_preset(cfg.preset)
     torch.manual_seed(cfg.seed)
