@@ -324,6 +324,12 @@ class ImageFolders:
                 shutil.rmtree(d)  # empty, or left by a commit killed before its HDF5 group was written
             os.replace(self.tmp[v], d)
 
+    def roll_back(self) -> None:
+        """Remove the folders :meth:`commit` renamed into place (the HDF5 group could not be written)."""
+        for d in self.final.values():
+            shutil.rmtree(d, ignore_errors=True)
+        self.done()
+
     def done(self) -> None:
         """The HDF5 group lists the folders now: the journal is no longer needed."""
         try:
@@ -429,7 +435,11 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
                 folders.done()
                 return JobResult(job, "skipped", message="written meanwhile by another run")
             folders.commit()
-            midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False, lock=False)
+            try:
+                midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False, lock=False)
+            except BaseException:
+                folders.roll_back()
+                raise
             _write_scene_sidecar(climate_dir, job, bundle)
             folders.done()
     return JobResult(job, "written", n_frames, time.perf_counter() - t0)

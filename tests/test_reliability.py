@@ -593,6 +593,36 @@ def test_two_generate_runs_into_one_folder_never_mix(tmp_path):
     _assert_consistent_dataset(out)
 
 
+@pytest.mark.slow
+def test_generate_never_replaces_folders_or_hdf5_files_it_did_not_write(tmp_path, capsys):
+    from simvo.generate import generate, plan_jobs
+
+    flight = tmp_path / "short.yaml"
+    flight.write_text(SHORT_FLIGHT)
+    out = tmp_path / "data"
+    climate = out / "ci_small" / "sunny"
+
+    def jobs():
+        return plan_jobs(scene="ci_small", flights=[str(flight)], climates=["sunny"], count=1, seed=0,
+                         resolution_px=32, views="color_left", out_root=out, quality="fast")
+
+    mine = climate / "color_left" / "trajectory_0000"
+    mine.mkdir(parents=True)
+    (mine / "000000.JPEG").write_bytes(b"my photo")
+    res = generate(jobs(), show_progress=False)[0]
+    assert res.status == "failed" and "simvo did not leave it" in res.message, res.message
+    assert (mine / "000000.JPEG").read_bytes() == b"my photo" and not (climate / midair.SENSOR_RECORDS).exists()
+    shutil.rmtree(climate)
+    climate.mkdir(parents=True)
+    with h5py.File(climate / midair.SENSOR_RECORDS, "w") as f:
+        f["my_results"] = np.arange(3)
+    before = (climate / midair.SENSOR_RECORDS).read_bytes()
+    res = generate(jobs(), show_progress=False)[0]
+    assert res.status == "failed" and "not a Mid-Air sensor_records file" in res.message, res.message
+    assert (climate / midair.SENSOR_RECORDS).read_bytes() == before
+    assert not (climate / "color_left" / "trajectory_0000").exists()  # the committed folders were rolled back
+
+
 # ----------------------------------------------------------------------------- kill and rerun
 
 

@@ -496,6 +496,10 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
             if path.exists():
                 shutil.copyfile(path, tmp)
             with h5py.File(tmp, "a") as f:
+                foreign = [k for k in f if not k.startswith("trajectory_")]
+                if foreign:  # not a Mid-Air file: never add to someone else's HDF5
+                    raise FormatError(f"{path}: not a Mid-Air sensor_records file (it holds {foreign[:3]}); "
+                                      "refusing to add to it")
                 if name in f:
                     if not overwrite:
                         raise FormatError(f"{path}: trajectory '{name}' exists already")
