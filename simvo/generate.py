@@ -289,7 +289,7 @@ class ImageFolders:
 
         for d in self.tmp.values():
             d.parent.mkdir(parents=True, exist_ok=True)
-            remove_stale_temps(d.parent, d.name.split(".tmp-")[0][1:])  # what killed runs left
+            remove_stale_temps(d.parent)  # what killed runs (processes no longer running) left
             shutil.rmtree(d, ignore_errors=True)
             d.mkdir(parents=True)
         return self.tmp

@@ -445,8 +445,11 @@ def test_generate_output_paths_are_one_line(tmp_path, capsys):
         code, err = cli(capsys, "generate", "--out", out, "--quiet", "--resolution", "32")
         assert_one_line_error(code, err, needle)
     assert a_file.read_text() == "mine"
-    code, err = cli(capsys, "generate", "--seed", "-1", "--out", tmp_path / "o", "--quiet")
-    assert_one_line_error(code, err, "--seed")
+    for argv in (("generate", "--out", tmp_path / "o", "--quiet"), ("train", "--out", tmp_path / "r"),
+                 ("evaluate", "--data", tmp_path, "--out", tmp_path / "e")):
+        code, err = cli(capsys, *argv, "--seed", "-1")
+        assert_one_line_error(code, err, "--seed")
+    assert not (tmp_path / "o").exists() and not (tmp_path / "r").exists()
 
 
 def test_generate_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path):

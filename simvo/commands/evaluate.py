@@ -9,7 +9,7 @@ import argparse
 import math
 from pathlib import Path
 
-from simvo.commands.argtypes import lengths_m, positive_int
+from simvo.commands.argtypes import lengths_m, nonnegative_int, positive_int
 from simvo.commands.metrics import _max_length
 
 NAME = "evaluate"
@@ -86,7 +86,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--batch-windows", type=positive_int, default=8, metavar="N",
                         help="windows per forward pass")
     parser.add_argument("--device", default="auto", help="torch device: auto (CUDA if available), cpu, cuda, cuda:1")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the input corruptions")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the input corruptions")
 
 
 def run(args) -> int:

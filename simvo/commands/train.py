@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from simvo.commands.argtypes import nonnegative_int, positive_int
+
 NAME = "train"
 HELP = "train SelfAttentionVO or DeepVO (paper procedure: eq. 3 loss, Adagrad, early stopping)"
 DESCRIPTION = (
@@ -18,20 +20,20 @@ def add_arguments(parser) -> None:
     parser.add_argument("--val", default=None, help="validation data root; unset: split off --data")
     parser.add_argument("--model", choices=("selfattention", "deepvo"), default="selfattention")
     parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")
-    parser.add_argument("--epochs", type=int, default=100, help="maximum epochs")
+    parser.add_argument("--epochs", type=positive_int, default=100, help="maximum epochs")
     parser.add_argument("--out", default="runs/train", help="run folder (checkpoints, log, plots)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     parser.add_argument("--init", default=None,
                         help="initial weights: a simvo checkpoint, FlowNetS (flownets_bn_EPE2.459.pth.tar), "
                              "a DeepVO-pytorch or SelfAttentionVO state dict")
     parser.add_argument("--freeze-encoder", action="store_true", help="do not train the FlowNetS encoder")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--batch-size", type=int, default=15, help="segments per (global) batch")
+    parser.add_argument("--seed", type=nonnegative_int, default=0)
+    parser.add_argument("--batch-size", type=positive_int, default=15, help="segments per (global) batch")
     parser.add_argument("--lr", type=float, default=0.0005, help="learning rate")
     parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
                         help="adagrad: the paper's; adam: a deviation for experiments")
-    parser.add_argument("--patience", type=int, default=15, help="early stopping: epochs without improvement")
-    parser.add_argument("--workers", type=int, default=2, help="DataLoader worker processes")
+    parser.add_argument("--patience", type=positive_int, default=15, help="early stopping: epochs without improvement")
+    parser.add_argument("--workers", type=nonnegative_int, default=2, help="DataLoader worker processes")
     parser.add_argument("--cache-dir", default=None, help="resized-frame cache (default: RUNDIR/cache)")
     parser.add_argument("--no-augment", action="store_true", help="train without augmentation")
     parser.add_argument("--device", default=None, choices=("cpu", "cuda"), help="default: CUDA when available")
