@@ -23,6 +23,7 @@ import h5py
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from simvo.cli import main
 from simvo.data.normalization import Normalization
@@ -549,16 +550,12 @@ def test_stale_temporaries_of_dead_processes_are_removed_at_the_next_run(tmp_pat
 # ----------------------------------------------------------------------------- concurrent writers
 
 
-SHORT_FLIGHT = textwrap.dedent("""
-    name: test_short
-    type: waypoints
-    scene: ci_small
-    yaw: {mode: velocity}
-    max_accel_mps2: 4.0
-    waypoints:
-      - {position_m: [-14.0, -8.0, 2.0]}
-      - {position_m: [-11.0, -8.5, 2.2], speed_mps: 4.0}
-""")
+#: One 3 m leg in ci_small (about 80 frames at 25 Hz): the cheapest real flight to render.
+SHORT_FLIGHT = yaml.safe_dump({
+    "name": "test_short", "type": "waypoints", "scene": "ci_small", "yaw": {"mode": "velocity"},
+    "max_accel_mps2": 4.0,
+    "waypoints": [{"position_m": [-14.0, -8.0, 2.0]}, {"position_m": [-11.0, -8.5, 2.2], "speed_mps": 4.0}],
+})
 
 
 def _generate_cmd(flight: Path, out: Path, resolution: int) -> list[str]:
