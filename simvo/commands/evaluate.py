@@ -9,7 +9,7 @@ import argparse
 import math
 from pathlib import Path
 
-from simvo.commands.argtypes import lengths_m, positive_int
+from simvo.commands.argtypes import lengths_m, nonnegative_int, positive_int
 from simvo.commands.metrics import _max_length
 
 NAME = "evaluate"
@@ -52,7 +52,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--data", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
                         help="Mid-Air-format root (every climate and trajectory) or KITTI sequence folder")
     parser.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
-                        help="output folder (replaced atomically at the end; must be new or an earlier evaluation)")
+                        help="output folder (written atomically at the end; must be new, empty or an earlier simvo "
+                             "evaluation that nothing was added to)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --out folder that simvo did not write (never the data)")
     parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")
     parser.add_argument("--overlap", type=positive_int, default=15, metavar="FRAMES",
                         help="frames shared by consecutive windows (1 .. window-1)")
@@ -83,7 +86,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--batch-windows", type=positive_int, default=8, metavar="N",
                         help="windows per forward pass")
     parser.add_argument("--device", default="auto", help="torch device: auto (CUDA if available), cpu, cuda, cuda:1")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the input corruptions")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the input corruptions")
 
 
 def run(args) -> int:
@@ -97,7 +100,7 @@ def run(args) -> int:
         rerun=args.rerun, plots=getattr(args, "plots", True), batch_windows=args.batch_windows, device=args.device,
         seed=args.seed,
     )
-    doc = evaluate(getattr(args, "checkpoint", []), args.data, args.out, opts)
+    doc = evaluate(getattr(args, "checkpoint", []), args.data, args.out, opts, overwrite=args.overwrite)
     print()
     for name, est in doc["estimators"].items():
         m = est["mean"]

@@ -29,6 +29,7 @@ it holds, both as JSON text; :func:`write_trajectory` refuses a group written wi
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import os
@@ -215,13 +216,35 @@ def _check_positions(pos: np.ndarray, where: str) -> None:
 
 
 def safe_relpath(root: Path, rel: str | bytes, where: str) -> Path:
-    """Resolve a relative image path under ``root``; reject absolute paths and '..' components."""
+    """Resolve a relative image path under ``root``; reject absolute paths, '..' components, text
+    that is not UTF-8, and paths whose real location (symlinks followed) is outside ``root``.
+
+    Returns ``root / rel`` (not resolved, so messages show the dataset's own names).
+    """
+    from simvo.io.output_policy import require_inside
+
+    rel = decode_path(rel, where)
+    _check_relpath_text(rel, where)
+    return require_inside(Path(root).joinpath(*PurePosixPath(rel.replace("\\", "/")).parts), Path(root), where)
+
+
+def decode_path(rel: str | bytes, where: str) -> str:
+    """An HDF5 path string as text; FormatError when it is not UTF-8."""
     if isinstance(rel, bytes):
-        rel = rel.decode("utf-8", errors="strict")
-    p = PurePosixPath(rel.replace("\\", "/"))
-    if p.is_absolute() or rel.startswith("/") or any(part == ".." for part in p.parts) or not p.parts:
+        try:
+            return rel.decode("utf-8", errors="strict")
+        except UnicodeDecodeError:
+            raise FormatError(f"{where}: image path {rel[:60]!r} is not UTF-8 text") from None
+    if not isinstance(rel, str):
+        raise FormatError(f"{where}: image path {rel!r} is not text")
+    return rel
+
+
+def _check_relpath_text(rel: str, where: str) -> None:
+    """The text checks of :func:`safe_relpath` (for the writer: no files to resolve yet)."""
+    p = PurePosixPath(decode_path(rel, where).replace("\\", "/"))
+    if p.is_absolute() or rel.startswith("/") or any(part == ".." for part in p.parts) or not p.parts or "\0" in rel:
         raise FormatError(f"{where}: unsafe image path {rel!r} (absolute or contains '..')")
-    return root.joinpath(*p.parts)
 
 
 class MidAirTrajectory:
@@ -285,7 +308,7 @@ class MidAirTrajectory:
             for view, ds in g["camera_data"].items():
                 if ds.ndim != 1:
                     raise FormatError(f"{w}: camera_data/{view} must be 1-D, got shape {ds.shape}")
-                paths[view] = [p.decode("utf-8") if isinstance(p, bytes) else str(p) for p in ds[()]]
+                paths[view] = [decode_path(p, f"{w}: camera_data/{view}") for p in ds[()]]
                 local[view] = np.asarray(ds.attrs.get("local_position", np.zeros(3)), dtype=np.float64)
         return TrajectoryRecord(
             position=pos, velocity=arrays["velocity"], acceleration=arrays["acceleration"],
@@ -482,7 +505,7 @@ def _write_group(f: h5py.File, name: str, rec: TrajectoryRecord) -> None:
     for view in sorted(rec.camera_paths):
         paths = list(rec.camera_paths[view])
         for p in paths:
-            safe_relpath(Path("."), p, f"camera_data/{view}")
+            _check_relpath_text(p, f"camera_data/{view}")
         ds = cam.create_dataset(view, data=np.array([p.encode("utf-8") for p in paths], dtype=object),
                                 dtype=h5py.string_dtype("utf-8"))
         local = rec.camera_local_positions.get(view, np.zeros(3))
@@ -506,14 +529,25 @@ class _FileLock:
         self._fh.close()
 
 
+@contextlib.contextmanager
+def climate_lock(climate_dir):
+    """Hold the lock that serialises every writer of ``<climate_dir>/sensor_records.hdf5`` (and of
+    the image folders its groups list; see :func:`simvo.generate.run_job`). Not re-entrant: inside
+    it call :func:`write_trajectory` with ``lock=False``."""
+    with _FileLock(Path(climate_dir) / SENSOR_RECORDS):
+        yield
+
+
 def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: bool = False, *,
-                     dataset_settings: dict | None = None, trajectory_settings: dict | None = None) -> Path:
+                     lock: bool = True, dataset_settings: dict | None = None,
+                     trajectory_settings: dict | None = None) -> Path:
     """Add one trajectory group to ``<climate_dir>/sensor_records.hdf5`` atomically.
 
     The current file (if any) is copied to a temporary file, the group is written there, and
     the copy replaces the original by rename; a lock serialises parallel writers. A killed
-    writer therefore leaves the previous file intact. Image files are the caller's to write
-    first (the group only lists their paths).
+    writer therefore leaves the previous file intact (and its temporary copy is removed by the
+    next writer). Image files are the caller's to write first (the group only lists their paths).
+    ``lock=False``: the caller holds :func:`climate_lock` already.
 
     ``dataset_settings`` (JSON-able): the settings the file's trajectories share, recorded in the
     root attribute :data:`DATASET_SETTINGS_ATTR` by the first writer and checked (under the
@@ -527,11 +561,18 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
     climate_dir = Path(climate_dir)
     path = climate_dir / SENSOR_RECORDS
     tmp = path.with_name(f".{SENSOR_RECORDS}.tmp-{os.getpid()}")
-    with _FileLock(path):
+    with _FileLock(path) if lock else contextlib.nullcontext():
+        from simvo.io.atomic import remove_stale_temps
+
+        remove_stale_temps(climate_dir, SENSOR_RECORDS)
         try:
             if path.exists():
                 shutil.copyfile(path, tmp)
             with h5py.File(tmp, "a") as f:
+                foreign = [k for k in f if not k.startswith("trajectory_")]
+                if foreign:  # not a Mid-Air file: never add to someone else's HDF5
+                    raise FormatError(f"{path}: not a Mid-Air sensor_records file (it holds {foreign[:3]}); "
+                                      "refusing to add to it")
                 if name in f:
                     if not overwrite:
                         raise FormatError(f"{path}: trajectory '{name}' exists already")
