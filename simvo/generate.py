@@ -26,8 +26,6 @@ scale whatever the resolution (:mod:`simvo.io.midair`).
 
 from __future__ import annotations
 
-import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -36,19 +34,20 @@ import numpy as np
 
 from simvo import __version__
 from simvo.errors import ConfigError, FormatError, SimulationError, SimvoError
+from simvo.io.midair import CLIMATE_DIGIT
+from simvo.io.staging import ImageFolders
+from simvo.rates import MIDAIR_CAMERA_RATE_HZ, MIDAIR_GT_RATE_HZ
+from simvo.sensors.records import build_trajectory_record, sensors_for_flight
+from simvo.sim.cameras import FOV_DEG, camera_local_positions
 
-#: Mid-Air's condition digits (Kite) and season digits (PLE).
-CLIMATE_DIGIT: dict[str, int] = {
-    "sunny": 0, "sunset": 1, "foggy": 2, "cloudy": 3, "spring": 4, "fall": 5, "winter": 6,
-}
+#: Mid-Air's seasons (its "PLE" environment); the conditions are the other climates of CLIMATE_DIGIT.
 SEASONS = ("spring", "fall", "winter")
 #: Views written by default; ``all`` adds the stereo pair products, normals and the down camera.
 DEFAULT_VIEWS = ("color_left", "depth", "segmentation")
 ALL_VIEWS = ("color_left", "color_right", "color_down", "depth", "segmentation", "normals",
              "stereo_disparity", "stereo_occlusion")
-CAMERA_RATE_HZ = 25.0
-GT_RATE_HZ = 100.0
-FOV_DEG = 90.0
+CAMERA_RATE_HZ = MIDAIR_CAMERA_RATE_HZ
+GT_RATE_HZ = MIDAIR_GT_RATE_HZ
 DEFAULT_SCENE = "ci_small"
 #: The flight flown when no --flight is given, per scene.
 DEFAULT_FLIGHTS: dict[str, str] = {"ci_small": "ci_small_short", "outdoor": "outdoor_survey", "urban": "urban_canyon"}
@@ -270,22 +269,6 @@ class _Flight:
     frame_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
 
-def sensors_for_flight(positions_zup: np.ndarray, quats_zup_flu_wxyz: np.ndarray, seed: int):
-    """Mid-Air ground truth, IMU and GPS of a flight sampled at 100 Hz in MuJoCo frames.
-
-    The sensor noise is drawn from ``seed`` alone, so every climate of a flight (and every
-    re-run) gets the same IMU and GPS records.
-    """
-    from simvo.sensors import groundtruth, gps, imu
-
-    gt = groundtruth.midair_groundtruth(positions_zup, quats_zup_flu_wxyz, GT_RATE_HZ)
-    rng = np.random.default_rng([seed, 7])
-    imu_r = imu.simulate_imu(gt.rotmats, gt.acceleration_ned, gt.angular_velocity_world,
-                             imu.ImuNoiseModel.sample(rng), rng)
-    gps_r = gps.simulate_gps(gt.position_ned, gt.velocity_ned, GT_RATE_HZ, rng)
-    return gt, imu_r, gps_r
-
-
 def fly(job: Job):
     """Simulate the job's flight and its sensors (deterministic in ``job.seed``); no rendering."""
     from simvo.sim.flight_spec import load_flight_spec
@@ -328,103 +311,6 @@ def check_in_bounds(positions_xyz: np.ndarray, times_s: np.ndarray, bounds, what
             "(z-up world): fly a spec written for this scene")
 
 
-def build_trajectory_record(gt, imu_r, gps_r, *, name: str, views: Sequence[str], n_frames: int,
-                            local_positions: dict[str, np.ndarray], camera_rate_hz: float = CAMERA_RATE_HZ):
-    """The :class:`~simvo.io.midair.TrajectoryRecord` of ``n_frames`` camera frames at ``camera_rate_hz``
-    (G = k (F - 1) + 1 ground-truth rows, k = 100 Hz / camera rate: 4 at Mid-Air's 25 Hz)."""
-    from simvo.io import midair
-
-    g_rows = midair.gt_rows_per_frame(camera_rate_hz) * (n_frames - 1) + 1
-    return midair.TrajectoryRecord(
-        position=gt.position_ned[:g_rows], velocity=gt.velocity_ned[:g_rows],
-        acceleration=gt.acceleration_ned[:g_rows], attitude_wxyz=gt.attitude_wxyz[:g_rows],
-        angular_velocity_world=gt.angular_velocity_world[:g_rows],
-        imu=midair.ImuRecord(imu_r.accelerometer[:g_rows], imu_r.gyroscope[:g_rows],
-                             imu_r.acc_init_bias_est, imu_r.gyr_init_bias_est),
-        gps=gps_r,
-        camera_paths={v: [midair.image_relpath(v, name, i) for i in range(n_frames)] for v in views},
-        camera_local_positions={v: local_positions.get(v if v.startswith("color") else "color_left", np.zeros(3))
-                                for v in views},
-        camera_rate_hz=float(camera_rate_hz),
-    )
-
-
-class ImageFolders:
-    """Hidden temporary image folders of one trajectory, renamed into place by :meth:`commit`.
-
-    The temporary folders are ``<view>/.trajectory_XXXX.tmp-<pid>``; entering removes those that
-    a killed run (a process no longer running) left. :meth:`commit` runs under the climate's
-    HDF5 lock (:func:`simvo.io.midair.climate_lock`), so two runs into one folder never mix: it
-    writes a journal (``.simvo-commit-trajectory_XXXX.json``) naming the folders it is about to
-    rename, and :meth:`done` removes it once the HDF5 group is written. A final folder that
-    exists is replaced only when it is empty or a journal shows a killed commit left it;
-    any other folder there was not written by simvo and is never touched.
-    """
-
-    def __init__(self, climate_dir: Path, traj_name: str, views: Sequence[str]):
-        self.climate_dir = Path(climate_dir)
-        self.final = {v: Path(climate_dir) / v / traj_name for v in views}
-        self.tmp = {v: d.with_name(f".{d.name}.tmp-{os.getpid()}") for v, d in self.final.items()}
-        self.journal = Path(climate_dir) / f".simvo-commit-{traj_name}.json"
-
-    def __enter__(self) -> dict[str, Path]:
-        from simvo.io.atomic import remove_stale_temps
-
-        for d in self.tmp.values():
-            d.parent.mkdir(parents=True, exist_ok=True)
-            remove_stale_temps(d.parent)  # what killed runs (processes no longer running) left
-            shutil.rmtree(d, ignore_errors=True)
-            d.mkdir(parents=True)
-        return self.tmp
-
-    def _journal_folders(self) -> set[Path]:
-        import json
-
-        try:
-            return {Path(p) for p in json.loads(self.journal.read_text(encoding="utf-8"))["folders"]}
-        except (OSError, ValueError, KeyError, TypeError):
-            return set()
-
-    def commit(self) -> None:
-        """Rename the temporary folders into place (the caller holds the climate lock).
-
-        Raises:
-            FormatError: a final folder exists that simvo did not write (nothing is changed).
-        """
-        import json
-
-        from simvo.errors import FormatError
-        from simvo.io.atomic import atomic_write_text
-
-        left = self._journal_folders()
-        for d in self.final.values():
-            if d.exists() and not (d in left or (d.is_dir() and not any(d.iterdir()))):
-                raise FormatError(f"{d} exists but no HDF5 group lists it and simvo did not leave it; refusing to "
-                                  "replace it - move it away or choose another --out")
-        atomic_write_text(self.journal, json.dumps({"folders": [str(d) for d in self.final.values()]}) + "\n")
-        for v, d in self.final.items():
-            if d.exists():
-                shutil.rmtree(d)  # empty, or left by a commit killed before its HDF5 group was written
-            os.replace(self.tmp[v], d)
-
-    def roll_back(self) -> None:
-        """Remove the folders :meth:`commit` renamed into place (the HDF5 group could not be written)."""
-        for d in self.final.values():
-            shutil.rmtree(d, ignore_errors=True)
-        self.done()
-
-    def done(self) -> None:
-        """The HDF5 group lists the folders now: the journal is no longer needed."""
-        try:
-            self.journal.unlink()
-        except FileNotFoundError:
-            pass
-
-    def __exit__(self, *exc) -> None:
-        for d in self.tmp.values():
-            shutil.rmtree(d, ignore_errors=True)
-
-
 def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame: int, K: np.ndarray,
                        baseline_m: float, writer) -> None:
     """Render one frame's views; encoding and writing go to ``writer`` (an AsyncWriter) threads."""
@@ -461,20 +347,6 @@ def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame
     if "color_down" in wanted:
         down = renderer.render(data, "color_down", color=True, depth=False)
         writer.submit(images.write_color_jpeg, view_dirs["color_down"] / f"{name}.JPEG", down.color_rgb)
-
-
-def camera_local_positions(model) -> dict[str, np.ndarray]:
-    """Body-frame (FRD) offsets of the drone's cameras, from the model (for ``local_position``)."""
-    import mujoco
-
-    from simvo import geometry as geo
-
-    out = {}
-    for view in ("color_left", "color_right", "color_down"):
-        cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, view)
-        if cid >= 0:
-            out[view] = geo.R_FRD_FLU @ np.asarray(model.cam_pos[cid], dtype=np.float64)
-    return out
 
 
 def dataset_settings(job: Job) -> dict:
@@ -542,11 +414,10 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
     """
     import time
 
-    import mujoco
-
     from simvo import geometry as geo
     from simvo.io import midair
     from simvo.io.async_writer import AsyncWriter
+    from simvo.sim.physics import new_data, pose_recorded_state
     from simvo.sim.render import OffscreenRenderer
 
     t0 = time.perf_counter()
@@ -555,7 +426,7 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
         return JobResult(job, "skipped", message="already complete")
     bundle, flight = fly(job)
     model = bundle.model
-    data = mujoco.MjData(model)
+    data = new_data(model)
     W = job.resolution_px
     K = geo.intrinsics_from_fov(W, W, FOV_DEG)
     local = camera_local_positions(model)
@@ -565,9 +436,7 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
     with folders as tmp_dirs, OffscreenRenderer(model, W, W) as renderer:
         with AsyncWriter() as writer:
             for frame, row in enumerate(flight.frame_rows):
-                data.qpos[:] = flight.record.qpos[row]
-                data.qvel[:] = 0.0
-                mujoco.mj_forward(model, data)
+                pose_recorded_state(model, data, flight.record.qpos[row])
                 _write_frame_views(renderer, bundle, data, tmp_dirs, frame, K, baseline_m, writer)
                 if progress is not None:
                     progress(1)

@@ -440,9 +440,10 @@ class VONavEnv(gym.Env):
         ``CLIMATE_DIGIT * 1000 + 900`` on, so they never clash with generated flights (numbered
         from 0 in each climate's block).
         """
-        from simvo.generate import CLIMATE_DIGIT, ImageFolders, build_trajectory_record, camera_local_positions, \
-            sensors_for_flight
         from simvo.io import images, midair
+        from simvo.io.staging import ImageFolders
+        from simvo.sensors.records import build_trajectory_record, sensors_for_flight
+        from simvo.sim.cameras import camera_local_positions
 
         climate = self.condition if self.season == "summer" else self.season
         climate_dir = Path(root) / self.scene_name / climate
@@ -452,30 +453,39 @@ class VONavEnv(gym.Env):
         g_rows = rows_per_frame * (n_frames - 1) + 1
         pos = np.array(self._log["gt_pos"][:g_rows])
         quat = np.array(self._log["gt_quat"][:g_rows])
-        number = CLIMATE_DIGIT[climate] * 1000 + 900
-        while midair.has_trajectory(climate_dir, midair.trajectory_name(number)):
-            number += 1
-        name = midair.trajectory_name(number)
         seed = int(self.np_random.integers(1 << 31))
         gt, imu_r, gps_r = sensors_for_flight(pos, quat, seed)
-        folders = ImageFolders(climate_dir, name, ("color_left",))
-        with folders as tmp:
-            for i, frame in enumerate(self._log["frames"][:n_frames]):
-                images.write_color_jpeg(tmp["color_left"] / f"{i:06d}.JPEG", frame)
-            folders.commit()
-        rec = build_trajectory_record(gt, imu_r, gps_r, name=name, views=("color_left",), n_frames=n_frames,
-                                      local_positions=camera_local_positions(self.bundle.model),
-                                      camera_rate_hz=self.camera_rate_hz)
-        midair.write_trajectory(climate_dir, name, rec, dataset_settings=self.recording_settings(climate),
-                                trajectory_settings={"mission": self.mission.name, "nav_source": self.nav_source,
-                                                     "checkpoint": self.checkpoint, "episode_seed": seed})
+        local = camera_local_positions(self.bundle.model)
+        # number, image folders and HDF5 group under the climate lock, as simvo generate commits
+        with midair.climate_lock(climate_dir):
+            number = midair.CLIMATE_DIGIT[climate] * 1000 + 900
+            while midair.has_trajectory(climate_dir, midair.trajectory_name(number)):
+                number += 1
+            name = midair.trajectory_name(number)
+            rec = build_trajectory_record(gt, imu_r, gps_r, name=name, views=("color_left",), n_frames=n_frames,
+                                          local_positions=local, camera_rate_hz=self.camera_rate_hz)
+            folders = ImageFolders(climate_dir, name, ("color_left",))
+            with folders as tmp:
+                for i, frame in enumerate(self._log["frames"][:n_frames]):
+                    images.write_color_jpeg(tmp["color_left"] / f"{i:06d}.JPEG", frame)
+                folders.commit()
+                try:
+                    midair.write_trajectory(climate_dir, name, rec, lock=False,
+                                            dataset_settings=self.recording_settings(climate),
+                                            trajectory_settings={"mission": self.mission.name,
+                                                                 "nav_source": self.nav_source,
+                                                                 "checkpoint": self.checkpoint, "episode_seed": seed})
+                except BaseException:
+                    folders.roll_back()
+                    raise
+                folders.done()
         return climate_dir / name
 
     def recording_settings(self, climate: str) -> dict:
         """What every closed-loop recording of one climate folder shares (see :mod:`simvo.io.midair`):
         a folder of generated flights, or of recordings made with another camera, refuses them."""
         from simvo import __version__
-        from simvo.generate import FOV_DEG
+        from simvo.sim.cameras import FOV_DEG
 
         return {"scene": self.scene_name, "climate": climate, "resolution_px": self.resolution_px,
                 "views": ["color_left"], "quality": "full", "simvo_version": __version__, "fov_deg": FOV_DEG,

@@ -45,6 +45,10 @@ from simvo.errors import FormatError
 from simvo.trajectory import Trajectory
 
 SENSOR_RECORDS = "sensor_records.hdf5"
+#: Mid-Air's climate folders and the thousands digit of their trajectory numbers.
+CLIMATE_DIGIT: dict[str, int] = {
+    "sunny": 0, "sunset": 1, "foggy": 2, "cloudy": 3, "spring": 4, "fall": 5, "winter": 6,
+}
 GT_RATE_HZ = 100.0
 CAMERA_RATE_HZ = 25.0
 GPS_RATE_HZ = 1.0

@@ -312,3 +312,16 @@ def simulate_flight(model, spec_or_reference, *, physics_rate_hz: int | None = N
                         acceleration_xyz=qacc, angular_velocity_body_xyz=qvel[:, adr + 3:adr + 6].copy(),
                         motor_thrusts_n=thrust, reference_position_xyz=ref_pos,
                         reference_yaw_rad=reference.yaws(times), reference=reference)
+
+
+def new_data(model: mujoco.MjModel) -> mujoco.MjData:
+    """A fresh ``MjData`` of ``model`` (for replaying recorded states, e.g. to render them)."""
+    return mujoco.MjData(model)
+
+
+def pose_recorded_state(model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray) -> None:
+    """Put ``data`` in the recorded configuration ``qpos`` at rest and run forward kinematics, so a
+    renderer draws the scene as it was at that instant (velocities play no part in a render)."""
+    data.qpos[:] = qpos
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(model, data)

@@ -1,0 +1,87 @@
+"""Staging of image folders: written hidden, renamed into place under the climate lock with a journal.
+
+Used by every writer of Mid-Air image folders (``simvo generate``, the env's closed-loop recordings).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+from typing import Sequence
+
+
+class ImageFolders:
+    """Hidden temporary image folders of one trajectory, renamed into place by :meth:`commit`.
+
+    The temporary folders are ``<view>/.trajectory_XXXX.tmp-<pid>``; entering removes those that
+    a killed run (a process no longer running) left. :meth:`commit` runs under the climate's
+    HDF5 lock (:func:`simvo.io.midair.climate_lock`), so two runs into one folder never mix: it
+    writes a journal (``.simvo-commit-trajectory_XXXX.json``) naming the folders it is about to
+    rename, and :meth:`done` removes it once the HDF5 group is written. A final folder that
+    exists is replaced only when it is empty or a journal shows a killed commit left it;
+    any other folder there was not written by simvo and is never touched.
+    """
+
+    def __init__(self, climate_dir: Path, traj_name: str, views: Sequence[str]):
+        self.climate_dir = Path(climate_dir)
+        self.final = {v: Path(climate_dir) / v / traj_name for v in views}
+        self.tmp = {v: d.with_name(f".{d.name}.tmp-{os.getpid()}") for v, d in self.final.items()}
+        self.journal = Path(climate_dir) / f".simvo-commit-{traj_name}.json"
+
+    def __enter__(self) -> dict[str, Path]:
+        from simvo.io.atomic import remove_stale_temps
+
+        for d in self.tmp.values():
+            d.parent.mkdir(parents=True, exist_ok=True)
+            remove_stale_temps(d.parent)  # what killed runs (processes no longer running) left
+            shutil.rmtree(d, ignore_errors=True)
+            d.mkdir(parents=True)
+        return self.tmp
+
+    def _journal_folders(self) -> set[Path]:
+        import json
+
+        try:
+            return {Path(p) for p in json.loads(self.journal.read_text(encoding="utf-8"))["folders"]}
+        except (OSError, ValueError, KeyError, TypeError):
+            return set()
+
+    def commit(self) -> None:
+        """Rename the temporary folders into place (the caller holds the climate lock).
+
+        Raises:
+            FormatError: a final folder exists that simvo did not write (nothing is changed).
+        """
+        import json
+
+        from simvo.errors import FormatError
+        from simvo.io.atomic import atomic_write_text
+
+        left = self._journal_folders()
+        for d in self.final.values():
+            if d.exists() and not (d in left or (d.is_dir() and not any(d.iterdir()))):
+                raise FormatError(f"{d} exists but no HDF5 group lists it and simvo did not leave it; refusing to "
+                                  "replace it - move it away or choose another --out")
+        atomic_write_text(self.journal, json.dumps({"folders": [str(d) for d in self.final.values()]}) + "\n")
+        for v, d in self.final.items():
+            if d.exists():
+                shutil.rmtree(d)  # empty, or left by a commit killed before its HDF5 group was written
+            os.replace(self.tmp[v], d)
+
+    def roll_back(self) -> None:
+        """Remove the folders :meth:`commit` renamed into place (the HDF5 group could not be written)."""
+        for d in self.final.values():
+            shutil.rmtree(d, ignore_errors=True)
+        self.done()
+
+    def done(self) -> None:
+        """The HDF5 group lists the folders now: the journal is no longer needed."""
+        try:
+            self.journal.unlink()
+        except FileNotFoundError:
+            pass
+
+    def __exit__(self, *exc) -> None:
+        for d in self.tmp.values():
+            shutil.rmtree(d, ignore_errors=True)
