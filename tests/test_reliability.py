@@ -28,7 +28,7 @@ import yaml
 from simvo.cli import main
 from simvo.data.normalization import Normalization
 from simvo.data.synthetic import write_textured_plane_climate
-from simvo.errors import ConfigError
+from simvo.errors import ConfigError, FormatError
 from simvo.io import midair
 from simvo.io.images import read_color, write_color_jpeg
 from simvo.models import build_model
@@ -617,10 +617,16 @@ def test_generate_never_replaces_folders_or_hdf5_files_it_did_not_write(tmp_path
     with h5py.File(climate / midair.SENSOR_RECORDS, "w") as f:
         f["my_results"] = np.arange(3)
     before = (climate / midair.SENSOR_RECORDS).read_bytes()
-    res = generate(jobs(), show_progress=False)[0]
-    assert res.status == "failed" and "not a Mid-Air sensor_records file" in res.message, res.message
+    with pytest.raises(FormatError, match="not a Mid-Air sensor_records file"):  # refused before rendering
+        generate(jobs(), show_progress=False)
     assert (climate / midair.SENSOR_RECORDS).read_bytes() == before
-    assert not (climate / "color_left" / "trajectory_0000").exists()  # the committed folders were rolled back
+    assert not (climate / "color_left" / "trajectory_0000").exists()
+    # the writer refuses it too (a caller that skips generate's check)
+    from test_midair_writer import random_record
+
+    with pytest.raises(FormatError, match="not a Mid-Air sensor_records file"):
+        midair.write_trajectory(climate, "trajectory_0000", random_record(np.random.default_rng(0)))
+    assert (climate / midair.SENSOR_RECORDS).read_bytes() == before
 
 
 # ----------------------------------------------------------------------------- kill and rerun

@@ -631,12 +631,20 @@ def read_settings(climate_dir) -> tuple[dict | None, dict[str, dict | None]]:
 
     ``(None, {})`` when there is no ``sensor_records.hdf5``; None entries where nothing was
     recorded (a file not written by simvo, or by a simvo older than these records).
+
+    Raises:
+        FormatError: the file is not HDF5, or holds anything but ``trajectory_XXXX`` groups (not
+            a Mid-Air file: nothing may be added to it).
     """
     path = Path(climate_dir) / SENSOR_RECORDS
     if not path.is_file():
         return None, {}
     try:
         with h5py.File(path, "r") as f:
+            foreign = [k for k in f if not k.startswith("trajectory_")]
+            if foreign:
+                raise FormatError(f"{path}: not a Mid-Air sensor_records file (it holds {foreign[:3]}); "
+                                  "refusing to add to it")
             return (_settings_of(f.attrs, path),
                     {n: _settings_of(g.attrs, f"{path}:{n}", TRAJECTORY_SETTINGS_ATTR) for n, g in f.items()})
     except OSError:
