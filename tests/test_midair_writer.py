@@ -106,3 +106,70 @@ def test_trajectory_names_and_image_paths():
     assert midair.image_relpath("color_left", "trajectory_0002", 7).endswith("000007.JPEG")
     with pytest.raises(FormatError):
         midair.trajectory_name(10000)
+
+
+# --------------------------------------------------------------------------- storage: index + one file per trajectory
+
+
+def _write_n(tmp_path, rng, n, frames=9):
+    for i in range(n):
+        name = midair.trajectory_name(i)
+        midair.write_trajectory(tmp_path, name, random_record(rng, frames=frames, name=name))
+
+
+def test_adding_a_trajectory_rewrites_no_other_trajectory(tmp_path, rng):
+    """The index grows by a link; earlier trajectories' files are never rewritten (not O(N) I/O)."""
+    _write_n(tmp_path, rng, 3, frames=200)
+    store = midair.trajectory_store(tmp_path)
+    before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns, p.read_bytes()) for p in store.glob("*.hdf5")}
+    assert len(before) == 3
+    midair.write_trajectory(tmp_path, "trajectory_0003", random_record(rng, frames=200, name="trajectory_0003"))
+    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns, p.read_bytes()) for p in store.glob("*.hdf5")}
+    assert {k: after[k] for k in before} == before and len(after) == 4
+    index = tmp_path / midair.SENSOR_RECORDS
+    assert index.stat().st_size < 32 * 1024 < (store / "trajectory_0003.hdf5").stat().st_size
+    with h5py.File(index, "r") as f:  # a plain h5py client sees four ordinary trajectory groups
+        assert sorted(f) == [midair.trajectory_name(i) for i in range(4)]
+        assert f["trajectory_0002/groundtruth/position"].shape == (4 * 199 + 1, 3)
+        assert isinstance(f.get("trajectory_0000", getlink=True), h5py.ExternalLink)
+
+
+def test_a_write_killed_before_the_index_rename_leaves_the_old_file_readable(tmp_path, rng, monkeypatch):
+    _write_n(tmp_path, rng, 2)
+    index = tmp_path / midair.SENSOR_RECORDS
+    old_bytes = index.read_bytes()
+    import simvo.io.midair.writer as writer
+
+    real_replace = writer.os.replace
+
+    def die_on_index(src, dst):
+        if str(dst) == str(index):
+            raise KeyboardInterrupt("killed")  # as a kill between the data file and the index
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(writer.os, "replace", die_on_index)
+    new = random_record(rng, name="trajectory_0002")
+    with pytest.raises(KeyboardInterrupt):
+        midair.write_trajectory(tmp_path, "trajectory_0002", new)
+    monkeypatch.setattr(writer.os, "replace", real_replace)
+    assert index.read_bytes() == old_bytes
+    assert [t.name for t in midair.open_climate(tmp_path).trajectories()] == ["trajectory_0000", "trajectory_0001"]
+    assert not midair.has_trajectory(tmp_path, "trajectory_0002")
+    midair.write_trajectory(tmp_path, "trajectory_0002", new)  # the rerun replaces the unlisted file
+    with midair.open_climate(tmp_path) as c:
+        assert_records_equal(c.trajectory(2).read_record(), new)
+
+
+def test_missing_trajectory_file_is_one_clear_error_and_consolidate_makes_one_file(tmp_path, rng):
+    _write_n(tmp_path, rng, 2)
+    single = midair.consolidate(tmp_path, tmp_path / "single" / midair.SENSOR_RECORDS)
+    with h5py.File(single, "r") as f:
+        assert sorted(f) == ["trajectory_0000", "trajectory_0001"]
+        assert not isinstance(f.get("trajectory_0000", getlink=True), h5py.ExternalLink)
+    with midair.open_climate(tmp_path) as a, midair.open_climate(single.parent) as b:
+        for t in ("trajectory_0000", "trajectory_0001"):
+            assert_records_equal(a.trajectory(t).read_record(), b.trajectory(t).read_record())
+    (midair.trajectory_store(tmp_path) / "trajectory_0001.hdf5").unlink()
+    with midair.open_climate(tmp_path) as c:
+        with pytest.raises(FormatError, match="data file .*trajectory_0001.hdf5 is missing"):
+            c.trajectory(1).read_record()
