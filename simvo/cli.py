@@ -23,12 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"simvo {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(f"simvo.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"simvo.commands.{name}":
-                continue
-            raise
+        mod = importlib.import_module(f"simvo.commands.{name}")  # a missing module is a broken install: raise
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
                            formatter_class=argparse.ArgumentDefaultsHelpFormatter)
         mod.add_arguments(p)
@@ -39,9 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "_run", None) is None:
-        parser.print_help()
-        return 0
+    if getattr(args, "_run", None) is None:  # no command: say what there is, and fail like argparse does
+        parser.print_help(sys.stderr)
+        print("simvo: error: a command is required (see the list above)", file=sys.stderr)
+        return 2
     try:
         return int(args._run(args) or 0)
     except SimvoError as exc:

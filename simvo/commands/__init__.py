@@ -5,8 +5,7 @@ and ``run(args) -> int``. Command modules import heavy libraries (torch, mujoco,
 ``run`` only, so that building the parser for ``simvo --help`` stays fast.
 """
 
-#: Modules under ``simvo.commands``, in the order ``simvo --help`` lists them. A module that is
-#: listed but not present yet is skipped, so parallel work can add commands independently.
+#: Modules under ``simvo.commands``, in the order ``simvo --help`` lists them (each must exist).
 COMMAND_MODULES: tuple[str, ...] = (
     "generate",
     "view",
