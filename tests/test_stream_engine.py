@@ -46,6 +46,19 @@ def frames(n: int, seed: int = 1) -> torch.Tensor:
     return torch.randn(n, 3, 64, 64, generator=g)
 
 
+def counted_encoder(engine, calls: list):
+    """Record the batch size of every encoder call the engine makes (its prepared encoder, which
+    is not ``model.encoder`` itself: prepacked kernels or a converted copy)."""
+    encode = engine._encode
+
+    def counting(pairs):
+        calls.append(pairs.shape[0])
+        return encode(pairs)
+
+    engine._encode = counting
+    return engine
+
+
 def stream_all(engine, fr):
     out = []
     for i in range(fr.shape[0]):
@@ -86,7 +99,7 @@ def test_projected_lstm_shares_weights_and_leaves_the_model_alone():
     engine = StreamingEngine(model, window=6, overlap=2)
     assert isinstance(model.rnn, nn.LSTM) and model.encoder is not None
     assert engine.head_model.rnn.input_projection[0].weight is model.rnn.weight_ih_l0
-    assert engine.head_model.rnn.rest.weight_hh_l0_reverse is model.rnn.weight_hh_l1_reverse
+    assert engine.head_model.rnn.upper_projection[0][1].weight is model.rnn.weight_ih_l1_reverse
     StreamingEngine(model, window=6, overlap=2, precision="int8")
     for k, v in model.state_dict().items():
         assert torch.equal(v, before[k]), k
@@ -121,25 +134,31 @@ def test_engine_equals_offline_sliding_window(kind, n, window, overlap):
 
 @pytest.mark.parametrize("kind", ["selfattention", "deepvo"])
 def test_engine_matches_offline_with_untrained_magnitudes(kind):
-    """Unscaled heads (~1 rad per frame): motions still agree to 1e-5, poses to 1e-6 of the path scale."""
+    """Unscaled heads (~1 rad per frame): motions still agree to 1e-5, and the poses differ by no more
+    than those motion differences can move them: to first order each motion's error eps moves every
+    later pose by at most eps (translation) + eps * lever arm (rotation), so over N motions
+    |dT| <= N * eps * (1 + path scale)."""
     model = tiny_model(kind, motion_scale=1.0)
     fr = frames(61)
     offline = predict_pose6(model, TensorFrames(fr), window=30, overlap=15)
     T_off = compose_pose6(offline, np.arange(61) / 25.0).as_matrices()
     out = stream_all(StreamingEngine(model, window=30, overlap=15), fr)
-    assert np.abs(np.stack([p.pose6 for p in out[1:]]) - offline).max() < 1e-5
+    eps = np.abs(np.stack([p.pose6 for p in out[1:]]) - offline).max()
+    assert eps < 1e-5
     scale = max(1.0, np.abs(T_off[:, :3, 3]).max())
-    assert np.abs(np.stack([p.T_world_cam for p in out]) - T_off).max() < 1e-6 * scale
+    assert np.abs(np.stack([p.T_world_cam for p in out]) - T_off).max() <= 60 * max(eps, 1e-7) * (1 + scale)
 
 
 def test_each_pair_is_encoded_once_and_the_baseline_encodes_about_twice():
     model = tiny_model("selfattention")
     pairs_seen = []
-    hook = model.encoder.register_forward_hook(lambda m, inp, out: pairs_seen.append(inp[0].shape[0]))
     n = 76  # windows [0,30) [15,45) [30,60) [45,75) and the short [60,76)
-    stream_all(StreamingEngine(model, window=30, overlap=15), frames(n))
+    engine = StreamingEngine(model, window=30, overlap=15)
+    counted_encoder(engine, pairs_seen)
+    stream_all(engine, frames(n))
     cached = sum(pairs_seen)
     pairs_seen.clear()
+    hook = model.encoder.register_forward_hook(lambda m, inp, out: pairs_seen.append(inp[0].shape[0]))
     stream_all(RecomputeEngine(model, window=30, overlap=15), frames(n))
     recompute = sum(pairs_seen)
     hook.remove()
@@ -219,14 +238,12 @@ def test_pair_batching_gives_the_same_poses_at_the_same_frames():
     model = tiny_model("selfattention")
     fr = frames(33)
     calls = []
-    hook = model.encoder.register_forward_hook(lambda m, inp, out: calls.append(inp[0].shape[0]))
-    one = StreamingEngine(model, window=10, overlap=4)
+    one = counted_encoder(StreamingEngine(model, window=10, overlap=4), calls)
     a = [one.push(fr[i], i / 25.0) for i in range(33)] + [one.finish()]
     assert calls == [1] * 32  # nothing queued: each pair as its frame arrives
     calls.clear()
-    batched = StreamingEngine(model, window=10, overlap=4, pair_batch=4)
+    batched = counted_encoder(StreamingEngine(model, window=10, overlap=4, pair_batch=4), calls)
     b = [batched.push(fr[i], i / 25.0, more_queued=True) for i in range(33)] + [batched.finish()]
-    hook.remove()
     assert max(calls) == 4 and sum(calls) == 32 and len(calls) < 32
     assert [len(x) for x in a] == [len(x) for x in b]  # poses become ready at the same frames
     Ta = np.stack([p.T_world_cam for x in a for p in x])

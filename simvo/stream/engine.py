@@ -48,6 +48,7 @@ from torch import nn
 from simvo import geometry as geo
 from simvo.errors import ConfigError, TrajectoryError
 from simvo.inference.sliding_window import DEFAULT_OVERLAP_FRAMES, DEFAULT_WINDOW_FRAMES, check_window
+from simvo.stream.lstm import ProjectedLSTM
 from simvo.stream.precision import PrecisionConfig, prepare_encoder, prepare_projection, quantize_int8
 
 EmitMode = Literal["final", "provisional"]
@@ -85,100 +86,7 @@ def emission_note(window: int, overlap: int, rate_hz: float | None = 25.0) -> st
             "window, plus compute; --emit provisional adds a per-frame estimate")
 
 
-# ----------------------------------------------------------------------------- LSTM layer 1 from projections
-
-
-class ProjectedLSTM(nn.Module):
-    """An ``nn.LSTM`` (batch_first) split after its first layer's input projection.
-
-    ``forward(project(x))`` equals ``lstm(x)[0]``: :meth:`project` computes, per time step and
-    independently of the others, ``W_ih^(0) x + b_ih^(0) + b_hh^(0)`` for every direction; the
-    forward pass runs layer 1's recurrence from those projections (PyTorch's gate order i, f,
-    g, o; ``c' = sig(f) c + sig(i) tanh(g)``, ``h' = sig(o) tanh(c')``; the reverse direction
-    runs from the last step to the first), then layers 2.. as an ``nn.LSTM``.
-
-    The weights are shared with ``lstm`` (not copied); the layer-1 recurrent matrices are
-    stacked once, ``(ndir, H, 4H)``.
-
-    Args:
-        lstm: a batch_first ``nn.LSTM`` without ``proj_size``.
-    """
-
-    def __init__(self, lstm: nn.LSTM):
-        super().__init__()
-        if not isinstance(lstm, nn.LSTM) or not lstm.batch_first or getattr(lstm, "proj_size", 0):
-            raise ConfigError("ProjectedLSTM needs a batch_first nn.LSTM without proj_size")
-        self.hidden_size = h = lstm.hidden_size
-        self.num_directions = nd = 2 if lstm.bidirectional else 1
-        self.input_size = lstm.input_size
-        suffixes = ["", "_reverse"][:nd]
-        self.input_projection = nn.ModuleList()
-        for sfx in suffixes:
-            w_ih = getattr(lstm, f"weight_ih_l0{sfx}")
-            lin = nn.Linear(lstm.input_size, 4 * h, bias=True, device="meta")  # no allocation: weights below
-            lin.weight = w_ih  # shared, not copied
-            with torch.no_grad():
-                b = torch.zeros(4 * h, dtype=w_ih.dtype, device=w_ih.device)
-                if lstm.bias:
-                    b = getattr(lstm, f"bias_ih_l0{sfx}") + getattr(lstm, f"bias_hh_l0{sfx}")
-            lin.bias = nn.Parameter(b.detach().clone(), requires_grad=False)
-            self.input_projection.append(lin)
-        w_hh = torch.stack([getattr(lstm, f"weight_hh_l0{sfx}").detach() for sfx in suffixes])  # (nd, 4H, H)
-        self.register_buffer("weight_hh_t", w_hh.transpose(1, 2).contiguous())  # (nd, H, 4H)
-        self.rest: nn.LSTM | None = None
-        if lstm.num_layers > 1:
-            rest = nn.LSTM(nd * h, h, num_layers=lstm.num_layers - 1, bias=lstm.bias, batch_first=True,
-                           dropout=lstm.dropout, bidirectional=lstm.bidirectional, device="meta")
-            for name in list(rest._flat_weights_names):
-                kind, layer = name.split("_l")  # "weight_ih", "0_reverse"
-                num, _, rev = layer.partition("_")
-                src = f"{kind}_l{int(num) + 1}{'_' + rev if rev else ''}"
-                setattr(rest, name, getattr(lstm, src))  # RNNBase.__setattr__ keeps _flat_weights in sync
-            self.rest = rest
-
-    @property
-    def projection_size(self) -> int:
-        """Length of one step's projection: ``ndir * 4H``."""
-        return self.num_directions * 4 * self.hidden_size
-
-    def project(self, x: torch.Tensor) -> torch.Tensor:
-        """Layer-1 input terms: (..., D) -> (..., ndir * 4H), directions concatenated (forward first)."""
-        return torch.cat([lin(x) for lin in self.input_projection], dim=-1)
-
-    def recurrence(self, proj: torch.Tensor) -> torch.Tensor:
-        """Layer 1 from projections: (B, T, ndir * 4H) -> (B, T, ndir * H), zero initial state."""
-        if proj.ndim != 3 or proj.shape[-1] != self.projection_size:
-            raise ValueError(f"projections must be (B, T, {self.projection_size}), got {tuple(proj.shape)}")
-        b, t, _ = proj.shape
-        nd, h = self.num_directions, self.hidden_size
-        p = proj.reshape(b, t, nd, 4 * h).permute(2, 0, 1, 3)  # (nd, B, T, 4H)
-        if nd == 2:
-            p = torch.stack([p[0], p[1].flip(1)])  # the reverse direction walks time backwards
-        w = self.weight_hh_t.to(p.dtype) if self.weight_hh_t.dtype != p.dtype else self.weight_hh_t
-        hs = p.new_zeros(nd, b, h)
-        cs = p.new_zeros(nd, b, h)
-        out = p.new_empty(nd, b, t, h)
-        for s in range(t):
-            gates = torch.baddbmm(p[:, :, s], hs, w)  # (nd, B, 4H)
-            i, f, g, o = gates.chunk(4, dim=-1)
-            cs = torch.sigmoid(f) * cs + torch.sigmoid(i) * torch.tanh(g)
-            hs = torch.sigmoid(o) * torch.tanh(cs)
-            out[:, :, s] = hs
-        if nd == 2:
-            return torch.cat([out[0], out[1].flip(1)], dim=-1)
-        return out[0]
-
-    def forward(self, proj: torch.Tensor):
-        """(B, T, ndir * 4H) projections -> (output (B, T, ndir * H), None), like ``nn.LSTM``'s first return.
-
-        The recurrences always run in float32 (autocast is switched off here: oneDNN has no
-        bfloat16 LSTM on CPUs without native bf16, and the gates' state is where round-off grows).
-        """
-        with torch.autocast(proj.device.type, enabled=False):
-            x = self.recurrence(proj.float())
-            if self.rest is not None:
-                x, _ = self.rest(x)
-        return x, None
+# ----------------------------------------------------------------------------- the head from projections
 
 
 def head_from_projections(model: nn.Module, rnn: ProjectedLSTM) -> nn.Module:
@@ -353,22 +261,31 @@ class StreamingEngine(WindowedStream):
     """The cached engine (module docstring): same poses as offline, each pair encoded once.
 
     Args:
-        model: a VO model (``encoder``, ``rnn`` an ``nn.LSTM``, ``head``), put in eval mode.
+        model: a VO model (``encoder``, ``rnn`` an ``nn.LSTM``, ``head``), put in eval mode; not
+            modified (the engine converts and packs copies of the weights it needs).
         window, overlap: as ``simvo evaluate`` (paper 30 / 15).
         emit: "final" (default, identical to offline) or "provisional" (module docstring).
-        precision: a :class:`~simvo.stream.precision.PrecisionConfig` or a precision name.
+        precision: a :class:`~simvo.stream.precision.PrecisionConfig` or a precision name;
+            ``auto`` is resolved for the model's device (:func:`~simvo.stream.precision.auto_precision`),
+            the resolved config is :attr:`precision`.
         pair_batch: most pairs per encoder call. A pair is encoded as soon as its frame arrives
             unless :meth:`push` is told that more frames are queued (the stream is behind), in
-            which case up to this many are encoded together (small encoders run ~1.5x faster
-            per pair in batches; the paper's is batch-insensitive). Pending pairs are always
-            encoded before a window is predicted, so the poses do not depend on it.
+            which case up to this many are encoded together (the paper's encoder in bf16 runs
+            ~1.7x faster per pair in batches of 8 than one by one on a 2-core Xeon). Pending
+            pairs are always encoded before a window is predicted, so the poses do not depend on it.
+
+    Attributes:
+        precision: the resolved config (never ``auto``); ``requested_precision`` is what was asked.
+        timings_s: seconds spent in "encode", "project" (layer-1 input terms) and "head".
     """
 
     def __init__(self, model: nn.Module, *, window: int = DEFAULT_WINDOW_FRAMES,
                  overlap: int = DEFAULT_OVERLAP_FRAMES, emit: EmitMode = "final",
                  precision: PrecisionConfig | str = "fp32", pair_batch: int = 8):
         super().__init__(model, window=window, overlap=overlap, emit=emit)
-        self.precision = PrecisionConfig(precision) if isinstance(precision, str) else precision
+        requested = PrecisionConfig(precision) if isinstance(precision, str) else precision
+        self.requested_precision = requested
+        self.precision = requested.resolve(self.device)
         if self.precision.precision == "int8" and self.device.type != "cpu":
             raise ConfigError("int8 (dynamic quantisation) runs on the CPU only")
         if int(pair_batch) < 1:
@@ -381,20 +298,36 @@ class StreamingEngine(WindowedStream):
                 raise ConfigError("compile needs a model with a preset (its input size)")
             example = torch.zeros(1, 6, *self.frame_hw, device=self.device)
         self._encode = prepare_encoder(model.encoder, self.precision, example)
-        rnn = ProjectedLSTM(model.rnn)
-        head = head_from_projections(model, rnn)
-        if self.precision.precision == "int8":
-            # new module objects, the same tensors: quantising them in place leaves `model` untouched
-            shared = {id(t): t for t in [*model.parameters(), *model.buffers(), *rnn.buffers(),
-                                         *(lin.bias for lin in rnn.input_projection)]}
-            head = quantize_int8(copy.deepcopy(head, memo=shared))
-        self.head_model = head.eval()
+        self.head_model = self._head(model)
         self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision)
         self._frames: dict[int, torch.Tensor] = {}   # frames still needed to form a pair
         self._pending: list[int] = []                # pairs (by first frame) not encoded yet
         self._features: dict[int, torch.Tensor] = {}  # pair -> (D,) encoder features, not projected yet
         self._proj: dict[int, torch.Tensor] = {}     # pair -> (ndir * 4H,) layer-1 input terms
         self.pairs_encoded = 0
+
+    def _head(self, model: nn.Module) -> nn.Module:
+        """The model's head over layer-1 projections, in the resolved precision (module docstring of
+        :mod:`simvo.stream.precision`): fp32 as it is; int8 with its Linear layers quantised; bf16
+        with the modules after the LSTM copied to bfloat16 and the upper LSTM layers' input
+        projections packed in bfloat16 (the recurrences stay float32)."""
+        rnn = ProjectedLSTM(model.rnn)
+        head = head_from_projections(model, rnn)
+        prec = self.precision.precision
+        if prec == "int8":
+            # new module objects, the same tensors: quantising them in place leaves `model` untouched
+            shared = {id(t): t for t in [*model.parameters(), *model.buffers(), *rnn.buffers(),
+                                         *(lin.bias for lin in rnn.input_projection),
+                                         *(lin.bias for layer in rnn.upper_projection for lin in layer)]}
+            return quantize_int8(copy.deepcopy(head, memo=shared)).eval()
+        rnn.upper_project_fns = [prepare_projection(layer, self.precision) for layer in rnn.upper_projection] or None
+        if prec == "bf16":
+            dtype = self.precision.compute_dtype()
+            for name, mod in list(head._modules.items()):
+                if name != "rnn":
+                    head._modules[name] = copy.deepcopy(mod).to(dtype)
+            rnn.output_dtype = dtype
+        return head.eval()
 
     def _add_frame(self, t, frame):
         self._frames[t] = frame
@@ -407,9 +340,12 @@ class StreamingEngine(WindowedStream):
         if not self._pending:
             return
         t0 = time.perf_counter()
-        pairs = torch.stack([torch.cat((self._frames[i], self._frames[i + 1])) for i in self._pending])
-        with self.precision.autocast():
-            feats = self._encode(pairs)
+        if len(self._pending) == 1:
+            i = self._pending[0]
+            pairs = torch.cat((self._frames[i], self._frames[i + 1])).unsqueeze(0)
+        else:
+            pairs = torch.stack([torch.cat((self._frames[i], self._frames[i + 1])) for i in self._pending])
+        feats = self._encode(pairs)
         for i, f in zip(self._pending, feats):
             self._features[i] = f
         self.pairs_encoded += len(self._pending)
@@ -424,8 +360,7 @@ class StreamingEngine(WindowedStream):
         if not todo:
             return
         t0 = time.perf_counter()
-        with self.precision.autocast():
-            proj = self._project_fn(torch.stack([self._features.pop(i) for i in todo])).float()
+        proj = self._project_fn(torch.stack([self._features.pop(i) for i in todo]))
         for i, p in zip(todo, proj):
             self._proj[i] = p
         self.timings_s["project"] += time.perf_counter() - t0
@@ -435,8 +370,7 @@ class StreamingEngine(WindowedStream):
         pairs = list(range(start, stop - 1))
         self._project(pairs)
         t0 = time.perf_counter()
-        with self.precision.autocast():
-            pred = self.head_model.head(torch.stack([self._proj[i] for i in pairs]).unsqueeze(0)).float()
+        pred = self.head_model.head(torch.stack([self._proj[i] for i in pairs]).unsqueeze(0)).float()
         out = self._checked(pred, len(pairs))
         self.timings_s["head"] += time.perf_counter() - t0
         return out

@@ -1,38 +1,54 @@
-"""CPU speed options of the streaming engine: bf16, int8, channels-last and torch.compile.
+"""Speed options of the streaming engine: precision (auto, fp32, bf16, int8), channels-last, torch.compile.
 
-The engine (:mod:`simvo.stream.engine`) has three parts, and each option touches some of them:
+The engine (:mod:`simvo.stream.engine`) has four parts: the encoder (once per pair), the layer-1
+LSTM input projection (once per pair, batched per window), the recurrences and the attention /
+regression head (once per window). Each option touches some of them:
 
 ==============  ==========================================  ==================================
 option          what changes                                exact?
 ==============  ==========================================  ==================================
-``fp32``        nothing (the trained network)               yes (offline result to 1e-5)
-``bf16``        ``torch.autocast("cpu", torch.bfloat16)``   no: convs and matmuls in bfloat16
-                around the encoder, the layer-1 input       (8-bit mantissa); recurrences'
-                projection and the head                     element-wise math stays fp32
-``int8``        dynamic quantisation                        no: qint8 weights (per tensor),
-                (``torch.ao.quantization.quantize_dynamic``) activations quantised per call
-                of the layer-1 input projection and the
-                head's ``nn.LSTM`` / ``nn.Linear`` layers;
-                the convolutions stay fp32
-``channels_last`` encoder weights and input in NHWC            yes up to round-off
-``compile``     ``torch.compile`` of the encoder (inductor, yes up to round-off
+``fp32``        nothing (the trained network); on the CPU   yes (offline result to 1e-5)
+                through prepacked oneDNN kernels with
+                BatchNorm folded (:mod:`.kernels`)
+``bf16``        encoder convolutions, every LSTM layer's    no: 8-bit mantissa in the
+                input projection, attention and head in     products; the recurrences
+                bfloat16 (weights converted and packed      (``h W_hh`` and the gates) stay
+                once, not per call under autocast)          float32
+``int8``        dynamic quantisation (``quantize_dynamic``) no: qint8 weights (per tensor),
+                of every LSTM input projection and the      activations quantised per call
+                head's ``nn.Linear`` layers; convolutions
+                and recurrences stay fp32
+``auto``        one of the above, chosen for the device     as the one chosen
+                (:func:`auto_precision`)
+``channels_last`` module encoder (CUDA, compile) in NHWC;    yes up to round-off
+                the oneDNN CPU encoder is always NHWC
+``compile``     ``torch.compile`` of the (BatchNorm-folded)  yes up to round-off
+                encoder module (inductor, freezing; the
                 first call compiles for tens of seconds)
 ==============  ==========================================  ==================================
 
-Notes measured on the development machine (AMD EPYC, AVX2 only: no ``avx512_bf16``, AMX or
-VNNI, see :func:`cpu_flags`): bf16 convolutions are emulated there and run tens of times
-slower than fp32, and static int8 convolutions (FX graph mode, fbgemm/oneDNN) ran no faster
-than fp32 with about 7 % feature error on an untrained encoder, which is why ``int8`` keeps the
-convolutions in fp32 and quantises only the Linear/LSTM layers, where int8 halves memory traffic
-(the paper's layer-1 input projection alone is a 30,720 x 8,000 matrix, 983 MB in fp32).
-Nothing in the attention's packed in-projection (``nn.MultiheadAttention.in_proj_weight``) or in
-the layer-1 recurrent matrix is quantised: they are not ``nn.Linear`` modules.
+``auto`` is decided from the device's capabilities, once per process (no file cache: the rule is
+a function of the CPU flags and the torch build, which cannot change while it runs):
+
+* CUDA: ``bf16`` where ``torch.cuda.is_bf16_supported()``, else ``fp32`` (not measured here: no
+  GPU was lent when this was written).
+* CPU with native bfloat16 (``avx512_bf16`` or ``amx_bf16``) and oneDNN's bf16 kernels:
+  ``bf16``. On the 2-core Xeon with AMX that ``simvo bench stream`` ran on, bf16 was the fastest
+  setting for both presets and its t_rel change stayed within the bench's 2 % rule (the
+  ``auto`` row there checks this on every run and says so if it fails).
+* any other CPU: ``fp32``. Without native bf16 oneDNN emulates bf16 tens of times slower than
+  fp32; dynamic int8 gained 8 % on the paper preset on an AVX2-only AMD EPYC (the head's
+  projections only) before the fp32 head got prepacked kernels, too little to give up an exact
+  result by default.
+
+Static int8 of the convolutions (PT2E with ``X86InductorQuantizer``) is not offered: in torch 2.13
+``torch.ao.quantization.quantize_pt2e`` has moved to the separate ``torchao`` package, which is
+not a dependency of simvo.
 """
 
 from __future__ import annotations
 
 import contextlib
-import copy
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -40,8 +56,10 @@ from typing import Callable, Literal, Sequence, get_args
 
 from simvo.errors import ConfigError
 
-Precision = Literal["fp32", "bf16", "int8"]
+Precision = Literal["auto", "fp32", "bf16", "int8"]
+#: Every accepted precision name; ``auto`` resolves to one of :data:`CONCRETE_PRECISIONS`.
 PRECISIONS: tuple[str, ...] = get_args(Precision)
+CONCRETE_PRECISIONS: tuple[str, ...] = ("fp32", "bf16", "int8")
 
 
 @dataclass(frozen=True)
@@ -49,8 +67,8 @@ class PrecisionConfig:
     """How the engine runs its parts (see the module docstring).
 
     Attributes:
-        precision: "fp32", "bf16" or "int8".
-        channels_last: NHWC encoder weights and inputs.
+        precision: "auto", "fp32", "bf16" or "int8".
+        channels_last: NHWC encoder weights and inputs (module encoder only; see the module docstring).
         compile: ``torch.compile`` the encoder.
     """
 
@@ -72,12 +90,27 @@ class PrecisionConfig:
         parts = [self.precision] + ["channels-last"] * self.channels_last + ["compile"] * self.compile
         return "+".join(parts)
 
-    def autocast(self):
-        """Context manager for the engine's forward passes (bf16 autocast, else a no-op)."""
+    def resolve(self, device="cpu") -> "PrecisionConfig":
+        """This config with ``auto`` replaced by :func:`auto_precision`'s pick for ``device``."""
+        if self.precision != "auto":
+            return self
+        return PrecisionConfig(auto_precision(device)[0], channels_last=self.channels_last, compile=self.compile)
+
+    def compute_dtype(self):
+        """The torch dtype of the encoder and the projections: bfloat16 for bf16, else float32."""
+        import torch
+
+        if self.precision == "auto":
+            raise ConfigError("resolve() an auto precision before asking for its dtype")
+        return torch.bfloat16 if self.precision == "bf16" else torch.float32
+
+    def autocast(self, device_type: str = "cpu"):
+        """Context manager: bf16 autocast for ``bf16``, else a no-op. The engine converts weights once
+        instead (:mod:`simvo.stream.kernels`); this is for code that runs a model as it is."""
         if self.precision == "bf16":
             import torch
 
-            return torch.autocast("cpu", dtype=torch.bfloat16)
+            return torch.autocast(device_type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
 
@@ -93,14 +126,44 @@ def cpu_flags() -> frozenset[str]:
     return frozenset()
 
 
-def native_bf16() -> bool:
+#: The flags that matter for the engine's kernels, as BENCHMARKS.md lists them.
+SPEED_FLAGS: tuple[str, ...] = ("avx2", "avx512f", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_tile", "amx_bf16",
+                                "amx_int8")
+
+
+def native_bf16(flags: frozenset[str] | None = None) -> bool:
     """True when the CPU computes bfloat16 natively (AVX512-BF16 or AMX-BF16)."""
-    return bool({"avx512_bf16", "amx_bf16"} & cpu_flags())
+    return bool({"avx512_bf16", "amx_bf16"} & (cpu_flags() if flags is None else flags))
 
 
-def native_int8_dot() -> bool:
+def native_int8_dot(flags: frozenset[str] | None = None) -> bool:
     """True when the CPU has int8 dot-product instructions (AVX512-VNNI, AVX-VNNI or AMX-INT8)."""
-    return bool({"avx512_vnni", "avx_vnni", "amx_int8"} & cpu_flags())
+    return bool({"avx512_vnni", "avx_vnni", "amx_int8"} & (cpu_flags() if flags is None else flags))
+
+
+def auto_precision(device="cpu", *, flags: frozenset[str] | None = None,
+                   cuda_bf16: bool | None = None) -> tuple[str, str]:
+    """The precision ``auto`` picks on ``device`` and why: ``(precision, reason)`` (module docstring).
+
+    Args:
+        device: a torch device or its name ("cpu", "cuda", "cuda:1").
+        flags: CPU flags to decide from (default: this CPU's, :func:`cpu_flags`).
+        cuda_bf16: whether the GPU does bf16 (default: ``torch.cuda.is_bf16_supported()``).
+    """
+    import torch
+
+    kind = torch.device(device).type
+    if kind == "cuda":
+        if cuda_bf16 is None:
+            cuda_bf16 = bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+        return ("bf16", "the GPU supports bfloat16") if cuda_bf16 else ("fp32", "the GPU has no bfloat16")
+    if kind != "cpu":
+        return "fp32", f"device {kind}: no measured faster setting"
+    from simvo.stream.kernels import onednn_kernels
+
+    if native_bf16(flags) and (flags is not None or onednn_kernels(torch.bfloat16)):
+        return "bf16", "the CPU has native bfloat16 (avx512_bf16/amx_bf16): fastest within the 2 % t_rel rule"
+    return "fp32", "no native bfloat16 on this CPU: bf16 would be emulated; fp32 is exact"
 
 
 def precision_warnings(cfg: PrecisionConfig) -> list[str]:
@@ -116,22 +179,39 @@ def precision_warnings(cfg: PrecisionConfig) -> list[str]:
 
 
 def prepare_encoder(encoder, cfg: PrecisionConfig, example_pairs=None) -> Callable:
-    """A function ``pairs (B, 6, H, W) float32 -> (B, D) float32 features`` for ``cfg``.
+    """A function ``pairs (B, 6, H, W) float32 -> (B, D) float32 features`` for a resolved ``cfg``.
 
-    The encoder module is not modified: channels-last works on a copy. With ``cfg.compile`` the
-    encoder is compiled by inductor with weight freezing (constant-folded BatchNorm, prepacked
-    oneDNN weights) on ``example_pairs`` (a (1, 6, H, W) tensor) right away, so the first frame
-    of a stream does not wait for the compiler. Call the result under ``cfg.autocast()``; it
-    always returns float32.
+    The encoder module is not modified. On the CPU a FlowNetS encoder runs as prepacked oneDNN
+    kernels (:class:`~simvo.stream.kernels.PackedFlowNet`) in :meth:`PrecisionConfig.compute_dtype`;
+    elsewhere (CUDA, other encoders, ``compile``) as a BatchNorm-folded copy converted to that
+    dtype (and to channels-last with ``cfg.channels_last``). With ``cfg.compile`` that copy is
+    compiled by inductor with weight freezing on ``example_pairs`` (a (1, 6, H, W) tensor) right
+    away, so the first frame of a stream does not wait for the compiler.
     """
     import torch
 
-    enc = encoder
+    from simvo.stream.kernels import PackedFlowNet, folded_flownet, onednn_kernels
+
+    dtype = cfg.compute_dtype()
+    device = next((p.device for p in encoder.parameters()), torch.device("cpu"))
+    encoder.eval()
+    if not cfg.compile and device.type == "cpu" and onednn_kernels(dtype):
+        try:
+            return PackedFlowNet(encoder, dtype)
+        except ConfigError:
+            pass  # not a FlowNetS layout: the module path below
+    try:
+        enc = folded_flownet(encoder)
+    except ConfigError:
+        import copy
+
+        enc = copy.deepcopy(encoder).eval()
+    enc = enc.to(dtype)
     if cfg.channels_last:
-        enc = copy.deepcopy(encoder).to(memory_format=torch.channels_last)
-    enc.eval()
+        enc = enc.to(memory_format=torch.channels_last)
 
     def layout(x):
+        x = x.to(dtype)
         return x.contiguous(memory_format=torch.channels_last) if cfg.channels_last else x
 
     run = enc
@@ -142,7 +222,7 @@ def prepare_encoder(encoder, cfg: PrecisionConfig, example_pairs=None) -> Callab
 
         try:
             run = torch.compile(enc, dynamic=False)
-            with inductor_config.patch(freezing=True), torch.inference_mode(), cfg.autocast():
+            with inductor_config.patch(freezing=True), torch.inference_mode():
                 run(layout(example_pairs.clone()))  # an inference tensor, like the stream's
         except Exception as exc:  # the compiler raises many types (no C++ compiler, unsupported op, ...)
             raise ConfigError(f"torch.compile is not usable here ({exc.__class__.__name__}: "
@@ -155,36 +235,38 @@ def prepare_encoder(encoder, cfg: PrecisionConfig, example_pairs=None) -> Callab
 
 
 def prepare_projection(linears: Sequence, cfg: PrecisionConfig) -> Callable:
-    """The layer-1 input projection ``(B, D) -> (B, sum of out_features)`` of ``linears`` (concatenated).
+    """``x (..., D) -> torch.cat([m(x) for m in linears], -1)`` (float32) for a resolved ``cfg``.
 
-    fp32 on the CPU goes through oneDNN's inner product (``aten.mkldnn_linear`` on a copy of the
-    weights in oneDNN's layout): for the paper's 15 x 30,720 by 30,720 x 8,000 product it
-    measured 2.5-3x faster than MKL's sgemm on this AMD CPU, the same result to float32
-    round-off. Other precisions (and where oneDNN is missing) call the modules as they are.
+    On the CPU (fp32 and bf16) one prepacked oneDNN product of the concatenated weights
+    (:class:`~simvo.stream.kernels.PackedLinear`): for the paper's 15 x 30,720 by 30,720 x 8,000
+    layer-1 product fp32 through oneDNN measured 2.5-3x faster than MKL's sgemm on an AMD CPU,
+    and bf16 packed once ~3x faster again on a Xeon with AMX than fp32 (autocast, which converts
+    the 983 MB weight on every call, was slower than fp32). int8 (quantised modules) and CUDA
+    call the modules, with bf16 weight copies for bf16.
     """
     import torch
 
+    from simvo.stream.kernels import PackedLinear, onednn_kernels
+
     linears = list(linears)
-    on_cpu = all(isinstance(m, torch.nn.Linear) and m.weight.device.type == "cpu" and m.weight.dtype == torch.float32
-                 for m in linears)
-    if cfg.precision == "fp32" and on_cpu and torch.backends.mkldnn.is_available():
-        try:
+    dtype = cfg.compute_dtype()
+    plain = all(isinstance(m, torch.nn.Linear) and m.weight.dtype == torch.float32 for m in linears)
+    if plain and cfg.precision != "int8":
+        if all(m.weight.device.type == "cpu" for m in linears) and onednn_kernels(dtype):
+            return PackedLinear(linears, dtype)
+        if dtype != torch.float32:
             with torch.no_grad():
-                packed = [(m.weight.detach().to_mkldnn(), m.bias.detach().to_mkldnn()) for m in linears]
-            mkldnn_linear = torch.ops.aten.mkldnn_linear
+                weights = [(m.weight.detach().to(dtype), None if m.bias is None else m.bias.detach().to(dtype))
+                           for m in linears]
 
-            def project_onednn(x):
-                xm = x.float().contiguous().to_mkldnn()
-                return torch.cat([mkldnn_linear(xm, w, b).to_dense() for w, b in packed], dim=-1)
+            def project_cast(x):
+                xd = x.to(dtype)
+                return torch.cat([torch.nn.functional.linear(xd, w, b) for w, b in weights], dim=-1).float()
 
-            with torch.inference_mode():
-                project_onednn(torch.zeros(1, linears[0].in_features))
-            return project_onednn
-        except (RuntimeError, AttributeError):
-            pass
+            return project_cast
 
     def project(x):
-        return torch.cat([m(x) for m in linears], dim=-1)
+        return torch.cat([m(x) for m in linears], dim=-1).float()
 
     return project
 
