@@ -30,7 +30,8 @@ TINY = ModelPreset(name="tiny", image_width_px=64, image_height_px=64, channel_m
 NORM = Normalization((0.4, 0.5, 0.6), (0.2, 0.25, 0.3))
 WINDOW, OVERLAP = 10, 4
 N_FRAMES = 40
-COMMON = ["--window", str(WINDOW), "--overlap", str(OVERLAP), "--threads", "1", "--stats-interval", "0"]
+COMMON = ["--window", str(WINDOW), "--overlap", str(OVERLAP), "--threads", "1", "--stats-interval", "0",
+          "--precision", "fp32"]  # exact: these tests compare with simvo evaluate's poses
 FFMPEG = shutil.which("ffmpeg")
 needs_ffmpeg = pytest.mark.skipif(FFMPEG is None, reason="ffmpeg is not installed (scripts/setup.sh installs it; "
                                                          "CI has it): the network-stream tests need a real sender")
@@ -127,6 +128,25 @@ def test_midair_trajectory_streams_the_offline_poses(tmp_path, tiny):
         assert np.allclose([r["timestamp_s"] for r in lines], np.arange(N_FRAMES) / 25.0)
         assert [r["source_index"] for r in lines] == list(range(N_FRAMES))
         assert all(r["latency_s"] >= 0 for r in lines)
+
+
+def test_default_precision_is_auto_and_says_what_it_picked(tmp_path, tiny, capsys):
+    from simvo.stream.precision import auto_precision
+
+    climate, ckpt = tiny
+    T_off, p_off = offline(ckpt, [read_color(p) for p in images_of(climate)])
+    out = tmp_path / "auto.jsonl"
+    common = COMMON[:-2]  # no --precision
+    assert main(["stream", str(climate / "trajectory_0000"), "--checkpoint", str(ckpt), "--out", str(out), *common]) == 0
+    pick = auto_precision("cpu")[0]
+    assert f"precision auto -> {pick}" in capsys.readouterr().err
+    finals = [r for r in read_lines(out) if r["final"]]
+    assert [r["index"] for r in finals] == list(range(N_FRAMES))
+    err = np.abs(np.array([r["pose6"] for r in finals[1:]]) - p_off).max()
+    if pick == "fp32":
+        assert err < 1e-5
+    else:  # bf16 products: close to the fp32 motions, not equal
+        assert 0 < err < 0.05 * np.abs(p_off).max()
 
 
 def test_stdout_provisional_rerun_and_max_frames(tmp_path, tiny, capsys):

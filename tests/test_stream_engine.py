@@ -11,7 +11,8 @@ from simvo.inference import TensorFrames, compose_pose6, plan_windows, predict_p
 from simvo.models import build_model
 from simvo.models.presets import ModelPreset
 from simvo.stream.engine import ProjectedLSTM, RecomputeEngine, StreamingEngine, emission_note
-from simvo.stream.precision import PrecisionConfig, cpu_flags, precision_warnings
+from simvo.stream import kernels
+from simvo.stream.precision import CONCRETE_PRECISIONS, PrecisionConfig, auto_precision, cpu_flags, precision_warnings
 from simvo.stream.runner import FrameQueue
 
 TINY = ModelPreset(name="tiny", image_width_px=64, image_height_px=64, channel_multiplier=0.0625, rnn_hidden_size=8,
@@ -101,9 +102,49 @@ def test_projected_lstm_shares_weights_and_leaves_the_model_alone():
     assert engine.head_model.rnn.input_projection[0].weight is model.rnn.weight_ih_l0
     assert engine.head_model.rnn.upper_projection[0][1].weight is model.rnn.weight_ih_l1_reverse
     StreamingEngine(model, window=6, overlap=2, precision="int8")
+    StreamingEngine(model, window=6, overlap=2, precision="bf16")
     for k, v in model.state_dict().items():
         assert torch.equal(v, before[k]), k
-    assert type(model.rnn) is nn.LSTM and type(model.fc[0]) is nn.Linear
+    assert type(model.rnn) is nn.LSTM and type(model.fc[0]) is nn.Linear and model.fc[0].weight.dtype == torch.float32
+
+
+needs_onednn = pytest.mark.skipif(not kernels.onednn_kernels(), reason="this torch build has no oneDNN CPU kernels")
+
+
+@needs_onednn
+@pytest.mark.parametrize("kind", ["selfattention", "deepvo"])
+def test_packed_encoder_and_projection_match_the_modules(kind):
+    model = tiny_model(kind)
+    with torch.no_grad():  # non-trivial BatchNorm statistics, so that folding them is exercised
+        for m in model.encoder.modules():
+            if isinstance(m, nn.BatchNorm2d):
+                m.running_mean.normal_(0, 0.3)
+                m.running_var.uniform_(0.5, 2.0)
+                m.weight.normal_(1, 0.2)
+                m.bias.normal_(0, 0.2)
+    fr = frames(6)
+    pairs = torch.cat((fr[:-1], fr[1:]), dim=1)  # (5, 6, 64, 64)
+    x = torch.randn(7, model.rnn.input_size)
+    with torch.inference_mode():
+        ref = model.encoder(pairs).reshape(5, -1)
+        scale = ref.abs().max()
+        for batch in (1, 5):  # weights packed once serve any batch
+            got = kernels.PackedFlowNet(model.encoder)(pairs[:batch])
+            assert got.shape == (batch, model.feature_size) and got.dtype == torch.float32
+            assert (got - ref[:batch]).abs().max() < 1e-5 * scale
+            assert (kernels.folded_flownet(model.encoder)(pairs[:batch]).reshape(batch, -1)
+                    - ref[:batch]).abs().max() < 1e-5 * scale
+        lin = list(ProjectedLSTM(model.rnn).input_projection)
+        want = torch.cat([m(x) for m in lin], dim=-1)
+        assert (kernels.PackedLinear(lin)(x) - want).abs().max() < 1e-5 * want.abs().max()
+        if kernels.onednn_kernels(torch.bfloat16):
+            bf = kernels.PackedFlowNet(model.encoder, torch.bfloat16)(pairs)
+            assert bf.dtype == torch.float32 and 0 < (bf - ref).abs().max() < 0.05 * scale
+            pb = kernels.PackedLinear(lin, torch.bfloat16)(x)
+            assert 0 < (pb - want).abs().max() < 0.05 * want.abs().max()
+    model.encoder.train()
+    with pytest.raises(ConfigError, match="eval mode"):
+        kernels.PackedFlowNet(model.encoder)
 
 
 # ----------------------------------------------------------------------------- equivalence with offline
@@ -266,6 +307,74 @@ def test_engine_errors():
         StreamingEngine(model, emit="sometimes")
     with pytest.raises(ConfigError):
         PrecisionConfig("fp8")
+
+
+def test_module_path_as_on_a_gpu(monkeypatch):
+    """Without oneDNN kernels (as on CUDA) the engine runs a BatchNorm-folded module copy in the
+    precision's dtype, and Linear layers through converted weight copies: same poses as offline in
+    fp32, close in bf16."""
+    monkeypatch.setattr(kernels, "onednn_kernels", lambda dtype=torch.float32: False)
+    model = tiny_model("selfattention")
+    fr = frames(21)
+    offline = predict_pose6(model, TensorFrames(fr), window=10, overlap=4)
+    for cfg in (PrecisionConfig("fp32"), PrecisionConfig("fp32", channels_last=True), PrecisionConfig("bf16")):
+        engine = StreamingEngine(model, window=10, overlap=4, precision=cfg)
+        assert not isinstance(engine._encode, kernels.PackedFlowNet)
+        got = np.stack([p.pose6 for p in stream_all(engine, fr)[1:]])
+        err = np.abs(got - offline).max()
+        assert err < 1e-5 if cfg.exact else 0 < err < 0.05 * np.abs(offline).max()
+
+
+def test_auto_precision_follows_the_device():
+    assert auto_precision("cpu", flags=frozenset({"avx2", "amx_bf16"}))[0] == "bf16"
+    assert auto_precision("cpu", flags=frozenset({"avx2", "avx512_bf16"}))[0] == "bf16"
+    assert auto_precision("cpu", flags=frozenset({"avx2", "avx512_vnni"}))[0] == "fp32"
+    assert auto_precision("cuda", cuda_bf16=True)[0] == "bf16"
+    assert auto_precision("cuda:1", cuda_bf16=False)[0] == "fp32"
+    resolved = PrecisionConfig("auto", channels_last=True).resolve("cpu")
+    assert resolved.precision in CONCRETE_PRECISIONS and resolved.channels_last
+    engine = StreamingEngine(tiny_model("deepvo"), window=5, overlap=2, precision="auto")
+    assert engine.precision == PrecisionConfig(auto_precision("cpu")[0])
+    assert engine.requested_precision.precision == "auto"
+    with pytest.raises(ConfigError, match="resolve"):
+        PrecisionConfig("auto").compute_dtype()
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error where CUDA is absent")
+def test_cuda_without_a_gpu_is_a_config_error():
+    from simvo.evaluate import resolve_device
+
+    with pytest.raises(ConfigError, match="CUDA is not available"):
+        resolve_device("cuda")
+    assert resolve_device("auto").type == "cpu"
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no GPU here")
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_engine_on_cuda_matches_offline(precision):
+    model = tiny_model("selfattention").cuda()
+    fr = frames(21)
+    offline = predict_pose6(model, TensorFrames(fr), window=10, overlap=4)
+    got = np.stack([p.pose6 for p in stream_all(StreamingEngine(model, window=10, overlap=4, precision=precision),
+                                                fr.cuda())[1:]])
+    assert np.abs(got - offline).max() < (1e-4 if precision == "fp32" else 0.05 * np.abs(offline).max())
+    with pytest.raises(ConfigError, match="CPU only"):
+        StreamingEngine(model, precision="int8")
+
+
+def test_head_threads_are_restored():
+    torch.set_num_threads(2)
+    try:
+        engine = StreamingEngine(tiny_model("deepvo"), window=5, overlap=2, head_threads=1)
+        seen = []
+        head = engine.head_model.head
+        engine.head_model.head = lambda x: (seen.append(torch.get_num_threads()), head(x))[1]
+        stream_all(engine, frames(12))
+        assert seen and set(seen) == {1} and torch.get_num_threads() == 2
+        with pytest.raises(ConfigError):
+            StreamingEngine(tiny_model("deepvo"), head_threads=0)
+    finally:
+        torch.set_num_threads(1)
 
 
 def test_precision_notes_follow_the_cpu_flags():

@@ -1,4 +1,4 @@
-"""``simvo bench stream``: frames per second of the paper's recompute-every-window method vs the cached engine.
+"""``simvo bench stream``: frames per second of the recompute-every-window method, the cached engine and the machine's ceiling.
 
 * workload: a flight rendered by ``simvo generate`` (scene ci_small, its default flight, 128 px,
   25 Hz; generated into a temporary folder, ~15 s), decoded and preprocessed to the preset's
@@ -10,24 +10,35 @@
 * methods, same model, window 30 / overlap 15, frames pushed one at a time: ``recompute`` = the
   paper's method (the whole network on every window, each pair encoded about twice);
   ``engine`` = :class:`simvo.stream.engine.StreamingEngine` (each pair encoded once, layer-1 LSTM
-  input projections cached, only recurrences + attention + head per window).
-* all rows of a preset run **in lockstep**: every frame is pushed to every engine in turn
-  (rotating the order), so load from other processes hits them alike; fps = frames after the
-  first window / the time their pushes took (the first window costs the same in every method);
-  ``speedup`` is against ``recompute``; ``max_push_ms`` is the slowest single push (a window
-  completing: what final poses wait for on top of the window itself).
+  input projections cached, only recurrences + attention + head per window; head on one thread);
+  ``auto`` is the engine with ``--precision auto``, the precision it resolved to in brackets.
+* ceiling: in the same lockstep, ``bare encoder`` rows call ``model.encoder`` itself under
+  ``torch.inference_mode()`` (fp32, or bf16 under ``torch.autocast``; NCHW or channels-last
+  weights and inputs) on each pair as it arrives (pair batch 1) or on 8 pairs at a time, and
+  ``bare head`` rows call ``model.head`` on a window of cached features (fp32 or bf16 autocast,
+  at the run's threads or one thread) once per window. fps of an encoder row = 1000 / ms per
+  pair. An engine row's ``ceiling_fps`` = 1000 / (fastest bare encoder of its encoder precision
+  and pair batch + fastest bare head / 15 new frames per window): what the bare network needs
+  per frame; ``of_ceiling`` = engine fps / that.
+* all rows of a preset and thread count run **in lockstep**: every frame is pushed to every
+  engine and ceiling probe in turn (rotating the order), so load from other processes hits them
+  alike; fps = frames after the first window / the time their pushes took (the first window
+  costs the same in every method); ``speedup`` is against ``recompute`` at the same threads;
+  ``max_push_ms`` is the slowest single push (a window completing: what final poses wait for on
+  top of the window itself). Each preset runs at the process's torch threads and again at one
+  thread (recompute, auto and the ceiling), because on a 2-core machine shared with other work
+  one thread ran faster.
 * ``pair_batch`` 1: pushed as from a live source the engine keeps up with (each pair encoded on
   arrival); 8: as from a file or a source that is ahead (up to 8 pairs per encoder call).
 * accuracy: t_rel (KITTI drift on segments of 25/50/75 % of the flight's path, a start every 5
   frames) against the ground truth; ``t_rel_change_%`` is relative to the engine's fp32 t_rel;
   ``dpose6_rms_%`` is the RMS difference of the predicted motions from fp32, in % of their RMS.
   With an untrained model t_rel itself means little; its change and ``dpose6_rms_%`` show what
-  the precision does.
-* bf16 without native support (no ``avx512_bf16`` / ``amx_bf16`` flag) is emulated and very slow:
-  it runs alone on 45 frames (small) or 2 pairs (paper: fps = 1 / encoder time per pair, an upper
-  bound), full mode only.
-* paper preset on the first 120 frames (6 windows after the first); quick mode: 45 frames (one
-  window after the first), fp32 and int8 rows only.
+  the precision does. The 2 % rule: a setting counts only if its ``t_rel_change_%`` is within 2 %.
+* bf16 rows run only where the CPU has native bf16 (``avx512_bf16`` / ``amx_bf16``); elsewhere
+  oneDNN emulates it tens of times slower than fp32.
+* paper preset on the first 120 frames (6 windows after the first); quick mode: 60 frames (two
+  windows after the first), and no pair-batch-8 fp32 row.
 """
 
 from __future__ import annotations
@@ -95,7 +106,8 @@ def _frames(paths, meta, n: int):
 
 
 def _lockstep(engines: list[tuple[str, object, bool]], frames) -> dict[str, dict]:
-    """Push every frame to every engine in turn; per engine: steady fps, slowest push, poses, motions."""
+    """Push every frame to every engine and probe in turn; per engine: steady fps, slowest push,
+    poses, motions (engines); the probes keep their own timings."""
     n = frames.shape[0]
     outs = {k: [] for k, _, _ in engines}
     steady = {k: 0.0 for k, _, _ in engines}
@@ -115,6 +127,8 @@ def _lockstep(engines: list[tuple[str, object, bool]], frames) -> dict[str, dict
         steady[key] += time.perf_counter() - t0
     res = {}
     for key, engine, _ in engines:
+        if key.startswith("probe"):
+            continue  # a ceiling probe: it keeps its own timings
         out = outs[key]
         assert [p.index for p in out] == list(range(n))
         res[key] = {"fps": (n - WINDOW) / steady[key], "frames": n, "max_push_ms": 1000 * slowest[key],
@@ -128,24 +142,6 @@ def _engine_parts(engine) -> dict:
         return {"head_ms": 1000 * engine.timings_s["head"] / max(engine.windows_run, 1)}
     return {"encoder_ms": 1000 * engine.timings_s["encode"] / max(engine.pairs_encoded, 1),
             "head_ms": 1000 * (engine.timings_s["head"] + engine.timings_s["project"]) / max(engine.windows_run, 1)}
-
-
-def _alone(engine, frames) -> dict:
-    """One engine on its own (emulated bf16). With less than a window of frames (the paper model),
-    fps is bounded from the encoder alone: ``1 / encoder time per pair``."""
-    n = frames.shape[0]
-    t_steady, out = 0.0, []
-    for i in range(n):
-        t0 = time.perf_counter()
-        out += engine.push(frames[i], i / 25.0)
-        if i >= WINDOW:
-            t_steady += time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out += engine.finish()
-    t_steady += time.perf_counter() - t0
-    res = {"frames": n, "pose6": np.stack([p.pose6 for p in out[1:]]), **_engine_parts(engine)}
-    res["fps"] = (n - WINDOW) / t_steady if n > WINDOW else 1000.0 / res["encoder_ms"]
-    return res
 
 
 def _t_rel(T_gt, T_est) -> float | None:
@@ -166,24 +162,109 @@ def _rms(x) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
 
-def _configs(quick: bool, preset: str) -> list:
-    """(precision config, pair batch) of the lockstep engine rows."""
-    from simvo.stream.precision import PrecisionConfig
-
-    cfgs = [(PrecisionConfig("fp32"), 1), (PrecisionConfig("int8"), 8)]
+def _configs(quick: bool, preset: str, bf16_ok: bool) -> list[tuple[str, int]]:
+    """(precision name, pair batch) of the engine rows at the process's threads; ``auto`` first."""
+    cfgs = [("auto", 1), ("auto", 8), ("fp32", 1)]
     if not quick or preset == "small":
-        cfgs.insert(1, (PrecisionConfig("fp32"), 8))
-        cfgs.append((PrecisionConfig("int8", channels_last=True), 8))
-    if not quick:
-        cfgs.append((PrecisionConfig("int8", compile=True), 1))
+        cfgs.append(("fp32", 8))
+    if bf16_ok:
+        cfgs += [("bf16", 1), ("bf16", 8)]
+    cfgs.append(("int8", 8))
     return cfgs
 
 
+def _probes(model, frames, preset: str, bf16_ok: bool, single_thread: bool) -> list:
+    """Ceiling probes (:mod:`simvo.bench.ceiling`): bare encoders per precision / layout / batch, bare heads."""
+    import torch
+
+    from simvo.bench.ceiling import BareEncoder, BareHead
+
+    with torch.inference_mode():
+        feats = model.encode_pairs(frames[:WINDOW].unsqueeze(0))  # (1, W-1, D) fp32
+    precisions = [False, True] if bf16_ok else [False]
+    layouts = [True] if single_thread else [False, True]
+    probes = [BareEncoder(model.encoder, bf16=bf16, channels_last=cl, batch=b)
+              for bf16 in precisions for cl in layouts for b in (1, 8)]
+    head_threads = [None] if single_thread else [None, 1]
+    probes += [BareHead(model, feats, window=WINDOW, stride=STRIDE, bf16=bf16, threads=t)
+               for bf16 in precisions for t in head_threads]
+    return probes
+
+
+def _run_set(model, frames, preset: str, quick: bool, bf16_ok: bool, threads: int) -> tuple[list, dict, dict]:
+    """One lockstep at ``threads`` torch threads: (probes, results by key, labels by key)."""
+    import torch
+
+    from simvo.stream.engine import RecomputeEngine, StreamingEngine
+    from simvo.stream.precision import PrecisionConfig
+
+    single = threads == 1
+    engines = [("recompute", RecomputeEngine(model, window=WINDOW, overlap=OVERLAP), False)]
+    labels = {"recompute": ("recompute (paper)", "fp32", 1)}
+    cfgs = [c for c in _configs(quick, preset, bf16_ok) if not single or c[0] == "auto"]
+    seen = set()
+    for name, batch in cfgs:
+        resolved = PrecisionConfig(name).resolve("cpu").describe()
+        if (resolved, batch) in seen:
+            continue  # auto already runs this setting
+        seen.add((resolved, batch))
+        engine = StreamingEngine(model, window=WINDOW, overlap=OVERLAP, precision=PrecisionConfig(name),
+                                 pair_batch=batch)
+        key = f"{name}/{batch}"
+        label = f"auto ({resolved})" if name == "auto" else resolved
+        engines.append((key, engine, batch > 1))
+        labels[key] = ("engine", label, batch)
+    probes = _probes(model, frames, preset, bf16_ok, single)
+    entries = engines + [(f"probe{i}", p, False) for i, p in enumerate(probes)]
+    _progress(f"{preset}: {len(engines)} methods and {len(probes)} ceiling probes in lockstep on "
+              f"{frames.shape[0]} frames, {threads} thread(s)")
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        results = _lockstep(entries, frames)
+    finally:
+        torch.set_num_threads(before)
+    return probes, results, labels
+
+
+def _ceiling_rows(preset: str, threads: int, probes) -> list[dict]:
+    from simvo.bench.ceiling import BareEncoder
+
+    rows = []
+    for p in probes:
+        enc = isinstance(p, BareEncoder)
+        rows.append({"preset": preset, "threads": threads, "method": "ceiling: bare " + ("encoder" if enc else "head"),
+                     "precision": p.label, "pair_batch": p.batch if enc else "-", "frames": "-",
+                     "fps": 1000.0 / p.ms_per_pair if enc else "-", "speedup": "-", "ceiling_fps": "-",
+                     "of_ceiling": "-", "encoder_ms_per_pair": p.ms_per_pair if enc else "-",
+                     "head_ms_per_window": "-" if enc else p.ms_per_window, "max_push_ms": "-", "t_rel_%": "-",
+                     "t_rel_change_%": "-", "dpose6_rms_%": "-"})
+    return rows
+
+
+def _ceiling_of(probes, bf16: bool, batch: int) -> float:
+    from simvo.bench.ceiling import BareEncoder, ceiling_fps
+
+    enc = [p.ms_per_pair for p in probes if isinstance(p, BareEncoder) and p.bf16 == bf16 and p.batch == batch]
+    heads = [p.ms_per_window for p in probes if not isinstance(p, BareEncoder)]
+    return ceiling_fps(min(enc), min(heads), STRIDE)
+
+
+def machine_flags() -> str:
+    """The CPU flags that matter for the engine's kernels, present and absent: ``avx2 amx_bf16 (no avx_vnni)``."""
+    from simvo.stream.precision import SPEED_FLAGS, cpu_flags
+
+    flags = cpu_flags()
+    have = [f for f in SPEED_FLAGS if f in flags]
+    missing = [f for f in SPEED_FLAGS if f not in flags]
+    return " ".join(have) + (f" (absent: {' '.join(missing)})" if missing else "")
+
+
 def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Path | None = None) -> list[dict]:
-    """Rows of streaming speed and accuracy per preset, method and precision (module docstring).
+    """Rows of streaming speed, ceiling and accuracy per preset, thread count, method and precision (module docstring).
 
     Args:
-        quick: the paper preset on 45 frames, fewer rows (a smoke run).
+        quick: the paper preset on 60 frames, fewer rows (a smoke run).
         presets: which model presets.
         data: a folder holding the benchmark flight (generated there when empty); default: a
             temporary folder.
@@ -193,87 +274,85 @@ def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Pa
     passive_openmp()  # as simvo stream runs
     import torch
 
-    from simvo.stream.engine import RecomputeEngine, StreamingEngine
-    from simvo.stream.precision import PrecisionConfig, native_bf16
+    from simvo.stream.precision import auto_precision, native_bf16
 
     _NOTES.clear()
+    bf16_ok = native_bf16()
+    threads0 = torch.get_num_threads()
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="simvo-bench-stream-") as tmp_name:
         tmp = Path(tmp_name)
         paths, T_gt_all = _flight(Path(data) if data else tmp / "flight")
         for preset in presets:
-            n = len(paths) if preset != "paper" else min(len(paths), WINDOW + (1 if quick else 6) * STRIDE)
+            n = len(paths) if preset != "paper" else min(len(paths), WINDOW + (2 if quick else 6) * STRIDE)
             model, meta = _checkpoint(tmp, preset)
             frames = _frames(paths, meta, n)
             T_gt = T_gt_all[:n]
-            engines = [("recompute", RecomputeEngine(model, window=WINDOW, overlap=OVERLAP), False)]
-            labels = {"recompute": ("recompute (paper)", "fp32", 1)}
-            for cfg, batch in _configs(quick, preset):
-                _progress(f"{preset}: setting up {cfg.describe()}")
-                t0 = time.perf_counter()
-                engine = StreamingEngine(model, window=WINDOW, overlap=OVERLAP, precision=cfg, pair_batch=batch)
-                setup_s = time.perf_counter() - t0
-                key = f"{cfg.describe()}/{batch}"
-                label = cfg.describe() + (f" (compile {setup_s:.0f} s)" if cfg.compile else "")
-                engines.append((key, engine, batch > 1))
-                labels[key] = ("engine", label, engine.pair_batch)
-            _progress(f"{preset}: {len(engines)} methods in lockstep on {n} frames")
-            results = _lockstep(engines, frames)
-            del engines
-            if native_bf16() or not quick:
-                short = frames if native_bf16() else (frames[:WINDOW + STRIDE] if preset == "small"
-                                                      else frames[:3])  # emulated: ~100x slower
-                _progress(f"{preset}: bf16 on {short.shape[0]} frames")
-                engine = StreamingEngine(model, window=WINDOW, overlap=OVERLAP, precision=PrecisionConfig("bf16"),
-                                         pair_batch=1)
-                results["bf16/1"] = _alone(engine, short)
-                bound = not native_bf16() and short.shape[0] <= WINDOW
-                labels["bf16/1"] = ("engine", "bf16" + ("" if native_bf16() else " (emulated)")
-                                    + (": fps = encoder bound, 2 pairs" if bound else ""), 1)
-                del engine
-            base, ref = results["recompute"], results["fp32/1"]
-            _NOTES.append(f"{preset}: engine fp32 vs recompute, max |pose difference| over {n} frames: "
-                          f"{np.abs(ref['T'] - base['T']).max():.1e}")
-            t_ref = _t_rel(T_gt, ref["T"])
-            for key, res in results.items():
-                method, label, batch = labels[key]
-                t_rel = _t_rel(T_gt, res["T"]) if "T" in res else None
-                k = res["pose6"].shape[0]
-                rows.append({
-                    "preset": preset, "method": method, "precision": label, "pair_batch": batch,
-                    "frames": res["frames"], "fps": res["fps"], "speedup": res["fps"] / base["fps"],
-                    "encoder_ms_per_pair": res.get("encoder_ms", "-"), "head_ms_per_window": res["head_ms"],
-                    "max_push_ms": res.get("max_push_ms", "-"),
-                    "t_rel_%": "-" if t_rel is None else t_rel,
-                    "t_rel_change_%": "-" if t_rel is None or not t_ref else 100 * (t_rel - t_ref) / t_ref,
-                    "dpose6_rms_%": 100 * _rms(res["pose6"] - ref["pose6"][:k]) / _rms(ref["pose6"][:k]),
-                })
-            del model, frames, results, base, ref
-    _NOTES.append(f"torch threads: {torch.get_num_threads()}, OMP_WAIT_POLICY="
-                  f"{os.environ.get('OMP_WAIT_POLICY', 'unset')}; model untrained (seed 0)")
+            t_ref = ref = None
+            for threads in dict.fromkeys([threads0, 1]):
+                probes, results, labels = _run_set(model, frames, preset, quick, bf16_ok, threads)
+                base = results["recompute"]
+                if ref is None:
+                    ref = results["fp32/1"]
+                    t_ref = _t_rel(T_gt, ref["T"])
+                    _NOTES.append(f"{preset}: engine fp32 vs recompute, max |pose difference| over {n} frames: "
+                                  f"{np.abs(ref['T'] - base['T']).max():.1e}")
+                rows += _ceiling_rows(preset, threads, probes)
+                for key, res in results.items():
+                    method, label, batch = labels[key]
+                    t_rel = _t_rel(T_gt, res["T"])
+                    k = res["pose6"].shape[0]
+                    ceil = "-"
+                    if method == "engine":
+                        ceil = _ceiling_of(probes, "bf16" in label, batch if batch in (1, 8) else 8)
+                    rows.append({
+                        "preset": preset, "threads": threads, "method": method, "precision": label,
+                        "pair_batch": batch, "frames": res["frames"], "fps": res["fps"],
+                        "speedup": res["fps"] / base["fps"], "ceiling_fps": ceil,
+                        "of_ceiling": res["fps"] / ceil if method == "engine" else "-",
+                        "encoder_ms_per_pair": res.get("encoder_ms", "-"), "head_ms_per_window": res["head_ms"],
+                        "max_push_ms": res.get("max_push_ms", "-"),
+                        "t_rel_%": "-" if t_rel is None else t_rel,
+                        "t_rel_change_%": "-" if t_rel is None or not t_ref else 100 * (t_rel - t_ref) / t_ref,
+                        "dpose6_rms_%": 100 * _rms(res["pose6"] - ref["pose6"][:k]) / _rms(ref["pose6"][:k]),
+                    })
+                del probes, results
+            del model, frames, ref
+    load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    pick, why = auto_precision("cpu")
+    _NOTES.append(f"CPU flags: {machine_flags()}; auto picks {pick} here ({why})")
+    _NOTES.append(f"torch threads: {threads0} (and 1), OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}; "
+                  f"load average {load0:.1f} at the start, {load1:.1f} at the end (other processes share the "
+                  "cores); model untrained (seed 0)")
     return rows
 
 
 def summarize(rows: list[dict]) -> str:
-    """Markdown lines: the cache's speedup at fp32, the best paper-preset fps against the 25 fps target."""
+    """Markdown lines: the targets of the issue checked on this run's ratios."""
     lines = []
+    engines = [r for r in rows if r["method"] == "engine"]
     for preset in dict.fromkeys(r["preset"] for r in rows):
-        rs = [r for r in rows if r["preset"] == preset]
-        for fp32 in [r for r in rs if r["method"] == "engine" and r["precision"] == "fp32"]:
-            batch = fp32["pair_batch"]
-            how = "one pair per encoder call" if batch == 1 else f"up to {batch} pairs per call"
-            lines.append(f"- **{preset}**: cached engine vs recompute-every-window, fp32, window {WINDOW} / overlap "
-                         f"{OVERLAP}, {how}: **{fp32['speedup']:.2f}x** ({fp32['fps']:.1f} vs "
-                         f"{fp32['fps'] / fp32['speedup']:.1f} frames/s; the encoder alone would give "
-                         f"{(WINDOW - 1) / STRIDE:.2f}x).")
-        ok = [r for r in rs if r["method"] == "engine" and isinstance(r["t_rel_change_%"], float)
-              and abs(r["t_rel_change_%"]) <= 2.0]
-        if ok and preset == "paper":
-            best = max(ok, key=lambda r: r["fps"])
-            verdict = "meets" if best["fps"] >= TARGET_FPS else "misses"
-            lines.append(f"- paper preset, fastest setting with t_rel within 2 % of fp32: {best['precision']} "
-                         f"(pair batch {best['pair_batch']}), {best['fps']:.1f} frames/s: {verdict} the "
-                         f"{TARGET_FPS:g} fps target on this machine (encoder {best['encoder_ms_per_pair']:.0f} ms "
-                         "per pair).")
+        for threads in dict.fromkeys(r["threads"] for r in rows if r["preset"] == preset):
+            rs = [r for r in engines if r["preset"] == preset and r["threads"] == threads]
+            live = [r for r in rs if r["pair_batch"] == 1 and r["precision"].startswith("auto")]
+            for r in live:
+                verdict = "meets" if r["speedup"] >= 1.9 else "misses"
+                lines.append(f"- **{preset}**, {threads} thread(s), live source (pair batch 1), {r['precision']}: "
+                             f"**{r['speedup']:.2f}x** the paper's recompute ({r['fps']:.1f} vs "
+                             f"{r['fps'] / r['speedup']:.1f} frames/s): {verdict} the 1.9x target.")
+            ok = [r for r in rs if isinstance(r["t_rel_change_%"], float) and abs(r["t_rel_change_%"]) <= 2.0]
+            if ok:
+                best = max(ok, key=lambda r: r["fps"])
+                part = (f"fastest setting within 2 % t_rel of fp32: {best['precision']} (pair batch "
+                        f"{best['pair_batch']}), {best['fps']:.1f} frames/s = {best['of_ceiling']:.2f} of its "
+                        f"ceiling ({best['ceiling_fps']:.1f})")
+                if preset == "paper":
+                    part += f": {'meets' if best['fps'] >= TARGET_FPS else 'misses'} {TARGET_FPS:g} fps"
+                lines.append(f"- {preset}, {threads} thread(s): {part}.")
+            low = [r for r in rs if isinstance(r["of_ceiling"], float) and r["of_ceiling"] < 0.8]
+            if low:
+                lines.append(f"- {preset}, {threads} thread(s): below 0.8 of the ceiling: "
+                             + ", ".join(f"{r['precision']}/{r['pair_batch']} {r['of_ceiling']:.2f}" for r in low) + ".")
     lines += [f"- {n}" for n in _NOTES]
     return "\n".join(lines) + "\n"

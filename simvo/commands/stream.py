@@ -16,8 +16,8 @@ HELP = "real-time VO on a video file, image folder, Mid-Air trajectory, camera o
 DESCRIPTION = (
     "Read SOURCE frame by frame (a video file; an image folder; a Mid-Air climate folder with --trajectory, or "
     "<climate>/trajectory_XXXX; a camera index; or a udp:// rtsp:// http(s):// HLS stream), run the checkpoint's "
-    "model with the paper's overlapping sliding window - the same windows and poses as 'simvo evaluate', each "
-    "frame pair encoded once - and write one JSON line per frame (index, timestamp_s, position_xyz, quat_wxyz in "
+    "model with the paper's overlapping sliding window - the same windows as 'simvo evaluate' (and the same poses "
+    "with --precision fp32), each frame pair encoded once - and write one JSON line per frame (index, timestamp_s, position_xyz, quat_wxyz in "
     "the first camera's KITTI frame, the motion pose6 [theta_y, theta_x, theta_z, t_x, t_y, t_z]) to --out. Final "
     "poses come when the window owning them completes: in batches of window-overlap frames (15 with 30/15, up to "
     "14 frames = 0.56 s late at 25 fps); --emit provisional adds an immediate per-frame estimate. Live fps and "
@@ -47,10 +47,13 @@ def add_arguments(parser) -> None:
                         help="final: only final poses (identical to simvo evaluate); provisional: also an immediate "
                              "estimate of every new frame from its partial window (final=false), one extra head pass "
                              "per frame")
-    parser.add_argument("--precision", choices=PRECISIONS, default="fp32",
-                        help="fp32 (exact); bf16 autocast (fast only on CPUs with native bf16); int8 dynamic "
-                             "quantisation of the Linear/LSTM layers")
-    parser.add_argument("--channels-last", action="store_true", help="NHWC encoder weights and inputs")
+    parser.add_argument("--precision", choices=PRECISIONS, default="auto",
+                        help="auto (default): bf16 on CPUs with native bfloat16 (avx512_bf16/amx_bf16) and GPUs "
+                             "that support it, else fp32; fp32: exact, the poses of simvo evaluate; bf16: encoder, "
+                             "projections and head in bfloat16, recurrences fp32 (fast only with native bf16); "
+                             "int8: dynamic quantisation of the Linear layers")
+    parser.add_argument("--channels-last", action="store_true",
+                        help="NHWC encoder weights and inputs (GPU / --compile; the CPU kernels are always NHWC)")
     parser.add_argument("--compile", action="store_true", help="torch.compile the encoder (slow first frame)")
     parser.add_argument("--pair-batch", type=positive_int, default=8, metavar="N",
                         help="most frame pairs per encoder call when frames are already waiting (inference is "
@@ -70,7 +73,10 @@ def add_arguments(parser) -> None:
                         help="frame rate of an image folder (timestamps); videos and streams carry their own")
     parser.add_argument("--stats-interval", type=nonnegative_float, default=2.0, metavar="S",
                         help="seconds between live fps/latency lines on stderr (0: none)")
-    parser.add_argument("--threads", type=positive_int, default=None, metavar="N", help="torch CPU threads")
+    parser.add_argument("--threads", type=positive_int, default=None, metavar="N",
+                        help="torch CPU threads (default: one fewer than the CPUs this process may use, at least "
+                             "1: the reader thread decodes on the remaining one; on a 2-core machine one torch "
+                             "thread measured faster than two, see BENCHMARKS.md)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, auto")
 
 
@@ -84,6 +90,14 @@ def passive_openmp() -> None:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
+def default_threads() -> int:
+    """Torch threads when --threads is not given: the usable CPUs less one for the reader thread, at least 1."""
+    import os
+
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, cpus - 1)
+
+
 def run(args) -> int:
     passive_openmp()
     import torch
@@ -91,7 +105,7 @@ def run(args) -> int:
     from simvo.data.transforms import resize_rgb
     from simvo.evaluate import resolve_device
     from simvo.stream.engine import StreamingEngine, emission_note
-    from simvo.stream.precision import PrecisionConfig, precision_warnings
+    from simvo.stream.precision import PrecisionConfig, auto_precision, precision_warnings
     from simvo.stream.runner import run_stream
     from simvo.stream.sinks import RerunSink, open_pose_sink
     from simvo.stream.sources import open_source
@@ -100,8 +114,7 @@ def run(args) -> int:
     def log(msg: str) -> None:
         print(f"simvo stream: {msg}", file=sys.stderr, flush=True)
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    torch.set_num_threads(args.threads or default_threads())
     from simvo.inference import check_window
 
     check_window(args.window, args.overlap)
@@ -118,6 +131,9 @@ def run(args) -> int:
 
     engine = StreamingEngine(model, window=args.window, overlap=args.overlap, emit=args.emit, precision=cfg,
                              pair_batch=args.pair_batch)
+    if cfg.precision == "auto":
+        log(f"precision auto -> {engine.precision.precision} ({auto_precision(device)[1]})")
+    cfg = engine.precision
     sinks = [open_pose_sink(args.out)]
     if args.rerun is not None:
         sinks.append(RerunSink(args.rerun, recording_name=source.description))

@@ -273,6 +273,12 @@ class StreamingEngine(WindowedStream):
             which case up to this many are encoded together (the paper's encoder in bf16 runs
             ~1.7x faster per pair in batches of 8 than one by one on a 2-core Xeon). Pending
             pairs are always encoded before a window is predicted, so the poses do not depend on it.
+        head_threads: torch threads for the projections, recurrences and head (restored after
+            each window); None keeps the process's setting. The recurrences are chains of small
+            operations (per window 2 layers x 29 steps x ~8 ops for the paper preset) where
+            OpenMP's fork-join per op costs more than a second thread gains: on a 2-core Xeon
+            shared with other processes the paper head took ~130 ms per window on one thread and
+            ~760 ms on two (``simvo bench stream`` measures both thread counts).
 
     Attributes:
         precision: the resolved config (never ``auto``); ``requested_precision`` is what was asked.
@@ -281,8 +287,11 @@ class StreamingEngine(WindowedStream):
 
     def __init__(self, model: nn.Module, *, window: int = DEFAULT_WINDOW_FRAMES,
                  overlap: int = DEFAULT_OVERLAP_FRAMES, emit: EmitMode = "final",
-                 precision: PrecisionConfig | str = "fp32", pair_batch: int = 8):
+                 precision: PrecisionConfig | str = "fp32", pair_batch: int = 8, head_threads: int | None = 1):
         super().__init__(model, window=window, overlap=overlap, emit=emit)
+        if head_threads is not None and int(head_threads) < 1:
+            raise ConfigError(f"head_threads must be at least 1 (or None), got {head_threads}")
+        self.head_threads = None if head_threads is None else int(head_threads)
         requested = PrecisionConfig(precision) if isinstance(precision, str) else precision
         self.requested_precision = requested
         self.precision = requested.resolve(self.device)
@@ -367,12 +376,20 @@ class StreamingEngine(WindowedStream):
 
     def _predict(self, start, stop):
         self._encode_pending()
-        pairs = list(range(start, stop - 1))
-        self._project(pairs)
-        t0 = time.perf_counter()
-        pred = self.head_model.head(torch.stack([self._proj[i] for i in pairs]).unsqueeze(0)).float()
-        out = self._checked(pred, len(pairs))
-        self.timings_s["head"] += time.perf_counter() - t0
+        threads = torch.get_num_threads()
+        switch = self.head_threads is not None and self.head_threads != threads
+        if switch:
+            torch.set_num_threads(self.head_threads)
+        try:
+            pairs = list(range(start, stop - 1))
+            self._project(pairs)
+            t0 = time.perf_counter()
+            pred = self.head_model.head(torch.stack([self._proj[i] for i in pairs]).unsqueeze(0)).float()
+            out = self._checked(pred, len(pairs))
+            self.timings_s["head"] += time.perf_counter() - t0
+        finally:
+            if switch:
+                torch.set_num_threads(threads)
         return out
 
     def _evict(self, first_needed):
