@@ -269,9 +269,9 @@ def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Pa
         data: a folder holding the benchmark flight (generated there when empty); default: a
             temporary folder.
     """
-    from simvo.commands.stream import passive_openmp
+    from simvo.commands.stream import bounded_openmp_spin
 
-    passive_openmp()  # as simvo stream runs
+    bounded_openmp_spin()  # as simvo stream runs
     import torch
 
     from simvo.stream.precision import auto_precision, native_bf16
@@ -322,7 +322,8 @@ def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Pa
     load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     pick, why = auto_precision("cpu")
     _NOTES.append(f"CPU flags: {machine_flags()}; auto picks {pick} here ({why})")
-    _NOTES.append(f"torch threads: {threads0} (and 1), OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}; "
+    _NOTES.append(f"torch threads: {threads0} (and 1), OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}, "
+                  f"GOMP_SPINCOUNT={os.environ.get('GOMP_SPINCOUNT', 'unset')}; "
                   f"load average {load0:.1f} at the start, {load1:.1f} at the end (other processes share the "
                   "cores); model untrained (seed 0)")
     return rows

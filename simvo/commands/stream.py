@@ -80,14 +80,25 @@ def add_arguments(parser) -> None:
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, auto")
 
 
-def passive_openmp() -> None:
-    """Let idle OpenMP workers sleep instead of spinning (before torch is imported; an explicit
-    ``OMP_WAIT_POLICY`` wins). The reader thread and other processes then get the cores: on a
-    shared 2-core machine spinning workers made tiny models ~70x slower."""
+#: libgomp spin iterations before an idle OpenMP worker sleeps (see :func:`bounded_openmp_spin`).
+GOMP_SPIN_ITERATIONS = 100_000
+
+
+def bounded_openmp_spin() -> None:
+    """Let idle OpenMP workers spin briefly, then sleep (before torch is imported; an explicit
+    ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` wins).
+
+    Measured on a 2-core Xeon shared with other processes (``simvo bench stream``): with
+    ``OMP_WAIT_POLICY=PASSIVE`` (spin count 0, used before) every parallel region has to wake its
+    worker and the small preset's engine ran ~2.8x slower on two threads than with libgomp's
+    default spinning; ``GOMP_SPINCOUNT=100000`` (tens of microseconds) was as fast as the default
+    (300,000) and gives the core back sooner to the reader thread and other processes, which
+    spinning workers without a bound starved (tiny models ~70x slower).
+    """
     import os
 
-    if "torch" not in sys.modules:
-        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    if "torch" not in sys.modules and "OMP_WAIT_POLICY" not in os.environ:
+        os.environ.setdefault("GOMP_SPINCOUNT", str(GOMP_SPIN_ITERATIONS))
 
 
 def default_threads() -> int:
@@ -99,7 +110,7 @@ def default_threads() -> int:
 
 
 def run(args) -> int:
-    passive_openmp()
+    bounded_openmp_spin()
     import torch
 
     from simvo.data.transforms import resize_rgb
