@@ -26,11 +26,22 @@ In ``eval()`` mode the encoder is a fixed function of its frame pair, so each pa
 once when its second frame arrives. The first LSTM layer's input term ``W_ih x + b_ih + b_hh``
 (for both directions of SelfAttentionVO's bidirectional LSTM) depends only on the pair too and
 is computed once per pair, in one batch per window (the paper's 30,720 x 8,000 matrix is read
-once per window, not once per pair; in fp32 through oneDNN, see
-:func:`simvo.stream.precision.prepare_projection`). Only the recurrences, LSTM layers 2.., attention and the
-regression head run again per window, through the model's own :meth:`~simvo.models.VOModel.head`
-with its ``rnn`` swapped for :class:`ProjectedLSTM`. ``RecomputeEngine`` is the paper's method
-(the whole model on every window), kept as the benchmark baseline and as a second reference.
+once per window, not once per pair; see :func:`simvo.stream.precision.prepare_projection`).
+Only the recurrences, LSTM layers 2.., attention and the regression head run again per window,
+through the model's own :meth:`~simvo.models.VOModel.head` with its ``rnn`` swapped for
+:class:`~simvo.stream.lstm.ProjectedLSTM`. ``RecomputeEngine`` is the paper's method (the whole
+model on every window), kept as the benchmark baseline and as a second reference.
+
+Where the time went, and what changed (paper preset, 2-core Xeon with AMX, ``simvo bench
+stream``): the encoder ran under ``torch.autocast``, which converts every fp32 weight to bf16
+and oneDNN reorders it on every call, and BatchNorm ran as its own pass; the encoder now runs
+as prepacked, BatchNorm-folded, NHWC oneDNN kernels (:mod:`simvo.stream.kernels`). The same
+per-call conversion of the 983 MB layer-1 projection made the bf16 head slower than fp32; its
+weights are now converted once. ``nn.LSTM``'s second layer took ~530 ms per window in fp32; every
+layer now runs as one projection over the window plus a float32 recurrence. The recurrences are
+~460 small operations per window, each a fork-join of OpenMP workers: they run on one thread
+(``head_threads``), and ``simvo stream`` lets idle workers spin briefly instead of sleeping
+(``OMP_WAIT_POLICY=PASSIVE`` made two-thread inference ~2.8x slower).
 """
 
 from __future__ import annotations
