@@ -49,7 +49,8 @@ def add_arguments(parser) -> None:
                              "per frame")
     parser.add_argument("--precision", choices=PRECISIONS, default="auto",
                         help="auto (default): bf16 on CPUs with native bfloat16 (avx512_bf16/amx_bf16) and GPUs "
-                             "that support it, else fp32; fp32: exact, the poses of simvo evaluate; bf16: encoder, "
+                             "that support it, else int8 on CPUs with VNNI/AMX int8, else fp32 (the pick is logged); "
+                             "fp32: exact, the poses of simvo evaluate; bf16: encoder, "
                              "projections and head in bfloat16, recurrences fp32 (fast only with native bf16); "
                              "int8: dynamic quantisation of the Linear layers")
     parser.add_argument("--channels-last", action="store_true",

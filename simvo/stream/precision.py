@@ -27,19 +27,23 @@ option          what changes                                exact?
                 first call compiles for tens of seconds)
 ==============  ==========================================  ==================================
 
-``auto`` is decided from the device's capabilities, once per process (no file cache: the rule is
-a function of the CPU flags and the torch build, which cannot change while it runs):
+``auto`` is decided from the device's capabilities, once per engine (no file cache: the rule is
+a function of the CPU flags and the torch build, which cannot change while a process runs, and
+timing at start-up on a shared machine would make the pick depend on the neighbours' load):
 
 * CUDA: ``bf16`` where ``torch.cuda.is_bf16_supported()``, else ``fp32`` (not measured here: no
   GPU was lent when this was written).
 * CPU with native bfloat16 (``avx512_bf16`` or ``amx_bf16``) and oneDNN's bf16 kernels:
-  ``bf16``. On the 2-core Xeon with AMX that ``simvo bench stream`` ran on, bf16 was the fastest
-  setting for both presets and its t_rel change stayed within the bench's 2 % rule (the
-  ``auto`` row there checks this on every run and says so if it fails).
-* any other CPU: ``fp32``. Without native bf16 oneDNN emulates bf16 tens of times slower than
-  fp32; dynamic int8 gained 8 % on the paper preset on an AVX2-only AMD EPYC (the head's
-  projections only) before the fp32 head got prepacked kernels, too little to give up an exact
-  result by default.
+  ``bf16``. Measured (``simvo bench stream``, 2-core Xeon with AMX, one run): paper preset 42.7
+  frames/s at pair batch 1 against 12.8 for fp32 and 14.1 for int8 (batch 8), small preset 1,171
+  against 735 (fp32) and 800 (int8) at batch 8; t_rel changed by 0.008 % (paper) and 0.10 %
+  (small), inside the bench's 2 % rule.
+* CPU with int8 dot products (``avx512_vnni``, ``avx_vnni`` or ``amx_int8``) but no native
+  bf16: ``int8``, faster than fp32 on the same Xeon (1.2x paper, 1.1x small at batch 8) with
+  t_rel changes of 0.014 % and 0.007 %.
+* any other CPU (AVX2 only): ``fp32``. bf16 is emulated there, tens of times slower than fp32;
+  int8 gained only 8 % on an AVX2-only AMD EPYC before the fp32 path got its prepacked kernels,
+  not measured since, too little to give up an exact result by default.
 
 Static int8 of the convolutions (PT2E with ``X86InductorQuantizer``) is not offered: in torch 2.13
 ``torch.ao.quantization.quantize_pt2e`` has moved to the separate ``torchao`` package, which is
@@ -163,7 +167,9 @@ def auto_precision(device="cpu", *, flags: frozenset[str] | None = None,
 
     if native_bf16(flags) and (flags is not None or onednn_kernels(torch.bfloat16)):
         return "bf16", "the CPU has native bfloat16 (avx512_bf16/amx_bf16): fastest within the 2 % t_rel rule"
-    return "fp32", "no native bfloat16 on this CPU: bf16 would be emulated; fp32 is exact"
+    if native_int8_dot(flags) and (flags is not None or torch.backends.quantized.supported_engines != ["none"]):
+        return "int8", "the CPU has int8 dot products (VNNI/AMX) but no native bfloat16: int8 is faster than fp32"
+    return "fp32", "no native bfloat16 or int8 dot products on this CPU: fp32 (exact)"
 
 
 def precision_warnings(cfg: PrecisionConfig) -> list[str]:
