@@ -47,7 +47,11 @@ timing at start-up on a shared machine would make the pick depend on the neighbo
 
 Static int8 of the convolutions (PT2E with ``X86InductorQuantizer``) is not offered: in torch 2.13
 ``torch.ao.quantization.quantize_pt2e`` has moved to the separate ``torchao`` package, which is
-not a dependency of simvo.
+not a dependency of simvo. Tried once from an unpacked torchao 0.18.0 wheel (not installed; the
+paper encoder exported, default x86 config, calibrated on 20 rendered pairs, inductor with
+freezing; same Xeon, one run): 70 ms per pair at batch 1 (prepacked fp32 56, bf16 11) and 10.9
+at batch 8 (bf16 7.9), with a 31 % relative feature error against fp32 (bf16: 0.7 %). On a CPU
+with AMX-BF16 it is slower and much less exact than bf16; it might pay on VNNI-only CPUs.
 """
 
 from __future__ import annotations
