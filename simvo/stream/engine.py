@@ -281,15 +281,15 @@ class StreamingEngine(WindowedStream):
             the resolved config is :attr:`precision`.
         pair_batch: most pairs per encoder call. A pair is encoded as soon as its frame arrives
             unless :meth:`push` is told that more frames are queued (the stream is behind), in
-            which case up to this many are encoded together (the paper's encoder in bf16 runs
-            ~1.7x faster per pair in batches of 8 than one by one on a 2-core Xeon). Pending
-            pairs are always encoded before a window is predicted, so the poses do not depend on it.
+            which case up to this many are encoded together (bf16, 2-core Xeon, batch 8 against
+            1: paper encoder 11.0 vs 13.2 ms per pair, small 0.52 vs 1.24). Pending pairs are
+            always encoded before a window is predicted, so the poses do not depend on it.
         head_threads: torch threads for the projections, recurrences and head (restored after
             each window); None keeps the process's setting. The recurrences are chains of small
             operations (per window 2 layers x 29 steps x ~8 ops for the paper preset) where
             OpenMP's fork-join per op costs more than a second thread gains: on a 2-core Xeon
-            shared with other processes the paper head took ~130 ms per window on one thread and
-            ~760 ms on two (``simvo bench stream`` measures both thread counts).
+            shared with other processes (load ~3) the paper head took ~130 ms per window on one
+            thread and ~760 ms on two, measured once with libgomp's default spinning.
 
     Attributes:
         precision: the resolved config (never ``auto``); ``requested_precision`` is what was asked.
