@@ -117,7 +117,7 @@ def run(args) -> int:
     from simvo.data.transforms import resize_rgb
     from simvo.evaluate import resolve_device
     from simvo.stream.engine import StreamingEngine, emission_note
-    from simvo.stream.precision import PrecisionConfig, auto_precision, precision_warnings
+    from simvo.stream.precision import PrecisionConfig, precision_warnings
     from simvo.stream.runner import run_stream
     from simvo.stream.sinks import RerunSink, open_pose_sink
     from simvo.stream.sources import open_source
@@ -143,15 +143,17 @@ def run(args) -> int:
 
     engine = StreamingEngine(model, window=args.window, overlap=args.overlap, emit=args.emit, precision=cfg,
                              pair_batch=args.pair_batch)
-    if cfg.precision == "auto":
-        log(f"precision auto -> {engine.precision.precision} ({auto_precision(device)[1]})")
-    cfg = engine.precision
     sinks = [open_pose_sink(args.out)]
     if args.rerun is not None:
         sinks.append(RerunSink(args.rerun, recording_name=source.description))
     log(f"{source.description} -> {sinks[0].description}; {type(model).__name__} ({meta.preset.name}, {w}x{h}), "
         f"window {args.window} / overlap {args.overlap}, {cfg.describe()}, emit {args.emit}")
     log(emission_note(args.window, args.overlap, source.rate_hz or 25.0))
+    if cfg.precision == "auto":
+        from simvo.stream.precision import auto_precision
+
+        log(f"precision auto -> {engine.precision.describe()} ({auto_precision(device)[1]})")
+        cfg = engine.precision
     for note in precision_warnings(cfg):
         log(f"note: {note}")
     try:
