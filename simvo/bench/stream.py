@@ -54,6 +54,7 @@ WINDOW, OVERLAP = 30, 15
 STRIDE = WINDOW - OVERLAP
 TARGET_FPS = 25.0
 _NOTES: list[str] = []
+_HEADER: list[str] = []
 
 
 def _flight(folder: Path) -> tuple[list[Path], np.ndarray]:
@@ -320,13 +321,19 @@ def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Pa
                 del probes, results
             del model, frames, ref
     load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    _HEADER.clear()
     pick, why = auto_precision("cpu")
-    _NOTES.append(f"CPU flags: {machine_flags()}; auto picks {pick} here ({why})")
-    _NOTES.append(f"torch threads: {threads0} (and 1), OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}, "
+    _HEADER.append(f"- CPU flags: {machine_flags()}; `--precision auto` picks **{pick}** here ({why})")
+    _HEADER.append(f"- torch threads: {threads0} (and 1), OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}, "
                   f"GOMP_SPINCOUNT={os.environ.get('GOMP_SPINCOUNT', 'unset')}; "
                   f"load average {load0:.1f} at the start, {load1:.1f} at the end (other processes share the "
                   "cores); model untrained (seed 0)")
     return rows
+
+
+def preamble() -> str:
+    """Markdown lines for the section header: the CPU flags, the auto pick, threads and load of the last run."""
+    return "\n".join(_HEADER) + "\n" if _HEADER else ""
 
 
 def summarize(rows: list[dict]) -> str:

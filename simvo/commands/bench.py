@@ -35,7 +35,8 @@ def run(args) -> int:
     fn = getattr(mod, fn_name)
     rows = fn(quick=args.quick) if "quick" in fn.__code__.co_varnames else fn()
     notes = getattr(mod, "__doc__", "") or ""
-    body = markdown_table(rows)
+    preamble = getattr(mod, "preamble", None)  # lines under the machine line, e.g. CPU flags
+    body = (preamble() + "\n" if preamble is not None else "") + markdown_table(rows)
     summary = getattr(mod, "summarize", None)
     if summary is not None:
         body += "\n" + summary(rows)
