@@ -16,8 +16,8 @@ HELP = "real-time VO on a video file, image folder, Mid-Air trajectory, camera o
 DESCRIPTION = (
     "Read SOURCE frame by frame (a video file; an image folder; a Mid-Air climate folder with --trajectory, or "
     "<climate>/trajectory_XXXX; a camera index; or a udp:// rtsp:// http(s):// HLS stream), run the checkpoint's "
-    "model with the paper's overlapping sliding window - the same windows and poses as 'simvo evaluate', each "
-    "frame pair encoded once - and write one JSON line per frame (index, timestamp_s, position_xyz, quat_wxyz in "
+    "model with the paper's overlapping sliding window - the same windows as 'simvo evaluate' (and the same poses "
+    "with --precision fp32), each frame pair encoded once - and write one JSON line per frame (index, timestamp_s, position_xyz, quat_wxyz in "
     "the first camera's KITTI frame, the motion pose6 [theta_y, theta_x, theta_z, t_x, t_y, t_z]) to --out. Final "
     "poses come when the window owning them completes: in batches of window-overlap frames (15 with 30/15, up to "
     "14 frames = 0.56 s late at 25 fps); --emit provisional adds an immediate per-frame estimate. Live fps and "
@@ -52,10 +52,14 @@ def add_arguments(parser) -> None:
                         help="final: only final poses (identical to simvo evaluate); provisional: also an immediate "
                              "estimate of every new frame from its partial window (final=false), one extra head pass "
                              "per frame")
-    parser.add_argument("--precision", choices=PRECISIONS, default="fp32",
-                        help="fp32 (exact); bf16 autocast (fast only on CPUs with native bf16); int8 dynamic "
-                             "quantisation of the Linear/LSTM layers")
-    parser.add_argument("--channels-last", action="store_true", help="NHWC encoder weights and inputs")
+    parser.add_argument("--precision", choices=PRECISIONS, default="auto",
+                        help="auto (default): bf16 on CPUs with native bfloat16 (avx512_bf16/amx_bf16) and GPUs "
+                             "that support it, else int8 on CPUs with VNNI/AMX int8, else fp32 (the pick is logged); "
+                             "fp32: exact, the poses of simvo evaluate; bf16: encoder, "
+                             "projections and head in bfloat16, recurrences fp32 (fast only with native bf16); "
+                             "int8: dynamic quantisation of the Linear layers")
+    parser.add_argument("--channels-last", action="store_true",
+                        help="NHWC encoder weights and inputs (GPU / --compile; the CPU kernels are always NHWC)")
     parser.add_argument("--compile", action="store_true", help="torch.compile the encoder (slow first frame)")
     parser.add_argument("--pair-batch", type=positive_int, default=8, metavar="N",
                         help="most frame pairs per encoder call when frames are already waiting (inference is "
@@ -75,22 +79,44 @@ def add_arguments(parser) -> None:
                         help="frame rate of an image folder (timestamps); videos and streams carry their own")
     parser.add_argument("--stats-interval", type=nonnegative_float, default=2.0, metavar="S",
                         help="seconds between live fps/latency lines on stderr (0: none)")
-    parser.add_argument("--threads", type=positive_int, default=None, metavar="N", help="torch CPU threads")
+    parser.add_argument("--threads", type=positive_int, default=None, metavar="N",
+                        help="torch CPU threads (default: one fewer than the CPUs this process may use, at least "
+                             "1: the reader thread decodes on the remaining one; on a 2-core machine one torch "
+                             "thread measured faster than two, see BENCHMARKS.md)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, auto")
 
 
-def passive_openmp() -> None:
-    """Let idle OpenMP workers sleep instead of spinning (before torch is imported; an explicit
-    ``OMP_WAIT_POLICY`` wins). The reader thread and other processes then get the cores: on a
-    shared 2-core machine spinning workers made tiny models ~70x slower."""
+#: libgomp spin iterations before an idle OpenMP worker sleeps (see :func:`bounded_openmp_spin`).
+GOMP_SPIN_ITERATIONS = 100_000
+
+
+def bounded_openmp_spin() -> None:
+    """Let idle OpenMP workers spin briefly, then sleep (before torch is imported; an explicit
+    ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` wins).
+
+    Measured on a 2-core Xeon shared with other processes (``simvo bench stream``): with
+    ``OMP_WAIT_POLICY=PASSIVE`` (spin count 0, used before) every parallel region has to wake its
+    worker and the small preset's engine ran ~2.8x slower on two threads than with libgomp's
+    default spinning; ``GOMP_SPINCOUNT=100000`` (tens of microseconds) was as fast as the default
+    (300,000) and gives the core back sooner to the reader thread and other processes, which
+    spinning workers without a bound starved (tiny models ~70x slower).
+    """
     import os
 
-    if "torch" not in sys.modules:
-        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    if "torch" not in sys.modules and "OMP_WAIT_POLICY" not in os.environ:
+        os.environ.setdefault("GOMP_SPINCOUNT", str(GOMP_SPIN_ITERATIONS))
+
+
+def default_threads() -> int:
+    """Torch threads when --threads is not given: the usable CPUs less one for the reader thread, at least 1."""
+    import os
+
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, cpus - 1)
 
 
 def run(args) -> int:
-    passive_openmp()
+    bounded_openmp_spin()
     import torch
 
     from simvo.data.transforms import resize_rgb
@@ -106,8 +132,7 @@ def run(args) -> int:
     def log(msg: str) -> None:
         print(f"simvo stream: {msg}", file=sys.stderr, flush=True)
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    torch.set_num_threads(args.threads or default_threads())
     from simvo.inference import check_window
 
     check_window(args.window, args.overlap)
@@ -140,6 +165,11 @@ def run(args) -> int:
     log(f"{source.description} -> {sinks[0].description}; {type(model).__name__} ({meta.preset.name}, {w}x{h}), "
         f"window {args.window} / overlap {args.overlap}, {cfg.describe()}, emit {args.emit}")
     log(emission_note(args.window, args.overlap, source.rate_hz or 25.0))
+    if cfg.precision == "auto":
+        from simvo.stream.precision import auto_precision
+
+        log(f"precision auto -> {engine.precision.describe()} ({auto_precision(device)[1]})")
+        cfg = engine.precision
     for note in precision_warnings(cfg):
         log(f"note: {note}")
     try:
