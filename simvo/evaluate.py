@@ -23,6 +23,11 @@ Output folder::
     plots/<trajectory>_{top,side,drift,error}.png   plots/drift_per_length.png
     rerun/<trajectory>.rrd                           (with rerun=True)
 
+4. with ``motion_clip_frames`` set, every model also runs on motion-diagnostic clips cut from the
+   (truncated) trajectories: static, reversed and stride-2 clips
+   (:mod:`simvo.inference.diagnostics`, figures defined in :mod:`simvo.metrics.motion_diagnostics`),
+   scored beside the zero-motion and mean-motion predictors (``motion_diagnostics`` below).
+
 Evaluation document (``metrics.json``)::
 
     format "simvo-evaluation", version 1, settings {...}, notes [...],
@@ -33,6 +38,9 @@ Evaluation document (``metrics.json``)::
                                rpe_rot_deg, num_trajectories, num_trajectories_with_drift},
                         per_length: {"100": {num_segments, t_rel_percent, r_rel_deg_per_100m} | null, ...},
                         pooled: {num_segments, t_rel_percent, r_rel_deg_per_100m}}}
+
+    motion_diagnostics: {settings, clips [{trajectory, start_frame}], estimators {name: figures}, note?}
+                        (absent when motion_clip_frames is None)
 
 ``mean`` is the plain mean over trajectories (those without a drift figure are left out of the
 drift means); ``per_length`` and ``pooled`` average every segment of every trajectory.
@@ -82,6 +90,8 @@ class EvaluateOptions:
         batch_windows: windows per forward pass.
         device: "auto" (CUDA if available), "cpu", "cuda", ...
         seed: seeds the corruptions.
+        motion_clip_frames: frames per motion-diagnostic clip (None: no diagnostics).
+        motion_clips_per_trajectory: diagnostic clips cut from each trajectory.
     """
 
     window_frames: int = 30
@@ -101,6 +111,8 @@ class EvaluateOptions:
     batch_windows: int = 8
     device: str = "auto"
     seed: int = 0
+    motion_clip_frames: int | None = 60
+    motion_clips_per_trajectory: int = 3
 
     def check(self) -> None:
         from simvo.inference import check_window
@@ -117,6 +129,10 @@ class EvaluateOptions:
             raise ConfigError(f"segment lengths must be positive metres, got {self.lengths_m}")
         if self.max_length_m is not None and not self.max_length_m > 0:
             raise ConfigError(f"max length must be positive metres or None, got {self.max_length_m}")
+        if self.motion_clip_frames is not None and self.motion_clip_frames < 2:
+            raise ConfigError(f"motion clips need at least 2 frames, got {self.motion_clip_frames}")
+        if self.motion_clips_per_trajectory < 1:
+            raise ConfigError(f"motion clips per trajectory must be at least 1, got {self.motion_clips_per_trajectory}")
 
 
 def slugify(name: str) -> str:
@@ -331,6 +347,18 @@ def _estimate_models(models: list[LoadedModel], seq: EvalSequence, corruptions, 
     return out
 
 
+def _motion_diagnostics(models: list[LoadedModel], sequences: list[EvalSequence], opts: EvaluateOptions, device,
+                        log) -> dict:
+    """The motion-diagnostics section of the evaluation document (module docstring, step 4)."""
+    from simvo.inference.diagnostics import ClipSource, DiagnosticsOptions, motion_diagnostics
+
+    dopts = DiagnosticsOptions(clip_frames=opts.motion_clip_frames, clips_per_trajectory=opts.motion_clips_per_trajectory,
+                               window_frames=opts.window_frames, overlap_frames=opts.overlap_frames,
+                               batch_windows=opts.batch_windows)
+    sources = [ClipSource(s.name, s.image_paths, s.gt.as_matrices()) for s in sequences]
+    return motion_diagnostics(models, sources, dopts, device=device, log=log)
+
+
 def _check_out_dir(out: Path) -> None:
     if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "metrics.json").is_file())):
         raise ConfigError(f"{out} exists and is not an earlier evaluation output (no metrics.json); "
@@ -401,6 +429,7 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
 
     figures: dict[str, dict[str, str]] = {}
     traj_slugs: set[str] = set()
+    evaluated: list[EvalSequence] = []
     with atomic_dir(out) as tmp:
         for k, full in enumerate(sequences):
             seq = truncate_sequence(full, opts.max_length_m)
@@ -436,6 +465,7 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
             if opts.rerun:
                 entry["rerun"] = f"rerun/{slug}.rrd"
             doc["trajectories"].append(entry)
+            evaluated.append(seq)
         if not doc["trajectories"]:
             raise TrajectoryError(f"{data}: no trajectory with at least 2 frames to evaluate")
         for name, est in estimators.items():
@@ -447,6 +477,8 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
                    f"{','.join(f'{longest_m * f:.2g}' for f in (0.2, 0.4, 0.6, 0.8))}")
             notes.append(msg)
             log(f"note: {msg}")
+        if opts.motion_clip_frames is not None:
+            doc["motion_diagnostics"] = _motion_diagnostics(models, evaluated, opts, device, log)
         write_overall_outputs(tmp, doc, figures, plots=opts.plots)
     log(f"wrote {out}/report.md and {out}/metrics.json")
     return doc

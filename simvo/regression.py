@@ -8,6 +8,12 @@ The test flights come from ``model/ci/recipe.yaml`` (its ``test`` split, re-rend
 fixed seeds every time, so a change to the scene or renderer shows up here). The checkpoints
 are ``model/ci/{selfattention,deepvo}_small.pt``. The CI flights are short (about 30-60 m), so
 the drift metric uses lengths of 5-25 m instead of KITTI's 100-800 m (stated in the goldens).
+
+The motion diagnostics (issue 14: static, reversed and stride-2 clips cut from the test flights,
+:mod:`simvo.metrics.motion_diagnostics`) of both checkpoints and of the zero-motion and
+mean-motion predictors are measured and printed too (:func:`motion_figures`), and ``--update``
+stores them in the goldens under ``motion_diagnostics``; they are not gated yet (the current
+checkpoints are known to replay their prior).
 """
 
 from __future__ import annotations
@@ -27,6 +33,14 @@ GOLDENS = CI_DIR / "goldens.json"
 CHECKPOINTS = {"SelfAttentionVO": CI_DIR / "selfattention_small.pt", "DeepVO": CI_DIR / "deepvo_small.pt"}
 LENGTHS_M = (5.0, 10.0, 15.0, 20.0, 25.0)
 METRICS = ("t_rel_percent", "r_rel_deg_per_100m", "ate_trans_m")
+#: Motion-diagnostic clips: 60 frames, 3 per test flight (12 clips of each kind on the 4 test flights).
+MOTION_CLIP_FRAMES = 60
+MOTION_CLIPS_PER_TRAJECTORY = 3
+#: The diagnostics figures reported (see simvo.metrics.motion_diagnostics).
+MOTION_FIGURES = ("moving_pred_trans_m", "moving_true_trans_m", "static_pred_trans_m", "static_fraction",
+                  "reversed_corr_translation", "reversed_corr_rotation", "reversed_pred_forward_m",
+                  "reversed_true_forward_m", "stride2_pred_trans_m", "stride2_ratio", "stride2_true_ratio")
+_NAMES = {"selfattention": "SelfAttentionVO", "deepvo": "DeepVO"}
 #: Allowed regression before the test fails: relative to the golden, plus an absolute floor
 #: (the same renders and weights reproduce the goldens to float precision on one machine; the
 #: tolerance absorbs BLAS and Mesa differences between machines).
@@ -50,20 +64,43 @@ def render_test_flights(out_root: Path, climates: tuple[str, ...] | None = None)
     return Path(out_root) / "test"
 
 
-def measure(data_dir: Path, out_dir: Path) -> dict:
-    """Evaluate the committed checkpoints and baselines on ``data_dir``; returns estimator -> mean metrics."""
+def evaluate_checkpoints(data_dir: Path, out_dir: Path) -> dict:
+    """Evaluate the committed checkpoints and the zero-motion baseline on ``data_dir``, motion diagnostics
+    included; returns the evaluation document (:mod:`simvo.evaluate`)."""
     from simvo.evaluate import EvaluateOptions, evaluate
 
     missing = [str(p) for p in CHECKPOINTS.values() if not p.is_file()]
     if missing:
         raise ConfigError(f"CI checkpoints missing: {', '.join(missing)} (see model/ci/README.md to train them)")
-    opts = EvaluateOptions(lengths_m=LENGTHS_M, baselines=("zero",), plots=False, max_length_m=None, seed=0)
-    doc = evaluate([str(CHECKPOINTS["SelfAttentionVO"]), str(CHECKPOINTS["DeepVO"])], data_dir, out_dir, opts)
-    names = {"selfattention": "SelfAttentionVO", "deepvo": "DeepVO"}
+    opts = EvaluateOptions(lengths_m=LENGTHS_M, baselines=("zero",), plots=False, max_length_m=None, seed=0,
+                           motion_clip_frames=MOTION_CLIP_FRAMES,
+                           motion_clips_per_trajectory=MOTION_CLIPS_PER_TRAJECTORY)
+    return evaluate([str(CHECKPOINTS["SelfAttentionVO"]), str(CHECKPOINTS["DeepVO"])], data_dir, out_dir, opts)
+
+
+def motion_figures(doc: dict) -> dict:
+    """``estimator -> {figure: value}`` (:data:`MOTION_FIGURES`) of the motion diagnostics of an evaluation
+    document: SelfAttentionVO, DeepVO, zero motion, mean motion."""
+    diag = doc.get("motion_diagnostics") or {}
+    if not diag.get("estimators"):
+        raise ConfigError(f"no motion diagnostics measured: {diag.get('note', 'the evaluation ran without them')}")
+    out = {}
+    for name, fig in diag["estimators"].items():
+        est = doc["estimators"].get(name)
+        key = _NAMES.get(est["model_kind"], name) if est is not None and est["kind"] == "model" else name
+        out[key] = {k: fig[k] for k in MOTION_FIGURES}
+    return out
+
+
+def measure(data_dir: Path, out_dir: Path, doc: dict | None = None) -> dict:
+    """Estimator -> mean metrics of the committed checkpoints and zero motion on ``data_dir`` (evaluated
+    here unless ``doc``, an evaluation document of :func:`evaluate_checkpoints`, is given)."""
+    if doc is None:
+        doc = evaluate_checkpoints(data_dir, out_dir)
     out = {}
     for name, est in doc["estimators"].items():
         if est["kind"] == "model":
-            key = names[est["model_kind"]]
+            key = _NAMES[est["model_kind"]]
         elif est["kind"] == "baseline-zero":
             key = "zero motion"
         else:
@@ -106,6 +143,14 @@ def compare(measured: dict, goldens: dict) -> list[str]:
     return problems
 
 
+def motion_report(motion: dict) -> str:
+    """The motion diagnostics as printed by ``python -m simvo.regression`` (a markdown table, not gated)."""
+    from simvo.metrics.motion_diagnostics import diagnostics_table
+
+    return (f"motion diagnostics ({MOTION_CLIPS_PER_TRAJECTORY} clips of {MOTION_CLIP_FRAMES} frames per test flight; "
+            "reported, not gated):\n" + diagnostics_table(motion))
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m simvo.regression", description=__doc__.splitlines()[0])
     p.add_argument("--update", action="store_true", help="rewrite model/ci/goldens.json with the measured figures")
@@ -114,12 +159,17 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         data = render_test_flights(Path(tmp) / "data")
-        measured = measure(data, Path(tmp) / "eval")
+        evaluation = evaluate_checkpoints(data, Path(tmp) / "eval")
+        measured = measure(data, Path(tmp) / "eval", evaluation)
+        motion = motion_figures(evaluation)
         checksums = groundtruth_checksums(data)
     print(json.dumps(measured, indent=2))
+    print(motion_report(motion))
     if args.update:
         doc = {"recipe": str(RECIPE.relative_to(CI_DIR.parents[1])), "split": "test", "lengths_m": list(LENGTHS_M),
                "tolerance_rel": TOLERANCE_REL, "tolerance_abs": TOLERANCE_ABS, "metrics": measured,
+               "motion_diagnostics": {"clip_frames": MOTION_CLIP_FRAMES,
+                                      "clips_per_trajectory": MOTION_CLIPS_PER_TRAJECTORY, "figures": motion},
                "groundtruth_checksums": checksums}
         atomic_write_text(GOLDENS, json.dumps(doc, indent=2) + "\n")
         print(f"wrote {GOLDENS}")

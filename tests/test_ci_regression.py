@@ -8,6 +8,7 @@ model/ci/{selfattention,deepvo}_small.pt and compares with model/ci/goldens.json
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -20,8 +21,13 @@ def rendered(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def measured(rendered, tmp_path_factory):
-    return regression.measure(rendered, tmp_path_factory.mktemp("ci_eval") / "eval")
+def evaluation(rendered, tmp_path_factory):
+    return regression.evaluate_checkpoints(rendered, tmp_path_factory.mktemp("ci_eval") / "eval")
+
+
+@pytest.fixture(scope="module")
+def measured(rendered, evaluation):
+    return regression.measure(rendered, None, evaluation)
 
 
 @pytest.fixture(scope="module")
@@ -55,3 +61,24 @@ def test_compare_flags_a_regression(goldens):
     worse["DeepVO"]["t_rel_percent"] = goldens["metrics"]["DeepVO"]["t_rel_percent"] * 1.5 + 1.0
     problems = regression.compare(worse, goldens)
     assert len(problems) == 1 and "DeepVO t_rel_percent" in problems[0]
+
+
+def test_motion_diagnostics_are_reported_beside_the_reference_predictors(evaluation):
+    """Issue 14's figures for both checkpoints, zero motion and mean motion (reported, not gated: the
+    current checkpoints replay their prior, model/ci/README.md). The reference predictors' figures are
+    exact: the mean-motion predictor predicts the same motion on static clips as on moving ones."""
+    motion = regression.motion_figures(evaluation)
+    assert list(motion) == ["SelfAttentionVO", "DeepVO", "zero motion", "mean motion"]
+    assert evaluation["motion_diagnostics"]["estimators"]["zero motion"]["num_clips"] == 12
+    for name, fig in motion.items():
+        assert set(fig) == set(regression.MOTION_FIGURES), name
+    for name in ("SelfAttentionVO", "DeepVO"):
+        assert all(v is not None and math.isfinite(v) for v in motion[name].values()), (name, motion[name])
+    assert motion["zero motion"]["static_fraction"] is None and motion["zero motion"]["stride2_ratio"] == 0.0
+    assert motion["mean motion"]["static_fraction"] == pytest.approx(1.0, abs=1e-12)
+    # the test flights fly forward, so reversed clips fly backward and the mean motion points the wrong way
+    assert motion["mean motion"]["reversed_true_forward_m"] < 0 < motion["mean motion"]["reversed_pred_forward_m"]
+    assert motion["mean motion"]["reversed_corr_translation"] < 0
+    # the truth doubles on stride-2 clips (smooth flights): what a model that reads motion must match
+    assert 1.9 < motion["mean motion"]["stride2_true_ratio"] <= 2.0
+    assert "| mean motion |" in regression.motion_report(motion)

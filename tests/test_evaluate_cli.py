@@ -183,3 +183,30 @@ def test_rerunning_replaces_an_earlier_output(tmp_path, tiny):
     assert run_cli("--data", data, "--out", out, "--baselines", "zero", "--no-plots", "--lengths", "0.2") == 0
     doc = json.loads((out / "metrics.json").read_text())
     assert list(doc["estimators"]) == ["zero motion"] and not (out / "stale.txt").exists()
+
+
+def test_evaluate_reports_motion_diagnostics_per_model(tmp_path, tiny):
+    """Static / reversed / stride-2 clips of 5 frames from both flights (20 and 12 frames: one clip each),
+    every model beside the zero-motion and mean-motion predictors, in metrics.json and report.md."""
+    data, ckpts = tiny
+    out = tmp_path / "out"
+    assert run_cli("--checkpoint", ckpts[0], "--checkpoint", ckpts[1], "--data", data, "--out", out, "--window", 4,
+                   "--overlap", 1, "--lengths", "0.2", "--baselines", "none", "--no-plots", "--motion-clips", 5,
+                   "--motion-clips-per-trajectory", 1) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    diag = doc["motion_diagnostics"]
+    assert diag["settings"]["clip_frames"] == 5 and diag["settings"]["window_frames"] == 4
+    # 20 frames: edge min(25, (20 - 9) // 2) = 5, start 5 + (6 - 5) // 2 = 5; 12 frames: edge 1, start 1
+    assert diag["clips"] == [{"trajectory": "Synth/foggy/trajectory_2000", "start_frame": 1},
+                             {"trajectory": "Synth/sunny/trajectory_0000", "start_frame": 5}]
+    assert list(diag["estimators"]) == ["SelfAttentionVO", "DeepVO", "zero motion", "mean motion"]
+    for fig in diag["estimators"].values():
+        assert fig["num_clips"] == 2 and fig["num_pairs"] == 8
+    assert diag["estimators"]["zero motion"]["stride2_ratio"] == 0.0
+    assert diag["estimators"]["mean motion"]["static_fraction"] == pytest.approx(1.0)
+    report = (out / "report.md").read_text()
+    assert "## Motion diagnostics" in report and "### SelfAttentionVO" in report and "### DeepVO" in report
+    assert report.count("| mean motion |") == 2
+    assert run_cli("--data", data, "--out", tmp_path / "none", "--baselines", "zero", "--no-plots", "--lengths", "0.2",
+                   "--motion-clips", "none") == 0
+    assert "motion_diagnostics" not in json.loads((tmp_path / "none" / "metrics.json").read_text())

@@ -165,3 +165,21 @@ def test_ddp_two_cpu_processes(setup):
     model, _ = load_model(out / "last.pt")
     assert model.num_parameters() > 0
     shutil.rmtree(out)
+
+
+def test_train_with_motion_augmentation_records_it_and_changes_the_training(setup):
+    """--motion-augment trains (one epoch, tiny model) and stores its probabilities in the checkpoint; the
+    segments it serves differ from the plain run's, so the weights do too."""
+    data, preset, base = setup
+    rc = cli_main(["train", "--data", str(data), "--preset", str(preset), "--epochs", "1", "--out",
+                   str(base / "motion"), "--workers", "0", "--batch-size", "3", "--no-progress", "--seed", "5",
+                   "--cache-dir", str(base / "cache"), "--motion-augment", "--max-stride", "2"])
+    assert rc == 0
+    ckpt = read_checkpoint(base / "motion" / "last.pt")
+    assert ckpt["train_config"]["reverse_probability"] == 0.25 and ckpt["train_config"]["max_stride"] == 2
+    assert ckpt["data"]["motion_augment"] == {"reverse_probability": 0.25, "static_probability": 0.1, "max_stride": 2}
+    plain = train(_cfg(setup, "motion_plain", epochs=1))
+    other = read_checkpoint(plain.run_dir / "last.pt")
+    assert any(not torch.equal(ckpt["model_state"][k], other["model_state"][k]) for k in ckpt["model_state"])
+    with pytest.raises(ConfigError, match="max_stride"):
+        train(_cfg(setup, "motion_bad", max_stride=0))

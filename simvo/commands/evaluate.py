@@ -19,7 +19,9 @@ DESCRIPTION = (
     "trajectories; or a KITTI odometry sequence folder) with the paper's overlapping sliding window, run the "
     "baselines (zero motion; classical OpenCV VO), and write to --out: KITTI and TUM pose files of every "
     "estimate and the ground truth, metrics.json (KITTI drift, ATE, RPE per trajectory and means), report.md "
-    "with Table 1/2 style tables, trajectory and drift plots, and with --rerun a rerun recording per trajectory."
+    "with Table 1/2 style tables, trajectory and drift plots, the motion diagnostics (each model on static, reversed "
+    "and stride-2 clips beside the zero-motion and mean-motion predictors), and with --rerun a rerun recording per "
+    "trajectory."
 )
 
 
@@ -44,6 +46,15 @@ def _intrinsics(text: str) -> tuple[float, float, float, float]:
     if len(vals) != 4 or vals[0] <= 0 or vals[1] <= 0 or not all(math.isfinite(v) for v in vals):
         raise argparse.ArgumentTypeError(f"expected FX,FY,CX,CY in pixels (fx, fy > 0), got {text!r}")
     return vals  # type: ignore[return-value]
+
+
+def _clip_frames(text: str) -> int | None:
+    if text.strip().lower() in ("0", "none"):
+        return None
+    n = positive_int(text)
+    if n < 2:
+        raise argparse.ArgumentTypeError(f"a clip needs at least 2 frames, got {text!r}")
+    return n
 
 
 def add_arguments(parser) -> None:
@@ -84,6 +95,11 @@ def add_arguments(parser) -> None:
                         help="windows per forward pass")
     parser.add_argument("--device", default="auto", help="torch device: auto (CUDA if available), cpu, cuda, cuda:1")
     parser.add_argument("--seed", type=int, default=0, help="seed of the input corruptions")
+    parser.add_argument("--motion-clips", type=_clip_frames, default=60, metavar="FRAMES",
+                        help="motion diagnostics: frames per static / reversed / stride-2 clip cut from the "
+                             "trajectories (0 or none: no diagnostics)")
+    parser.add_argument("--motion-clips-per-trajectory", type=positive_int, default=3, metavar="N",
+                        help="motion-diagnostic clips cut from each trajectory")
 
 
 def run(args) -> int:
@@ -95,7 +111,8 @@ def run(args) -> int:
         rpe_delta_frames=args.rpe_delta, baselines=args.baselines, classical_scale=args.classical_scale,
         intrinsics_px=getattr(args, "intrinsics", None), corruptions=tuple(getattr(args, "corrupt", ())),
         rerun=args.rerun, plots=getattr(args, "plots", True), batch_windows=args.batch_windows, device=args.device,
-        seed=args.seed,
+        seed=args.seed, motion_clip_frames=args.motion_clips,
+        motion_clips_per_trajectory=args.motion_clips_per_trajectory,
     )
     doc = evaluate(getattr(args, "checkpoint", []), args.data, args.out, opts)
     print()
@@ -107,4 +124,14 @@ def run(args) -> int:
 
         print(f"{name:>40}: t_rel {f(m['t_rel_percent'])} %  r_rel {f(m['r_rel_deg_per_100m'])} deg/100m  "
               f"ATE {f(m['ate_trans_m'], 3)} m  ({m['num_trajectories']} trajectories)")
+    diag = doc.get("motion_diagnostics")
+    if diag is not None:
+        from simvo.metrics.motion_diagnostics import format_figure
+
+        print(diag.get("note") or f"motion diagnostics ({len(diag['clips'])} clips of {diag['settings']['clip_frames']} "
+                                   "frames; targets: static <= 0.10, reversed >= 0.8, stride 2 in 1.6-2.4):")
+        for name, fig in diag["estimators"].items():
+            print(f"{name:>40}: static/moving {format_figure(fig['static_fraction'], '.3f')}  reversed corr "
+                  f"{format_figure(fig['reversed_corr_translation'], '.3f')}  stride-2 ratio "
+                  f"{format_figure(fig['stride2_ratio'], '.3f')}")
     return 0

@@ -33,9 +33,32 @@ def add_arguments(parser) -> None:
     parser.add_argument("--patience", type=int, default=15, help="early stopping: epochs without improvement")
     parser.add_argument("--workers", type=int, default=2, help="DataLoader worker processes")
     parser.add_argument("--cache-dir", default=None, help="resized-frame cache (default: RUNDIR/cache)")
-    parser.add_argument("--no-augment", action="store_true", help="train without augmentation")
+    parser.add_argument("--no-augment", action="store_true",
+                        help="train without the photometric augmentation (brightness, contrast, saturation, holes)")
+    # the suggested values are simvo.data.motion_augment's SUGGESTED_* (not imported here: it pulls in torch)
+    parser.add_argument("--motion-augment", action="store_true",
+                        help="motion augmentation with the suggested probabilities: time reversal 0.25, static "
+                             "segments 0.1, frame skipping with strides 1-3 (each settable below)")
+    parser.add_argument("--reverse-prob", type=float, default=None, metavar="P",
+                        help="chance a training segment is played backwards, targets inverted (default 0, or 0.25 "
+                             "with --motion-augment)")
+    parser.add_argument("--static-prob", type=float, default=None, metavar="P",
+                        help="chance a training segment is one frame repeated, identity targets (default 0, or 0.1 "
+                             "with --motion-augment)")
+    parser.add_argument("--max-stride", type=int, default=None, metavar="N",
+                        help="frame skipping: each segment takes every s-th frame, s uniform in 1..N, targets "
+                             "composed (default 1 = off, or 3 with --motion-augment)")
     parser.add_argument("--device", default=None, choices=("cpu", "cuda"), help="default: CUDA when available")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _motion_options(args) -> dict:
+    from simvo.data.motion_augment import MotionAugmentConfig
+
+    base = MotionAugmentConfig.suggested() if args.motion_augment else MotionAugmentConfig()
+    return {"reverse_probability": base.reverse_probability if args.reverse_prob is None else args.reverse_prob,
+            "static_probability": base.static_probability if args.static_prob is None else args.static_prob,
+            "max_stride": base.max_stride if args.max_stride is None else args.max_stride}
 
 
 def run(args) -> int:
@@ -46,7 +69,7 @@ def run(args) -> int:
                       seed=args.seed, batch_size=args.batch_size, lr=args.lr, optimizer=args.optimizer,
                       patience=args.patience,
                       workers=args.workers, cache_dir=args.cache_dir, augment=not args.no_augment,
-                      device=args.device, progress=not args.no_progress)
+                      device=args.device, progress=not args.no_progress, **_motion_options(args))
     result = train(cfg)
     if int(__import__("os").environ.get("RANK", "0")) == 0:
         how = "stopped early" if result.stopped_early else "finished"

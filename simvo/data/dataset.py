@@ -7,6 +7,10 @@ yields) returns ``(frames, targets)``:
   when augmentation is on, with a generator seeded from ``(seed, epoch, i)`` only;
 * ``targets``: (L-1, 6) float32 ``[theta_y, theta_x, theta_z, t_x, t_y, t_z]``.
 
+With ``motion_augment`` (:mod:`simvo.data.motion_augment`) a segment may instead hold strided,
+reversed or repeated frames of its sequence (:meth:`SegmentDataset.plan`), with targets composed
+to match; its plan is drawn from ``(seed, epoch, i, 1)``, a stream apart from the photometric one.
+
 Frames come from the uint8 memory maps of :class:`~simvo.data.cache.FrameCache`, opened lazily
 in each DataLoader worker (a memmap is never pickled).
 """
@@ -18,8 +22,10 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from simvo import geometry as geo
 from simvo.data.augment import AugmentConfig, augment_segment
 from simvo.data.cache import FrameCache
+from simvo.data.motion_augment import MotionAugmentConfig, SegmentPlan, draw_plan, plain_plan, plan_targets
 from simvo.data.normalization import Normalization
 from simvo.data.segments import Segment, draw_segments, segment_targets
 from simvo.data.sources import FrameSequence
@@ -35,10 +41,12 @@ class SegmentDataset(torch.utils.data.Dataset):
         seed: draws the segment lengths and seeds augmentation.
         augment: augmentation ranges, or None for none (validation).
         min_frames, max_frames: segment length range (frames).
+        motion_augment: time reversal / frame skipping / static segments, or None (or disabled) for none.
     """
 
     def __init__(self, sequences: Sequence[FrameSequence], cache: FrameCache, normalization: Normalization,
-                 seed: int = 0, augment: AugmentConfig | None = None, min_frames: int = 5, max_frames: int = 7):
+                 seed: int = 0, augment: AugmentConfig | None = None, min_frames: int = 5, max_frames: int = 7,
+                 motion_augment: MotionAugmentConfig | None = None):
         self.sequences = list(sequences)
         self.cache = cache
         self.normalization = normalization
@@ -47,6 +55,10 @@ class SegmentDataset(torch.utils.data.Dataset):
         self.segments: list[Segment] = draw_segments([s.num_frames for s in self.sequences], seed, min_frames, max_frames)
         self._targets = [segment_targets(self.sequences[g.sequence_index].T_w_cam[g.start:g.start + g.length])
                          .astype(np.float32) for g in self.segments]
+        self.motion_augment = motion_augment if motion_augment is not None and motion_augment.enabled else None
+        # consecutive motions of every sequence, for composed targets (only needed with motion augmentation)
+        self._motions = ([geo.relative_motions(s.T_w_cam) for s in self.sequences]
+                         if self.motion_augment is not None else [])
         self._maps: dict[int, np.memmap] = {}
 
     def __getstate__(self):
@@ -62,17 +74,33 @@ class SegmentDataset(torch.utils.data.Dataset):
         """Frames per segment (for the batch sampler)."""
         return [g.length for g in self.segments]
 
-    def _frames_u8(self, seg: Segment) -> np.ndarray:
+    def plan(self, index: int, epoch: int = 0) -> SegmentPlan:
+        """Which frames of its sequence segment ``index`` holds in ``epoch`` (as recorded without motion augmentation)."""
+        seg = self.segments[int(index)]
+        if self.motion_augment is None:
+            return plain_plan(seg.start, seg.length)
+        rng = np.random.default_rng([self.seed, int(epoch), int(index), 1])
+        return draw_plan(rng, self.motion_augment, seg.start, seg.length,
+                         self.sequences[seg.sequence_index].num_frames)
+
+    def _frames_u8(self, seg: Segment, plan: SegmentPlan) -> np.ndarray:
         m = self._maps.get(seg.sequence_index)
         if m is None:
             m = self._maps[seg.sequence_index] = self.cache.open(self.sequences[seg.sequence_index])
-        return np.array(m[seg.start:seg.start + seg.length])
+        if plan.is_plain:
+            return np.array(m[seg.start:seg.start + seg.length])
+        return np.array(m[plan.frame_indices])
 
     def __getitem__(self, key) -> tuple[torch.Tensor, torch.Tensor]:
         index, epoch = (key if isinstance(key, tuple) else (key, 0))
         seg = self.segments[int(index)]
-        frames01 = torch.from_numpy(self._frames_u8(seg)).permute(0, 3, 1, 2).to(torch.float32) / 255.0
+        plan = self.plan(int(index), int(epoch))
+        frames01 = torch.from_numpy(self._frames_u8(seg, plan)).permute(0, 3, 1, 2).to(torch.float32) / 255.0
         if self.augment is not None:
             rng = np.random.default_rng([self.seed, int(epoch), int(index)])
             frames01 = augment_segment(frames01, rng, self.augment, self.normalization.mean_rgb)
-        return self.normalization.apply(frames01), torch.from_numpy(self._targets[int(index)])
+        if plan.is_plain:
+            targets = self._targets[int(index)]
+        else:
+            targets = plan_targets(self._motions[seg.sequence_index], plan.frame_indices).astype(np.float32)
+        return self.normalization.apply(frames01), torch.from_numpy(targets)

@@ -88,6 +88,49 @@ def _corruption_section(doc: dict) -> list[str]:
     ]
 
 
+def _motion_section(doc: dict) -> list[str]:
+    """Motion diagnostics: one subsection per model, the zero-motion and mean-motion predictors beside it."""
+    from simvo.metrics import motion_diagnostics as md
+
+    diag = doc.get("motion_diagnostics")
+    if diag is None:
+        return []
+    st = diag["settings"]
+    lines = [
+        "## Motion diagnostics (does the model read motion or replay its prior?)",
+        "",
+        f"{len(diag['clips'])} clips of {st['clip_frames']} frames ({st['clips_per_trajectory']} per trajectory, "
+        f"{st['edge_frames']} frames clear of each end), each run as its own trajectory through the "
+        f"{st['window_frames']}/{st['overlap_frames']} sliding window: **moving** (as recorded), **static** (its "
+        "first frame repeated: no motion), **reversed** (played backwards: every motion inverted), **stride 2** "
+        "(every other frame: motions about twice as long). Translation figures are mean norms per frame pair (m). "
+        "static / moving: predicted translation on static clips over that on moving clips. Reversed corr.: "
+        "uncentred correlation of predicted with true (inverted) motions, translation and rotation (-1..1; negative: "
+        "the model keeps reporting the recorded direction). Stride 2: predicted translation on stride-2 clips over "
+        "the true translation on moving clips (a perfect model scores the truth's ratio, given below). `-`: "
+        "undefined (nothing predicted). *mean motion* predicts the clips' own mean true motion for every pair: a "
+        "model whose figures sit beside it replays a prior. Targets are issue 14's.",
+        "",
+    ]
+    if diag.get("note"):
+        return lines + [f"Not measured: {diag['note']}.", ""]
+    ests = diag["estimators"]
+    refs = {k: ests[k] for k in (md.ZERO_NAME, md.MEAN_NAME) if k in ests}
+    models = [k for k in ests if k not in refs]
+    truth = next(iter(ests.values()))
+    lines += [f"True stride-2 / moving translation ratio on these clips: {truth['stride2_true_ratio']:.3f}; "
+              f"true forward motion per pair on the reversed clips: {truth['reversed_true_forward_m']:+.4f} m.", ""]
+    for name in models:
+        fig = ests[name]
+        met = md.targets_met(fig)
+        verdicts = ", ".join(f"{key}: {'yes' if ok else 'no'}" for key, ok in met.items())
+        lines += [f"### {name}", "", f"Meets {sum(met.values())} of {len(met)} targets ({verdicts}).", "",
+                  md.diagnostics_table({name: fig, **refs})]
+    if not models:
+        lines += [md.diagnostics_table(refs)]
+    return lines
+
+
 def write_report_md(path, doc: dict, figures: Mapping[str, Mapping[str, str]] | None = None,
                     overall_figures: Mapping[str, str] | None = None) -> Path:
     """Write ``report.md``.
@@ -111,6 +154,7 @@ def write_report_md(path, doc: dict, figures: Mapping[str, Mapping[str, str]] | 
     if "drift" in overall_figures:
         lines += [f"![drift per path length]({overall_figures['drift']})", ""]
     lines += ["## Per trajectory (Table 2 style)", "", clean_only, per_trajectory_table(doc)]
+    lines += _motion_section(doc)
     lines += ["## Trajectories", "",
               "Top view (x right vs z forward of the first camera) and side view (z forward vs -y up); ground truth "
               "dashed black. Pose files (KITTI and TUM, readable by evo) are under `poses/`.", ""]

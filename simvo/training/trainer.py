@@ -29,6 +29,7 @@ import torch
 from simvo import __version__
 from simvo.data import (AugmentConfig, FrameCache, LengthGroupedBatchSampler, Normalization, SegmentDataset,
                         compute_stats, discover_sequences, load_stats, save_stats, split_validation)
+from simvo.data.motion_augment import MotionAugmentConfig
 from simvo.errors import ConfigError
 from simvo.models import MODEL_KINDS, VOModel, build_model, load_preset
 from simvo.models.loss import segment_losses
@@ -39,7 +40,7 @@ from simvo.training.report import plot_loss_curve, write_log_csv
 
 #: Options that must be the same when a run is resumed.
 _RESUME_FIXED = ("model", "preset", "seed", "batch_size", "min_segment_frames", "max_segment_frames", "freeze_encoder",
-                 "optimizer")
+                 "optimizer", "reverse_probability", "static_probability", "max_stride")
 #: Optimizers ``--optimizer`` offers: the paper's Adagrad, and Adam for experiments.
 OPTIMIZERS = {"adagrad": torch.optim.Adagrad, "adam": torch.optim.Adam}
 #: Frames used to compute normalisation stats when the dataset has none stored.
@@ -66,6 +67,10 @@ class TrainConfig:
     init: Path | None = None
     freeze_encoder: bool = False
     augment: bool = True
+    #: motion augmentation of the training segments (simvo.data.motion_augment); all off by default
+    reverse_probability: float = 0.0
+    static_probability: float = 0.0
+    max_stride: int = 1
     min_segment_frames: int = 5
     max_segment_frames: int = 7
     val_fraction: float = 0.2
@@ -89,6 +94,14 @@ class TrainConfig:
             raise ConfigError(f"--optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ConfigError(f"--lr must be a positive number, got {self.lr}")
+        try:
+            self.motion_augment()
+        except ValueError as e:
+            raise ConfigError(f"motion augmentation: {e}") from None
+
+    def motion_augment(self) -> MotionAugmentConfig:
+        """The motion augmentation of the training segments."""
+        return MotionAugmentConfig(self.reverse_probability, self.static_probability, self.max_stride)
 
     def to_dict(self) -> dict:
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(self).items()}
@@ -151,13 +164,16 @@ def _build_data(cfg: TrainConfig, ctx: dd.DistContext, preset):
     dd.barrier(ctx)
     augment = AugmentConfig() if cfg.augment else None
     lengths = (cfg.min_segment_frames, cfg.max_segment_frames)
-    train_ds = SegmentDataset(train_seqs, cache, norm, cfg.seed, augment, *lengths)
+    motion = cfg.motion_augment()
+    train_ds = SegmentDataset(train_seqs, cache, norm, cfg.seed, augment, *lengths, motion_augment=motion)
     val_ds = SegmentDataset(val_seqs, cache, norm, cfg.seed + 1, None, *lengths)
     if len(train_ds) == 0 or len(val_ds) == 0:
         raise ConfigError(f"no segments of {cfg.min_segment_frames}+ frames in the "
                           f"{'training' if len(train_ds) == 0 else 'validation'} data")
     data_info = {"train_sequences": [s.name for s in train_seqs], "val_sequences": [s.name for s in val_seqs],
-                 "split": split_note, "train_segments": len(train_ds), "val_segments": len(val_ds)}
+                 "split": split_note, "train_segments": len(train_ds), "val_segments": len(val_ds),
+                 "motion_augment": {"reverse_probability": motion.reverse_probability,
+                                    "static_probability": motion.static_probability, "max_stride": motion.max_stride}}
     return train_ds, val_ds, norm, data_info
 
 
