@@ -20,7 +20,7 @@ _EXPORTS = {
     "DroneModel": "drone", "DroneState": "drone", "drone_from_model": "drone", "HOVER_THRUST_N": "drone",
     "MOTOR_NAMES": "drone",
     "FlightSpec": "flight_spec", "WaypointFlight": "flight_spec", "RandomExploreFlight": "flight_spec",
-    "Waypoint": "flight_spec", "YawMode": "flight_spec", "Rates": "flight_spec",
+    "MotionFlight": "flight_spec", "Waypoint": "flight_spec", "YawMode": "flight_spec", "Rates": "flight_spec",
     "load_flight_spec": "flight_spec", "parse_flight_spec": "flight_spec", "FLIGHTS_DIR": "flight_spec",
     "Reference": "planner", "Setpoint": "planner", "plan_reference": "planner",
     "CascadedController": "controller", "ControllerGains": "controller",

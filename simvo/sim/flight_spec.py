@@ -9,6 +9,10 @@ Two kinds of flight (see ``flights/README.md`` for the file format):
 * :class:`RandomExploreFlight` (``type: random``): Mid-Air-style random exploration from the
   scene's spawn, drawn from a seed: speeds, altitudes above ground, turn rates and manoeuvre
   durations in given ranges, for a given duration.
+* :class:`MotionFlight` (``type: motions``): a low flight among the obstacles chaining the motions
+  closed-loop missions produce (hovers, yaw in place, climbs and descents, forward, backward and
+  sideways legs, turning legs, each from rest to rest: stop and go), drawn from a seed and kept
+  clear of the scene's geoms (planned by :mod:`simvo.sim.motion_flight`).
 
 Positions are in the MuJoCo z-up world (x north, y west, z up), metres; angles in the YAML are
 degrees (yaw about z-up, 0 = north, counter-clockwise, so 90 = west), radians in the dataclasses.
@@ -142,7 +146,44 @@ class RandomExploreFlight:
     description: str = ""
 
 
-FlightSpec = Union[WaypointFlight, RandomExploreFlight]
+#: Motion primitives of a :class:`MotionFlight` (see :mod:`simvo.sim.motion_flight`).
+MOTION_PRIMITIVES: tuple[str, ...] = ("hover", "yaw", "climb", "descend", "forward", "backward", "sideways", "turn")
+
+
+@dataclass(frozen=True)
+class MotionFlight:
+    """A low flight of motion primitives (``type: motions``); drawn from the seed.
+
+    Ranges are (min, max). Altitudes m above ground, horizontal speeds m/s (peak of a leg),
+    climb rates m/s, yaw rates rad/s (peak of a yaw), hovers s, leg lengths m, turns rad.
+    ``clearance_m``: least distance from the drone's collision geoms to any scene geom (other
+    than the ground) along the planned path; ``boundary_margin_m``: distance kept from the
+    scene's bounds; ``primitive_weights``: relative frequency of each of :data:`MOTION_PRIMITIVES`.
+    """
+
+    name: str
+    duration_s: float
+    altitude_agl_range_m: tuple[float, float] = (2.0, 6.0)
+    speed_range_mps: tuple[float, float] = (0.5, 5.0)
+    climb_rate_range_mps: tuple[float, float] = (0.5, 2.0)
+    yaw_rate_range_rad_s: tuple[float, float] = (0.3, 1.0)
+    yaw_angle_range_rad: tuple[float, float] = (math.radians(30.0), math.radians(180.0))
+    turn_angle_range_rad: tuple[float, float] = (math.radians(15.0), math.radians(60.0))
+    hover_range_s: tuple[float, float] = (0.5, 2.5)
+    leg_length_range_m: tuple[float, float] = (2.0, 15.0)
+    max_accel_mps2: float = 2.5
+    max_yaw_accel_rad_s2: float = 2.0
+    clearance_m: float = 1.5
+    boundary_margin_m: float = 3.0
+    primitive_weights: tuple[tuple[str, float], ...] = tuple((p, 1.0) for p in MOTION_PRIMITIVES)
+    scene: str | None = None
+    rates: Rates = field(default_factory=Rates)
+    description: str = ""
+
+
+FlightSpec = Union[WaypointFlight, RandomExploreFlight, MotionFlight]
+#: The spec classes (for isinstance checks).
+FLIGHT_SPEC_TYPES: tuple[type, ...] = (WaypointFlight, RandomExploreFlight, MotionFlight)
 
 
 # ----------------------------------------------------------------------------- parsing helpers
@@ -272,7 +313,7 @@ def parse_flight_spec(data: Any, source: str = "flight spec") -> FlightSpec:
     """Turn a parsed YAML mapping into a :class:`WaypointFlight` or :class:`RandomExploreFlight`."""
     root = _Reader(data, "")
     root.where = source
-    kind = root.text("type", choices=("waypoints", "random"))
+    kind = root.text("type", choices=("waypoints", "random", "motions"))
     name = root.text("name")
     scene = root.text("scene") if root.has("scene") else None
     root.used.add("scene")
@@ -280,7 +321,11 @@ def parse_flight_spec(data: Any, source: str = "flight spec") -> FlightSpec:
     rates = _rates(root)
     yaw = _yaw(root.sub("yaw")) if root.has("yaw") else YawMode()
     root.used.add("yaw")
-    if kind == "waypoints":
+    if kind == "motions":
+        spec = _motion_flight(root, name, scene, rates, description)
+        if root.has("yaw"):
+            raise ConfigError(f"{source}.yaw: a motions flight chooses its own headings (primitives), not a yaw mode")
+    elif kind == "waypoints":
         spec: FlightSpec = WaypointFlight(
             name=name, waypoints=_waypoints(root), yaw=yaw,
             altitude=root.text("altitude", "absolute", choices=("absolute", "agl")),  # type: ignore[arg-type]
@@ -302,6 +347,44 @@ def parse_flight_spec(data: Any, source: str = "flight spec") -> FlightSpec:
         if spec.duration_s < 2 * spec.waypoint_interval_s:
             raise ConfigError(f"{source}: duration_s must cover at least two waypoint intervals")
     root.finish()
+    return spec
+
+
+def _motion_flight(root: _Reader, name: str, scene: str | None, rates: Rates, description: str) -> MotionFlight:
+    d = MotionFlight(name="defaults", duration_s=1.0)
+    deg = math.degrees
+    weights = dict(d.primitive_weights)
+    if root.has("primitives"):
+        w = root.sub("primitives")
+        weights = {p: w.number(p, 0.0, nonneg=True) for p in MOTION_PRIMITIVES}
+        w.finish()
+        if not any(v > 0 for v in weights.values()):
+            raise ConfigError(f"{w.where}: at least one primitive needs a positive weight")
+    root.used.add("primitives")
+    alt = root.range("altitude_agl_m", list(d.altitude_agl_range_m), positive=True)
+    spec = MotionFlight(
+        name=name, duration_s=root.number("duration_s", positive=True),
+        altitude_agl_range_m=alt,
+        speed_range_mps=root.range("speed_mps", list(d.speed_range_mps), positive=True),
+        climb_rate_range_mps=root.range("climb_rate_mps", list(d.climb_rate_range_mps), positive=True),
+        yaw_rate_range_rad_s=tuple(math.radians(v) for v in root.range(
+            "yaw_rate_deg_s", [deg(v) for v in d.yaw_rate_range_rad_s], positive=True)),
+        yaw_angle_range_rad=tuple(math.radians(v) for v in root.range(
+            "yaw_angle_deg", [deg(v) for v in d.yaw_angle_range_rad], positive=True)),
+        turn_angle_range_rad=tuple(math.radians(v) for v in root.range(
+            "turn_angle_deg", [deg(v) for v in d.turn_angle_range_rad], positive=True)),
+        hover_range_s=root.range("hover_s", list(d.hover_range_s), positive=True),
+        leg_length_range_m=root.range("leg_m", list(d.leg_length_range_m), positive=True),
+        max_accel_mps2=root.number("max_accel_mps2", d.max_accel_mps2, positive=True),
+        max_yaw_accel_rad_s2=math.radians(root.number("max_yaw_accel_deg_s2", deg(d.max_yaw_accel_rad_s2),
+                                                      positive=True)),
+        clearance_m=root.number("clearance_m", d.clearance_m, nonneg=True),
+        boundary_margin_m=root.number("boundary_margin_m", d.boundary_margin_m, nonneg=True),
+        primitive_weights=tuple((p, float(weights[p])) for p in MOTION_PRIMITIVES),
+        scene=scene, rates=rates, description=description)
+    if alt[1] - alt[0] < 1.0 and (weights["climb"] > 0 or weights["descend"] > 0):
+        raise ConfigError(f"{root.where}.altitude_agl_m: climbs and descents need a range of at least 1 m, got "
+                          f"[{alt[0]:g}, {alt[1]:g}]")
     return spec
 
 

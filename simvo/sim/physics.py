@@ -28,7 +28,7 @@ from simvo import geometry as geo
 from simvo.errors import ConfigError, SimulationError
 from simvo.sim.controller import CascadedController, ControllerGains, start_state_from_setpoint
 from simvo.sim.drone import DroneModel, DroneState, drone_from_model
-from simvo.sim.flight_spec import RandomExploreFlight, WaypointFlight, check_rates
+from simvo.sim.flight_spec import FLIGHT_SPEC_TYPES, check_rates
 from simvo.sim.planner import Reference, Setpoint, plan_reference
 from simvo.sim.scene import CLASS_NAMES
 from simvo.trajectory import Trajectory
@@ -235,7 +235,7 @@ class FlightRecord:
 def _reference_of(scene_or_model, spec_or_reference, seed: int) -> Reference:
     if isinstance(spec_or_reference, Reference):
         return spec_or_reference
-    if isinstance(spec_or_reference, (WaypointFlight, RandomExploreFlight)):
+    if isinstance(spec_or_reference, FLIGHT_SPEC_TYPES):
         scene = None if isinstance(scene_or_model, mujoco.MjModel) else scene_or_model
         return plan_reference(spec_or_reference, scene=scene, seed=seed)
     raise ConfigError(f"expected a flight spec or a Reference, got {type(spec_or_reference).__name__}")
@@ -248,7 +248,8 @@ def simulate_flight(model, spec_or_reference, *, physics_rate_hz: int | None = N
 
     Args:
         model: a ``SceneBundle`` (needed for random flights and ``agl`` altitudes) or its ``MjModel``.
-        spec_or_reference: a ``WaypointFlight``, ``RandomExploreFlight`` or a planned ``Reference``.
+        spec_or_reference: a flight spec (``WaypointFlight``, ``RandomExploreFlight``, ``MotionFlight``) or a
+            planned ``Reference``.
         physics_rate_hz, control_rate_hz, gt_rate_hz: rates in Hz; default to the spec's ``rates``
             (500, 250, 100 for a ``Reference`` or a spec without rates). Must divide (ConfigError).
         seed: seed of the random flight generator (all randomness of the flight flows from it;

@@ -12,6 +12,10 @@ those knots (C4). If its peak acceleration still exceeds
 ``max_accel_mps2`` the two fractions are lowered and the law recomputed. ``altitude: agl`` adds
 the ground height under the path, taken over 10 m and smoothed over 12 m.
 
+Motion flights (low chains of hovers, yaws, climbs and legs among the obstacles):
+:mod:`simvo.sim.motion_flight`, with the scene's clearance query (:mod:`simvo.sim.clearance`, which
+imports mujoco: loaded only when such a flight is planned).
+
 Random exploration: :func:`random_explore_path` draws the motion every 0.05 s (a kinematic
 unicycle with speed, turn-rate and altitude manoeuvres); it is smoothed the same way and splined
 with knots every ``waypoint_interval_s``.
@@ -34,7 +38,7 @@ from scipy.interpolate import CubicSpline, make_interp_spline
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from simvo.errors import ConfigError
-from simvo.sim.flight_spec import FlightSpec, RandomExploreFlight, WaypointFlight, YawMode
+from simvo.sim.flight_spec import FlightSpec, MotionFlight, RandomExploreFlight, WaypointFlight, YawMode
 from simvo.sim.paths import CornerPath, time_along
 
 YAW_GRID_HZ = 100.0
@@ -366,8 +370,9 @@ def plan_reference(spec: FlightSpec, *, scene: Terrain | None = None, seed: int 
     """Plan the reference of a flight spec.
 
     Args:
-        spec: a :class:`WaypointFlight` or :class:`RandomExploreFlight`.
-        scene: the scene (spawn, bounds, ground height); needed for random flights and ``agl`` altitudes.
+        spec: a :class:`WaypointFlight`, :class:`RandomExploreFlight` or :class:`MotionFlight`.
+        scene: the scene (spawn, bounds, ground height); needed for random flights and ``agl`` altitudes;
+            motion flights need a ``SceneBundle`` (its model: clearance from the geoms).
         seed: seed of random flights (one ``numpy.random.Generator``); ignored by waypoint flights.
 
     Raises:
@@ -385,4 +390,12 @@ def plan_reference(spec: FlightSpec, *, scene: Terrain | None = None, seed: int 
         curve, knot_t, knots, _ = smoothed_spline(times, points, spec.waypoint_interval_s)
         return _with_yaw(spec.name, curve, knot_t, knots, knot_t[[0, -1]], [spec.yaw],
                          float(scene.spawn_pose.yaw_rad))
+    if isinstance(spec, MotionFlight):
+        if getattr(scene, "model", None) is None:
+            raise ConfigError(f"motion flight {spec.name!r} needs a scene (bounds, ground, geoms) to be planned")
+        from simvo.sim.clearance import SceneClearance
+        from simvo.sim.motion_flight import DT_S, plan_motion_flight
+
+        hover_s = 2 * _padding_steps(SMOOTHING_S, DT_S) * DT_S  # the smoothing adds rest at both ends
+        return plan_motion_flight(spec, scene, SceneClearance(scene), seed, max(spec.duration_s - hover_s, 2 * DT_S))
     raise ConfigError(f"not a flight spec: {type(spec).__name__}")
