@@ -79,6 +79,8 @@ def test_motion_diagnostics_are_reported_beside_the_reference_predictors(evaluat
     # the test flights fly forward, so reversed clips fly backward and the mean motion points the wrong way
     assert motion["mean motion"]["reversed_true_forward_m"] < 0 < motion["mean motion"]["reversed_pred_forward_m"]
     assert motion["mean motion"]["reversed_corr_translation"] < 0
-    # the truth doubles on stride-2 clips (smooth flights): what a model that reads motion must match
-    assert 1.9 < motion["mean motion"]["stride2_true_ratio"] <= 2.0
+    # the mean-motion predictor predicts its one motion on every clip: its stride-2 figure is that motion's length
+    mm = motion["mean motion"]
+    assert mm["stride2_pred_trans_m"] == pytest.approx(mm["moving_pred_trans_m"], rel=1e-12)
+    assert mm["stride2_ratio"] == pytest.approx(mm["moving_pred_trans_m"] / mm["moving_true_trans_m"], rel=1e-12)
     assert "| mean motion |" in regression.motion_report(motion)
