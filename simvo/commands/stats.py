@@ -1,31 +1,72 @@
-"""``simvo stats``: per-channel mean/std of a dataset's frames, stored with the data."""
+"""``simvo stats``: per-channel mean/std of a dataset's frames (stored with the data), and the
+per-pair optical-flow distribution the network must read (``--flow``)."""
 
 from __future__ import annotations
 
+import argparse
+
 NAME = "stats"
-HELP = "compute per-channel RGB mean/std of a dataset and store them as <data>/simvo_stats.json"
+HELP = ("compute per-channel RGB mean/std of a dataset (stored as <data>/simvo_stats.json); with --flow, the "
+        "per-pair optical-flow distribution at the network input sizes")
 DESCRIPTION = (HELP + ". The dataset is a folder of Mid-Air climate folders (as `simvo generate` writes) or a "
-               "KITTI odometry folder; `simvo train` normalises its inputs with these numbers.")
+               "KITTI odometry folder; `simvo train` normalises its inputs with these numbers. --flow computes, for "
+               "every consecutive frame pair of every flight with a depth view, the exact optical flow from the "
+               "rendered depth and the ground-truth motion, and prints the 10th/50th/90th percentiles over pairs of "
+               "the per-pair median flow (total, translational part, rotational part) in pixels at each --input-size.")
+
+
+def _widths(text: str) -> tuple[int, ...]:
+    try:
+        vals = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        vals = ()
+    if not vals or any(v < 1 for v in vals):
+        raise argparse.ArgumentTypeError(f"expected comma-separated widths in pixels, e.g. 64,128; got {text!r}")
+    return vals
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--data", default="data", help="dataset root (Mid-Air climates or KITTI sequences)")
     parser.add_argument("--stride", type=int, default=1, help="use every N-th frame of each trajectory")
     parser.add_argument("--workers", type=int, default=4, help="decoding threads")
+    parser.add_argument("--flow", action="store_true",
+                        help="also report the per-pair optical-flow distribution (needs a depth view)")
+    parser.add_argument("--flow-only", action="store_true", help="only the flow report (no RGB stats, nothing written)")
+    parser.add_argument("--input-size", type=_widths, default="64,128", metavar="PX,PX",
+                        help="network input widths (square, 90 degree field of view) to give the flow at")
+    parser.add_argument("--flow-stride", type=int, default=1, metavar="N", help="flow: every N-th frame pair")
+    parser.add_argument("--depth-kind", choices=("z", "range"), default="z",
+                        help="what the depth PNGs hold: z (planar z-depth, what this build's writer stores) or range "
+                             "(Euclidean range, Mid-Air's definition)")
+    parser.add_argument("--json", default=None, metavar="FILE", help="also write the flow figures as JSON")
 
 
 def run(args) -> int:
-    from simvo.data.normalization import compute_stats, save_stats
-    from simvo.data.sources import discover_sequences
     from simvo.errors import ConfigError
 
-    if args.stride < 1:
-        raise ConfigError(f"--stride must be >= 1, got {args.stride}")
-    seqs = discover_sequences(args.data)
-    paths = [p for s in seqs for p in s.image_paths[:: args.stride]]
-    norm, frames, pixels = compute_stats(paths, workers=args.workers, progress=True)
-    path = save_stats(args.data, norm, frames, pixels, frame_stride=args.stride, sequences=len(seqs))
-    mean = ", ".join(f"{v:.4f}" for v in norm.mean_rgb)
-    std = ", ".join(f"{v:.4f}" for v in norm.std_rgb)
-    print(f"{len(seqs)} trajectories, {frames} frames: mean RGB [{mean}], std RGB [{std}] (0..1 units) -> {path}")
+    if args.stride < 1 or args.flow_stride < 1:
+        raise ConfigError(f"--stride and --flow-stride must be >= 1, got {args.stride}, {args.flow_stride}")
+    if not args.flow_only:
+        from simvo.data.normalization import compute_stats, save_stats
+        from simvo.data.sources import discover_sequences
+
+        seqs = discover_sequences(args.data)
+        paths = [p for s in seqs for p in s.image_paths[:: args.stride]]
+        norm, frames, pixels = compute_stats(paths, workers=args.workers, progress=True)
+        path = save_stats(args.data, norm, frames, pixels, frame_stride=args.stride, sequences=len(seqs))
+        mean = ", ".join(f"{v:.4f}" for v in norm.mean_rgb)
+        std = ", ".join(f"{v:.4f}" for v in norm.std_rgb)
+        print(f"{len(seqs)} trajectories, {frames} frames: mean RGB [{mean}], std RGB [{std}] (0..1 units) -> {path}")
+    if args.flow or args.flow_only:
+        import json
+        from pathlib import Path
+
+        from simvo.data.flow_stats import dataset_flow_stats, format_flow_stats
+        from simvo.io.atomic import atomic_write_text
+
+        doc = dataset_flow_stats(args.data, input_widths_px=args.input_size, pair_stride=args.flow_stride,
+                                 depth_kind=args.depth_kind)
+        print(format_flow_stats(doc))
+        if args.json:
+            atomic_write_text(Path(args.json), json.dumps(doc, indent=2) + "\n")
     return 0

@@ -1,0 +1,137 @@
+"""Per-pair optical-flow distribution of a Mid-Air-format dataset (``simvo stats --flow``).
+
+For every trajectory with a ``depth`` view, every consecutive frame pair (every ``pair_stride``-th
+pair) gets its exact flow from the earlier frame's depth and the ground-truth motion
+(:func:`simvo.sensors.optical_flow.flow_from_z_depth`), summarised per pair by the median over
+pixels of the flow magnitude, of its translational part and of its rotational part. The
+distribution of those per-pair medians over all pairs (10th, 50th, 90th percentile and mean) is
+reported in pixels at each requested network input width (flow scales with the image width; the
+views are square with Mid-Air's 90 degree field of view, K from :func:`simvo.geometry.intrinsics_from_fov`).
+
+Depth meaning: the depth files are read with :func:`simvo.io.images.read_depth` and interpreted as
+``depth_kind``: ``"z"`` (planar z-depth, what this build's writer stores: MuJoCo's depth as
+rendered) or ``"range"`` (Euclidean range, Mid-Air's definition, converted with
+:func:`simvo.sensors.optical_flow.range_to_z_depth`). A trajectory without depth is listed in
+``no_depth`` and contributes nothing; a dataset without any depth gets no figures.
+
+Climates of one flight (Mid-Air renders the same path once per condition, the thousands digit of
+the trajectory number naming the condition) share their geometry, so each physical flight is
+measured once (the first climate folder, by name, that has its depth).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Literal, Sequence
+
+import numpy as np
+
+from simvo.errors import ConfigError, FormatError
+
+DepthKind = Literal["z", "range"]
+DEPTH_KINDS: tuple[str, ...] = ("z", "range")
+PERCENTILES = (10, 50, 90)
+FIGURES = ("median_px", "translation_median_px", "rotation_median_px")
+
+
+def _distribution(values: np.ndarray) -> dict[str, float]:
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return {"p10": None, "p50": None, "p90": None, "mean": None}
+    p10, p50, p90 = np.percentile(v, PERCENTILES)
+    return {"p10": float(p10), "p50": float(p50), "p90": float(p90), "mean": float(v.mean())}
+
+
+def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair_stride: int = 1,
+                       depth_kind: DepthKind = "z", view: str = "color_left",
+                       progress: Callable[[str], None] = lambda s: None) -> dict:
+    """The per-pair flow distribution of the dataset under ``root`` (module docstring).
+
+    Args:
+        root: a folder of Mid-Air climate folders (any depth).
+        input_widths_px: network input widths to report the flow at, pixels.
+        pair_stride: use every N-th consecutive pair.
+        depth_kind: what the depth files hold, ``"z"`` or ``"range"``.
+        view: the colour view whose camera the depth belongs to (poses, K).
+        progress: printer of one line per trajectory.
+
+    Returns:
+        ``{"depth_kind", "pair_stride", "num_pairs", "trajectories": [names measured], "no_depth": [names],
+        "native_width_px": [...], "per_input_width": {"64": {figure: {p10, p50, p90, mean}}}}`` with the figures
+        of :data:`FIGURES` (per-pair medians over pixels of |flow|, |translational part|, |rotational part|).
+    """
+    from simvo import geometry as geo
+    from simvo.io import midair
+    from simvo.io.images import read_depth
+    from simvo.sensors.optical_flow import flow_from_z_depth, pair_flow_summary, range_to_z_depth
+
+    if depth_kind not in DEPTH_KINDS:
+        raise ConfigError(f"depth kind must be one of {', '.join(DEPTH_KINDS)}, got {depth_kind!r}")
+    if pair_stride < 1 or not input_widths_px or any(int(w) < 1 for w in input_widths_px):
+        raise ConfigError(f"pair stride and input widths must be positive, got {pair_stride}, {list(input_widths_px)}")
+    climates = midair.find_climates(Path(root))
+    if not climates:
+        raise FormatError(f"{root}: no Mid-Air climate folders (sensor_records.hdf5)")
+    per_pair: dict[str, list[float]] = {k: [] for k in FIGURES}
+    widths_native: list[int] = []
+    measured, no_depth, seen = [], [], set()
+    for folder in climates:
+        with midair.open_climate(folder) as climate:
+            for traj in climate.trajectories():
+                name = f"{folder.relative_to(root).as_posix() if folder != Path(root) else folder.name}/{traj.name}"
+                number = int(traj.name.rsplit("_", 1)[-1])
+                flight = (folder.parent.as_posix(), number % 1000)
+                if "depth" not in traj.views:
+                    no_depth.append(name)
+                    continue
+                if flight in seen:
+                    continue
+                seen.add(flight)
+                T = traj.kitti_poses(view).as_matrices()
+                depth_paths = traj.image_paths("depth")
+                if len(depth_paths) != len(T):
+                    raise FormatError(f"{name}: {len(depth_paths)} depth images for {len(T)} frames")
+                K = None
+                for i in range(0, len(T) - 1, pair_stride):
+                    d = read_depth(depth_paths[i])
+                    if K is None:
+                        h, w = d.shape
+                        K = geo.intrinsics_from_fov(w, h, 90.0)
+                        widths_native.append(w)
+                    z = range_to_z_depth(d, K) if depth_kind == "range" else d
+                    s = pair_flow_summary(*flow_from_z_depth(z, K, geo.se3_relative(T[i], T[i + 1])))
+                    # per-pair figures in units of the native width (scaled per input width below)
+                    for k in FIGURES:
+                        per_pair[k].append(s[k] / w)
+                measured.append(name)
+                progress(f"{name}: {len(range(0, len(T) - 1, pair_stride))} pairs")
+    arrays = {k: np.array(v) for k, v in per_pair.items()}
+    doc = {"depth_kind": depth_kind, "pair_stride": pair_stride, "num_pairs": int(len(arrays["median_px"])),
+           "trajectories": measured, "no_depth": no_depth, "native_width_px": sorted(set(widths_native)),
+           "per_input_width": {}}
+    if measured:
+        for width in input_widths_px:
+            doc["per_input_width"][str(int(width))] = {k: _distribution(arrays[k] * int(width)) for k in FIGURES}
+    return doc
+
+
+def format_flow_stats(doc: dict) -> str:
+    """The flow report as printed by ``simvo stats --flow``."""
+    lines = []
+    if not doc["trajectories"]:
+        lines.append(f"optical flow: no depth in this dataset ({len(doc['no_depth'])} trajectories without a depth "
+                     "view): render it with depth (e.g. simvo generate --views color_left,depth) to measure the flow")
+        return "\n".join(lines)
+    lines.append(f"optical flow per frame pair ({doc['num_pairs']} pairs of {len(doc['trajectories'])} flights, every "
+                 f"{doc['pair_stride']} pair(s); exact, from {doc['depth_kind']}-depth and ground truth; per pair the "
+                 "median over pixels; percentiles over pairs):")
+    lines.append("| input px | flow p10 | flow median | flow p90 | translation p10 | translation median | "
+                 "translation p90 | rotation median |")
+    lines.append("|---|---|---|---|---|---|---|---|")
+    for width, figs in doc["per_input_width"].items():
+        f, t, r = figs["median_px"], figs["translation_median_px"], figs["rotation_median_px"]
+        lines.append(f"| {width} | {f['p10']:.3f} | {f['p50']:.3f} | {f['p90']:.3f} | {t['p10']:.3f} | {t['p50']:.3f} | "
+                     f"{t['p90']:.3f} | {r['p50']:.3f} |")
+    if doc["no_depth"]:
+        lines.append(f"({len(doc['no_depth'])} trajectories have no depth view and are not measured)")
+    return "\n".join(lines)
