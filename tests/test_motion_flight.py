@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -155,3 +156,28 @@ def test_clearance_is_the_gap_between_the_drone_and_the_nearest_geom(ci, clearan
         brute.append(min(mujoco.mj_geomDistance(m, clearance.data, int(g), int(s), 20.0, ft)
                          for g in drone.collision_geom_ids for s in clearance.scene_geom_ids))
     np.testing.assert_allclose(clearance(pts), brute, atol=1e-12)
+
+
+def test_recipe_v2_mixes_motion_and_explore_flights_that_keep_their_clearance(tmp_path, ci, clearance):
+    """model/ci/recipe_v2.yaml: 8/2/2 motion and 8/2/2 explore flights per climate, no seed shared between
+    splits, and every motion flight of it plans clear of the scene."""
+    from simvo.generate import plan_recipe
+    from simvo.resources import data_dir
+
+    jobs = plan_recipe(data_dir("model") / "ci" / "recipe_v2.yaml", tmp_path)
+    by_split: dict[str, list] = {}
+    for j in jobs:
+        by_split.setdefault(Path(j.out_root).name, []).append(j)
+    counts = {s: {f: sum(1 for j in js if j.flight == f and j.climate == "sunny") for f in ("ci_motion", "ci_explore")}
+              for s, js in by_split.items()}
+    assert counts == {"train": {"ci_motion": 8, "ci_explore": 8}, "val": {"ci_motion": 2, "ci_explore": 2},
+                      "test": {"ci_motion": 2, "ci_explore": 2}}
+    assert all(j.resolution_px == 128 and "depth" in j.views for j in jobs)
+    seeds = {s: {(j.flight, j.seed) for j in js} for s, js in by_split.items()}
+    assert not (seeds["train"] & seeds["val"]) and not (seeds["train"] & seeds["test"]) and not (
+        seeds["val"] & seeds["test"])
+    spec = load_flight_spec("ci_motion")
+    for _, seed in sorted(s for split in seeds.values() for s in split if s[0] == "ci_motion"):
+        ref = plan_reference(spec, scene=ci, seed=seed)
+        p = ref.positions(np.arange(0.0, ref.duration_s, 0.1))
+        assert clearance(p).min() >= spec.clearance_m - 0.05, seed

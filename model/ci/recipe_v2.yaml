@@ -1,0 +1,25 @@
+# The proposed retrained CI dataset (issue 14, item 5; not yet used by the committed checkpoints):
+#   simvo generate --recipe model/ci/recipe_v2.yaml --out data/ci_v2
+# Half the flights are low stop-and-go motion flights among the obstacles (flights/ci_motion.yaml:
+# 2-6 m up, hovers, yaw in place, climbs, descents, forward/backward/sideways and turning legs, 0-5 m/s),
+# half the CI explorations above them (flights/ci_explore.yaml, 13-17 m, 2-4.5 m/s forward), so the
+# training data holds the motions closed-loop missions produce where the image shows them. 128 px, with
+# depth so that `simvo stats --data data/ci_v2 --flow-only` measures the optical flow the network must read.
+# Seeds: ci_motion 1100.., ci_explore 100.. (the v1 recipe's explorations plus two); no split shares a seed.
+name: ci_small_v2
+scene: ci_small
+resolution_px: 128
+views: [color_left, depth]
+splits:
+  train:
+    flights: [ci_motion, ci_explore]
+    seeds: [1100, 1101, 1102, 1103, 1104, 1105, 1106, 1107, 100, 101, 102, 103, 104, 105, 106, 107]
+    climates: [sunny, cloudy]
+  val:
+    flights: [ci_motion, ci_explore]
+    seeds: [1200, 1201, 200, 201]
+    climates: [sunny, cloudy]
+  test:
+    flights: [ci_motion, ci_explore]
+    seeds: [1300, 1301, 300, 301]
+    climates: [sunny, cloudy]
