@@ -12,8 +12,8 @@ from simvo.cli import main as cli_main
 from simvo.data.flow_stats import dataset_flow_stats, format_flow_stats
 from simvo.io import midair
 from simvo.io.images import write_color_jpeg, write_depth_png
-from simvo.sensors.optical_flow import (flow_from_z_depth, pair_flow_summary, pixel_rays, range_to_z_depth,
-                                        scale_flow_px)
+from simvo.sensors.optical_flow import (SKY_DEPTH_M, flow_from_z_depth, pair_flow_summary, pixel_rays,
+                                        range_to_z_depth, scale_flow_px, surface_mask)
 
 K64 = geo.intrinsics_from_fov(64, 64, 90.0)
 
@@ -35,7 +35,7 @@ def test_sideways_motion_over_a_fronto_parallel_plane_moves_every_pixel_by_f_b_o
     np.testing.assert_allclose(rot, 0.0, atol=1e-12)
     s = pair_flow_summary(flow, rot, valid)
     assert s["median_px"] == pytest.approx(0.8) and s["translation_median_px"] == pytest.approx(0.8)
-    assert s["rotation_median_px"] == 0.0 and s["valid_fraction"] == 1.0
+    assert s["rotation_median_px"] == 0.0 and s["mask_fraction"] == 1.0
     assert scale_flow_px(0.8, 64, 128) == pytest.approx(1.6)
 
 
@@ -63,13 +63,30 @@ def test_general_motion_over_a_plane_matches_the_plane_homography(rng):
     np.testing.assert_allclose(rot, q[..., :2] / q[..., 2:3] - np.stack([u, v], -1), atol=1e-9)
 
 
+def test_sky_pixels_are_left_out_of_the_summary():
+    """The upper half at the far plane (3 km: sky) has only rotational flow; the summary reads the wall below."""
+    z = np.full((64, 64), 4.0)
+    z[:32] = 3000.0
+    T = geo.se3_from_rt(geo.rot_y(0.01), [0.1, 0.0, 0.0])
+    flow, rot, valid = flow_from_z_depth(z, K64, T)
+    assert valid.all()
+    mask = surface_mask(z, valid)
+    assert mask.sum() == 32 * 64 and not mask[:32].any() and SKY_DEPTH_M == 1000.0
+    s = pair_flow_summary(flow, rot, mask)
+    want = np.median(np.linalg.norm(flow[32:] - rot[32:], axis=-1))
+    assert s["mask_fraction"] == 0.5 and s["translation_median_px"] == pytest.approx(want)
+    assert s["translation_median_px"] == pytest.approx(0.8, rel=0.02)  # f b / Z, nearly: the rotation is small
+    everything = pair_flow_summary(flow, rot, valid)
+    assert everything["translation_median_px"] < s["translation_median_px"]
+
+
 def test_points_behind_the_next_camera_and_bad_depth_are_invalid():
     z = np.full((8, 8), 2.0)
     z[0, 0], z[0, 1], z[0, 2] = np.nan, 0.0, np.inf
     T = geo.se3_from_rt(np.eye(3), [0.0, 0.0, 3.0])  # camera j 3 m ahead: the plane at 2 m is behind it
     flow, _, valid = flow_from_z_depth(z, geo.intrinsics_from_fov(8, 8, 90.0), T)
     assert not valid.any() and np.isnan(flow).all()
-    assert pair_flow_summary(flow, flow, valid)["valid_fraction"] == 0.0
+    assert pair_flow_summary(flow, flow, valid)["mask_fraction"] == 0.0
     T = geo.se3_from_rt(np.eye(3), [0.0, 0.0, 0.5])
     _, _, valid = flow_from_z_depth(z, geo.intrinsics_from_fov(8, 8, 90.0), T)
     assert valid.sum() == 61 and not valid[0, :3].any()
@@ -138,7 +155,7 @@ def test_dataset_flow_stats_measure_each_flight_once_at_every_input_size(tmp_pat
     assert at32["rotation_median_px"]["p90"] == pytest.approx(0.0, abs=1e-9)
     text = format_flow_stats(doc)
     assert "| 128 | 1.600 | 2.400 | 3.200 | 1.600 | 2.400 | 3.200 | 0.000 |" in text
-    assert "1 trajectories have no depth view" in text
+    assert "1 trajectories have no depth view" in text and "surface (not sky) per pair: median 100%" in text
     # depth read as range: the same numbers shrink towards the edges, so the flow grows there
     as_range = dataset_flow_stats(root, input_widths_px=(128,), depth_kind="range")
     assert as_range["per_input_width"]["128"]["median_px"]["p50"] > 2.4 * 1.05

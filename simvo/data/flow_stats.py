@@ -2,8 +2,9 @@
 
 For every trajectory with a ``depth`` view, every consecutive frame pair (every ``pair_stride``-th
 pair) gets its exact flow from the earlier frame's depth and the ground-truth motion
-(:func:`simvo.sensors.optical_flow.flow_from_z_depth`), summarised per pair by the median over
-pixels of the flow magnitude, of its translational part and of its rotational part. The
+(:func:`simvo.sensors.optical_flow.flow_from_z_depth`), summarised per pair by the median over the
+pixels that see a surface (not sky: :func:`simvo.sensors.optical_flow.surface_mask`) of the flow
+magnitude, of its translational part and of its rotational part, with the surface fraction. The
 distribution of those per-pair medians over all pairs (10th, 50th, 90th percentile and mean) is
 reported in pixels at each requested network input width (flow scales with the image width; the
 views are square with Mid-Air's 90 degree field of view, K from :func:`simvo.geometry.intrinsics_from_fov`).
@@ -57,13 +58,15 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
 
     Returns:
         ``{"depth_kind", "pair_stride", "num_pairs", "trajectories": [names measured], "no_depth": [names],
-        "native_width_px": [...], "per_input_width": {"64": {figure: {p10, p50, p90, mean}}}}`` with the figures
-        of :data:`FIGURES` (per-pair medians over pixels of |flow|, |translational part|, |rotational part|).
+        "native_width_px": [...], "surface_fraction": {p10, p50, p90, mean},
+        "per_input_width": {"64": {figure: {p10, p50, p90, mean}}}}`` with the figures of :data:`FIGURES`
+        (per-pair medians over surface pixels of |flow|, |translational part|, |rotational part|) and the
+        distribution of the per-pair fraction of pixels that see a surface.
     """
     from simvo import geometry as geo
     from simvo.io import midair
     from simvo.io.images import read_depth
-    from simvo.sensors.optical_flow import flow_from_z_depth, pair_flow_summary, range_to_z_depth
+    from simvo.sensors.optical_flow import flow_from_z_depth, pair_flow_summary, range_to_z_depth, surface_mask
 
     if depth_kind not in DEPTH_KINDS:
         raise ConfigError(f"depth kind must be one of {', '.join(DEPTH_KINDS)}, got {depth_kind!r}")
@@ -73,6 +76,7 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
     if not climates:
         raise FormatError(f"{root}: no Mid-Air climate folders (sensor_records.hdf5)")
     per_pair: dict[str, list[float]] = {k: [] for k in FIGURES}
+    surface: list[float] = []
     widths_native: list[int] = []
     measured, no_depth, seen = [], [], set()
     for folder in climates:
@@ -99,16 +103,18 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
                         K = geo.intrinsics_from_fov(w, h, 90.0)
                         widths_native.append(w)
                     z = range_to_z_depth(d, K) if depth_kind == "range" else d
-                    s = pair_flow_summary(*flow_from_z_depth(z, K, geo.se3_relative(T[i], T[i + 1])))
+                    flow, flow_rot, valid = flow_from_z_depth(z, K, geo.se3_relative(T[i], T[i + 1]))
+                    s = pair_flow_summary(flow, flow_rot, surface_mask(z, valid))
                     # per-pair figures in units of the native width (scaled per input width below)
                     for k in FIGURES:
                         per_pair[k].append(s[k] / w)
+                    surface.append(s["mask_fraction"])
                 measured.append(name)
                 progress(f"{name}: {len(range(0, len(T) - 1, pair_stride))} pairs")
     arrays = {k: np.array(v) for k, v in per_pair.items()}
     doc = {"depth_kind": depth_kind, "pair_stride": pair_stride, "num_pairs": int(len(arrays["median_px"])),
            "trajectories": measured, "no_depth": no_depth, "native_width_px": sorted(set(widths_native)),
-           "per_input_width": {}}
+           "surface_fraction": _distribution(np.array(surface)), "per_input_width": {}}
     if measured:
         for width in input_widths_px:
             doc["per_input_width"][str(int(width))] = {k: _distribution(arrays[k] * int(width)) for k in FIGURES}
@@ -124,7 +130,8 @@ def format_flow_stats(doc: dict) -> str:
         return "\n".join(lines)
     lines.append(f"optical flow per frame pair ({doc['num_pairs']} pairs of {len(doc['trajectories'])} flights, every "
                  f"{doc['pair_stride']} pair(s); exact, from {doc['depth_kind']}-depth and ground truth; per pair the "
-                 "median over pixels; percentiles over pairs):")
+                 "median over the pixels that see a surface, not sky; percentiles over pairs; pixels of the network "
+                 "input):")
     lines.append("| input px | flow p10 | flow median | flow p90 | translation p10 | translation median | "
                  "translation p90 | rotation median |")
     lines.append("|---|---|---|---|---|---|---|---|")
@@ -132,6 +139,9 @@ def format_flow_stats(doc: dict) -> str:
         f, t, r = figs["median_px"], figs["translation_median_px"], figs["rotation_median_px"]
         lines.append(f"| {width} | {f['p10']:.3f} | {f['p50']:.3f} | {f['p90']:.3f} | {t['p10']:.3f} | {t['p50']:.3f} | "
                      f"{t['p90']:.3f} | {r['p50']:.3f} |")
+    sf = doc["surface_fraction"]
+    lines.append(f"pixels that see a surface (not sky) per pair: median {100 * sf['p50']:.0f}% "
+                 f"(10th-90th percentile {100 * sf['p10']:.0f}-{100 * sf['p90']:.0f}%)")
     if doc["no_depth"]:
         lines.append(f"({len(doc['no_depth'])} trajectories have no depth view and are not measured)")
     return "\n".join(lines)

@@ -12,6 +12,10 @@ Its **rotational part** is the flow of the same pixel at infinite depth (``u'_ro
 [u, 1]``, independent of depth); the **translational part** ``u' - u'_rot`` is what carries
 translation (and scale) and shrinks as 1/depth.
 
+Sky: MuJoCo renders the background at its far plane (3 km for simvo's scenes); pixels at or beyond
+:data:`SKY_DEPTH_M` see no surface, hence no texture whose motion could be read, and are left out of
+the per-pair summaries (:func:`surface_mask`). Their fraction is reported beside the flow.
+
 Flow in pixels scales with the image: at a network input ``width_px`` wide (same field of view)
 it is the native flow times ``width_px / W`` (:func:`scale_flow_px`). Mid-Air's depth files hold
 Euclidean range instead of z (FACTS section 1): convert with :func:`range_to_z_depth` first.
@@ -22,6 +26,9 @@ from __future__ import annotations
 import numpy as np
 
 from simvo import geometry as geo
+
+#: Depth (m) from which a pixel counts as sky (no surface): simvo's far plane is 3,000 m, its scenes < 1 km.
+SKY_DEPTH_M = 1000.0
 
 
 def pixel_rays(K: np.ndarray, height_px: int, width_px: int) -> np.ndarray:
@@ -74,19 +81,25 @@ def flow_from_z_depth(z_depth_m: np.ndarray, K: np.ndarray, T_i_j: np.ndarray) -
     return flow, flow_rot, valid
 
 
+def surface_mask(z_depth_m: np.ndarray, valid: np.ndarray, sky_depth_m: float = SKY_DEPTH_M) -> np.ndarray:
+    """(H, W) bool: valid pixels that see a surface nearer than ``sky_depth_m`` (the pixels a network can read)."""
+    return np.asarray(valid) & (np.asarray(z_depth_m, dtype=np.float64) < sky_depth_m)
+
+
 def scale_flow_px(flow_px, native_width_px: int, input_width_px: int):
     """Flow in pixels of a ``native_width_px`` image -> pixels of the same view resized to ``input_width_px``."""
     return np.asarray(flow_px, dtype=np.float64) * (float(input_width_px) / float(native_width_px))
 
 
-def pair_flow_summary(flow: np.ndarray, flow_rotation: np.ndarray, valid: np.ndarray) -> dict[str, float]:
-    """Per-pair figures: the median over valid pixels of |flow|, of its translational part and of its
-    rotational part (pixels, same units as the flow), and the valid fraction; NaN medians when none valid."""
-    if not np.any(valid):
+def pair_flow_summary(flow: np.ndarray, flow_rotation: np.ndarray, mask: np.ndarray) -> dict[str, float]:
+    """Per-pair figures over the pixels of ``mask`` (e.g. :func:`surface_mask`): the median of |flow|, of its
+    translational part and of its rotational part (pixels, the flow's units), and the fraction of pixels in
+    the mask; NaN medians when the mask is empty."""
+    if not np.any(mask):
         return {"median_px": float("nan"), "translation_median_px": float("nan"),
-                "rotation_median_px": float("nan"), "valid_fraction": 0.0}
-    f, fr = flow[valid], flow_rotation[valid]
+                "rotation_median_px": float("nan"), "mask_fraction": 0.0}
+    f, fr = flow[mask], flow_rotation[mask]
     return {"median_px": float(np.median(np.linalg.norm(f, axis=1))),
             "translation_median_px": float(np.median(np.linalg.norm(f - fr, axis=1))),
             "rotation_median_px": float(np.median(np.linalg.norm(fr, axis=1))),
-            "valid_fraction": float(np.mean(valid))}
+            "mask_fraction": float(np.mean(mask))}
