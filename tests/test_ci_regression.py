@@ -2,7 +2,7 @@
 
 Renders the test split of model/ci/recipe.yaml from its fixed seeds, evaluates
 model/ci/{selfattention,deepvo}_small.pt and compares with model/ci/goldens.json
-(update on purpose with ``python -m simvo.regression --update``).
+(update on purpose with ``python -m simvo.jobs.regression --update``).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 
 import pytest
 
-from simvo import regression
+from simvo.jobs import regression
 
 
 @pytest.fixture(scope="module")

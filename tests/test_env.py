@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import simvo.envs  # noqa: F401  (registers simvo/VONav-v0)
 from simvo.errors import ConfigError
-from simvo.fly import fly_mission, waypoint_policy
+from simvo.jobs.fly import fly_mission, waypoint_policy
 
 FAST = dict(resolution_px=32)
 
@@ -79,7 +79,7 @@ def test_ground_truth_navigation_reaches_the_goal(tmp_path):
 
 
 def test_the_suite_has_low_and_high_missions_of_every_kind():
-    from simvo.fly import suite_missions
+    from simvo.jobs.fly import suite_missions
     from simvo.sim.flight_spec import load_mission
 
     missions = [load_mission(n) for n in suite_missions()]
@@ -94,7 +94,7 @@ def test_the_suite_has_low_and_high_missions_of_every_kind():
 
 def test_ground_truth_succeeds_on_every_suite_mission_from_jittered_starts():
     """"Always succeeds": every mission, from take-off points up to 0.5 m off per axis."""
-    from simvo.fly import fly_suite
+    from simvo.jobs.fly import fly_suite
 
     rows, reports = fly_suite(seeds=(1, 2), start_jitter_m=0.5, nav_source="groundtruth", resolution_px=32)
     failed = [(r.mission, r.reason, round(r.final_true_error_m, 2)) for r in reports if not r.success]
@@ -153,7 +153,7 @@ VO_MISSION_DRIFT_BOUND = 0.98
 def test_gps_free_mission_on_vo_ends_within_the_measured_radius():
     """The CI mission on the small CI checkpoint ends within the radius measured for it (above),
     and the closed loop depends on the estimate: the VO flight is not the ground-truth flight."""
-    from simvo.regression import CHECKPOINTS
+    from simvo.jobs.regression import CHECKPOINTS
 
     report = fly_mission("ci_small_hop", nav_source="vo", checkpoint=str(CHECKPOINTS["SelfAttentionVO"]),
                          resolution_px=128, seed=0)

@@ -11,7 +11,7 @@ import pytest
 
 from simvo import geometry as geo
 from simvo.errors import ConfigError, FormatError
-from simvo.generate import Job, fly, generate, plan_jobs, run_job
+from simvo.jobs.generate import Job, fly, generate, plan_jobs, run_job
 from simvo.io import images, midair
 from simvo.sensors import camera
 from simvo.sim.render import OffscreenRenderer
@@ -362,7 +362,7 @@ def test_rendering_works_without_mujoco_gl_set():
     import sys
 
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
-    code = ("import simvo.generate, mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); "
+    code = ("import simvo.jobs.generate, mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); "
             "r = mujoco.Renderer(m, 8, 8); r.render(); print('ok')")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-500:]
@@ -438,8 +438,8 @@ def test_evaluate_and_view_refuse_absurd_ground_truth(tmp_path, dataset):
 
     import h5py
 
-    from simvo.evaluate import EvaluateOptions, evaluate
-    from simvo.view import record_dataset
+    from simvo.jobs.evaluate import EvaluateOptions, evaluate
+    from simvo.jobs.view import record_dataset
 
     climate = tmp_path / "ci_small" / "sunny"
     shutil.copytree(dataset / "ci_small" / "sunny", climate)
@@ -459,7 +459,7 @@ def test_evaluate_and_view_refuse_absurd_ground_truth(tmp_path, dataset):
 
 def test_evaluation_ground_truth_check_names_the_frame():
     from simvo.errors import TrajectoryError
-    from simvo.evaluate import check_groundtruth_positions
+    from simvo.jobs.evaluate import check_groundtruth_positions
 
     pos = np.zeros((20, 3))
     check_groundtruth_positions("kitti/07", pos)

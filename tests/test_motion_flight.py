@@ -161,7 +161,7 @@ def test_clearance_is_the_gap_between_the_drone_and_the_nearest_geom(ci, clearan
 def test_recipe_v2_mixes_motion_and_explore_flights_that_keep_their_clearance(tmp_path, ci, clearance):
     """model/ci/recipe_v2.yaml: 8/2/2 motion and 8/2/2 explore flights per climate, no seed shared between
     splits, and every motion flight of it plans clear of the scene."""
-    from simvo.generate import plan_recipe
+    from simvo.jobs.generate import plan_recipe
     from simvo.resources import data_dir
 
     jobs = plan_recipe(data_dir("model") / "ci" / "recipe_v2.yaml", tmp_path)

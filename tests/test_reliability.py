@@ -595,7 +595,7 @@ def test_two_generate_runs_into_one_folder_never_mix(tmp_path):
 
 @pytest.mark.slow
 def test_generate_never_replaces_folders_or_hdf5_files_it_did_not_write(tmp_path, capsys):
-    from simvo.generate import generate, plan_jobs
+    from simvo.jobs.generate import generate, plan_jobs
 
     flight = tmp_path / "short.yaml"
     flight.write_text(SHORT_FLIGHT)

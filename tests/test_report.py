@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from simvo import geometry as geo
-from simvo.evaluate import summarize_estimator, trajectory_metrics
+from simvo.jobs.evaluate import summarize_estimator, trajectory_metrics
 from simvo.io.images import write_color_jpeg
 from simvo.io.poses import read_kitti_poses, read_tum_trajectory
 from simvo.metrics import kitti_drift

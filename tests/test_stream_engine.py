@@ -343,7 +343,7 @@ def test_auto_precision_follows_the_device():
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error where CUDA is absent")
 def test_cuda_without_a_gpu_is_a_config_error():
-    from simvo.evaluate import resolve_device
+    from simvo.jobs.evaluate import resolve_device
 
     with pytest.raises(ConfigError, match="CUDA is not available"):
         resolve_device("cuda")

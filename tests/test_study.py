@@ -9,7 +9,7 @@ import pytest
 from simvo.cli import main as cli_main
 from simvo.data.synthetic import write_textured_plane_climate
 from simvo.errors import ConfigError
-from simvo.training.study import StudyConfig, read_log, run_state
+from simvo.jobs.study import StudyConfig, read_log, run_state
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

@@ -19,7 +19,7 @@ CI_CHECKPOINT = data_dir("model") / "ci" / "selfattention_small.pt"
 
 def bench_env(quick: bool = False, resolution_px: int = 128, checkpoint: str | None = None) -> list[dict]:
     from simvo.envs.vonav_v0 import VONavEnv
-    from simvo.fly import waypoint_policy
+    from simvo.jobs.fly import waypoint_policy
 
     ckpt = checkpoint or (str(CI_CHECKPOINT) if CI_CHECKPOINT.is_file() else None)
     rows = []

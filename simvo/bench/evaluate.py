@@ -69,7 +69,7 @@ def _preprocess_s_per_frame(paths, width_px: int, height_px: int) -> float:
 
 def _metrics_s_per_1000() -> float:
     from simvo import geometry as geo
-    from simvo.evaluate import trajectory_metrics
+    from simvo.jobs.evaluate import trajectory_metrics
 
     rng = np.random.default_rng(0)
     n = 1000

@@ -30,36 +30,24 @@ from simvo.io import images
 
 def _camera_path(bundle, n_frames: int):
     """(n, 4, 4) camera poses (MuJoCo world, OpenGL camera axes) along a short default flight."""
-    import mujoco
-
-    from simvo.generate import Job, fly
+    from simvo.jobs.generate import Job, fly
+    from simvo.sim.cameras import camera_poses_gl, default_qpos
 
     job = Job(bundle.name, "ci_small_short", 0, "sunny", 0, 64, ("color_left",), "/tmp") if bundle.name == "ci_small" else None
     model = bundle.model
-    data = mujoco.MjData(model)
-    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "color_left")
     if job is not None:
         _, flight = fly(job)
         qpos = flight.record.qpos[flight.frame_rows[:n_frames]]
     else:  # fly straight over the scene from its spawn pose
-        qpos = np.repeat(model.key_qpos[:1] if model.nkey else data.qpos[None], n_frames, axis=0).copy()
+        qpos = np.repeat(default_qpos(model)[None], n_frames, axis=0)
         qpos[:, :3] = np.asarray(bundle.spawn_pose.position_xyz)
         qpos[:, 0] += np.arange(n_frames) * 0.4
-    poses = []
-    for q in qpos:
-        data.qpos[:] = q
-        mujoco.mj_forward(model, data)
-        T = np.eye(4)
-        T[:3, :3] = data.cam_xmat[cam].reshape(3, 3)
-        T[:3, 3] = data.cam_xpos[cam]
-        poses.append(T)
-    return qpos, np.array(poses)
+    return qpos, camera_poses_gl(model, qpos, "color_left")
 
 
 def bench_simvo(bundle, qpos: np.ndarray, size_px: int, out_dir: Path) -> float:
     """Frames per second for render + colour JPEG + depth PNG at ``size_px``."""
-    import mujoco
-
+    from simvo.sim.physics import new_data, pose_recorded_state
     from simvo.sim.render import OffscreenRenderer
 
     from simvo.io.async_writer import AsyncWriter
@@ -68,16 +56,14 @@ def bench_simvo(bundle, qpos: np.ndarray, size_px: int, out_dir: Path) -> float:
     from simvo.sensors import camera
 
     K = intrinsics_from_fov(size_px, size_px, 90.0)
-    data = mujoco.MjData(bundle.model)
+    data = new_data(bundle.model)
     with OffscreenRenderer(bundle.model, size_px, size_px) as r:
-        data.qpos[:] = qpos[0]
-        mujoco.mj_forward(bundle.model, data)
+        pose_recorded_state(bundle.model, data, qpos[0])
         r.render(data, "color_left")  # warm-up
         t0 = time.perf_counter()
         with AsyncWriter() as writer:  # as simvo generate writes: encoding overlaps the next render
             for i, q in enumerate(qpos):
-                data.qpos[:] = q
-                mujoco.mj_forward(bundle.model, data)
+                pose_recorded_state(bundle.model, data, q)
                 v = r.render(data, "color_left", color=True, depth=True)
                 writer.submit(images.write_color_jpeg, out_dir / f"{i:06d}.JPEG", v.color_rgb)
                 writer.submit(lambda p, z: images.write_depth_png(p, camera.range_from_zdepth(z, K)),
@@ -87,60 +73,45 @@ def bench_simvo(bundle, qpos: np.ndarray, size_px: int, out_dir: Path) -> float:
 
 def pybullet_scene(bundle):
     """Rebuild the scene's primitive geoms in a fresh PyBullet DIRECT client; returns (client, notes)."""
-    import mujoco
     import pybullet as p
 
     from simvo.sim.batching import VISUAL_BATCH_GROUP
     from simvo.sim.render import DRONE_GEOM_GROUPS
+    from simvo.sim.shapes import static_shapes
 
-    model = bundle.model
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
     cid = p.connect(p.DIRECT)
     notes = set()
-    GT = mujoco.mjtGeom
-    for g in range(model.ngeom):
-        if model.geom_group[g] in DRONE_GEOM_GROUPS or model.geom_group[g] == VISUAL_BATCH_GROUP:
-            continue  # the drone's own geoms, and the merged visual meshes (group 4 holds the real shapes)
-        typ = model.geom_type[g]
-        size = model.geom_size[g]
-        rgba = model.geom_rgba[g].copy()
-        if model.geom_matid[g] >= 0:
-            rgba = model.mat_rgba[model.geom_matid[g]].copy()
-        pos = data.geom_xpos[g]
-        quat_wxyz = np.empty(4)
-        mujoco.mju_mat2Quat(quat_wxyz, data.geom_xmat[g])
-        orn = [quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]]
-        if typ == GT.mjGEOM_PLANE:
+    # the drone's own geoms, and the merged visual meshes (group 4 holds the real shapes)
+    for sh in static_shapes(bundle.model, skip_groups=tuple(DRONE_GEOM_GROUPS) + (VISUAL_BATCH_GROUP,)):
+        size, rgba, pos = sh.size, sh.rgba, sh.position_xyz
+        orn = [sh.quat_wxyz[1], sh.quat_wxyz[2], sh.quat_wxyz[3], sh.quat_wxyz[0]]
+        if sh.kind == "plane":
             half = [size[0] or 500.0, size[1] or 500.0, 0.05]
             vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=cid)
             pos = pos - np.array([0, 0, 0.05])
-        elif typ == GT.mjGEOM_BOX:
+        elif sh.kind == "box":
             vis = p.createVisualShape(p.GEOM_BOX, halfExtents=size.tolist(), rgbaColor=rgba, physicsClientId=cid)
-        elif typ == GT.mjGEOM_SPHERE:
+        elif sh.kind == "sphere":
             vis = p.createVisualShape(p.GEOM_SPHERE, radius=float(size[0]), rgbaColor=rgba, physicsClientId=cid)
-        elif typ == GT.mjGEOM_ELLIPSOID:
+        elif sh.kind == "ellipsoid":
             vis = p.createVisualShape(p.GEOM_SPHERE, radius=float(np.mean(size)), rgbaColor=rgba, physicsClientId=cid)
             notes.add("ellipsoids as spheres")
-        elif typ == GT.mjGEOM_CAPSULE:
+        elif sh.kind == "capsule":
             vis = p.createVisualShape(p.GEOM_CAPSULE, radius=float(size[0]), length=float(2 * size[1]), rgbaColor=rgba,
                                       physicsClientId=cid)
-        elif typ == GT.mjGEOM_CYLINDER:
+        elif sh.kind == "cylinder":
             vis = p.createVisualShape(p.GEOM_CYLINDER, radius=float(size[0]), length=float(2 * size[1]), rgbaColor=rgba,
                                       physicsClientId=cid)
-        elif typ == GT.mjGEOM_HFIELD:
-            hid = model.geom_dataid[g]
-            sx, sy, sz, base = model.hfield_size[hid]
+        elif sh.kind == "hfield":
+            sx, sy, sz, _ = size
             vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[sx, sy, max(sz / 2, 0.05)], rgbaColor=rgba,
                                       physicsClientId=cid)
             pos = pos + np.array([0, 0, sz / 2])
             notes.add("height field as its bounding box")
-        elif typ == GT.mjGEOM_MESH:
-            lo, hi = model.geom_aabb[g][:3] - model.geom_aabb[g][3:], model.geom_aabb[g][:3] + model.geom_aabb[g][3:]
-            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=((hi - lo) / 2).tolist(), rgbaColor=rgba, physicsClientId=cid)
+        else:  # mesh
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=sh.aabb_half_extents.tolist(), rgbaColor=rgba,
+                                      physicsClientId=cid)
             notes.add("meshes as boxes")
-        else:
-            continue
         p.createMultiBody(baseMass=0, baseVisualShapeIndex=vis, basePosition=pos.tolist(), baseOrientation=orn,
                           physicsClientId=cid)
     return cid, sorted(notes)

@@ -65,11 +65,14 @@ def _flight(folder: Path) -> tuple[list[Path], np.ndarray]:
     climates = midair.find_climates(folder)
     if not climates:
         os.environ.setdefault("MUJOCO_GL", "egl")
-        from simvo.cli import main
+        from simvo.jobs.generate import DEFAULT_VIEWS, generate, plan_jobs
 
-        rc = main(["generate", "--out", str(folder), "--resolution", "128", "--quiet"])
-        if rc != 0:
-            raise RuntimeError(f"simvo generate failed ({rc})")
+        # what `simvo generate --out FOLDER --resolution 128` writes
+        jobs = plan_jobs(scene=None, flights=None, climates=["sunny"], count=1, seed=0, resolution_px=128,
+                         views=DEFAULT_VIEWS, out_root=folder)
+        failed = [r for r in generate(jobs, show_progress=False) if r.status == "failed"]
+        if failed:
+            raise RuntimeError(f"generating the benchmark flight failed: {failed[0].message}")
         climates = midair.find_climates(folder)
     climate = midair.open_climate(climates[0])
     traj = climate.trajectory(climate.trajectory_names[0])
@@ -146,7 +149,7 @@ def _engine_parts(engine) -> dict:
 
 
 def _t_rel(T_gt, T_est) -> float | None:
-    from simvo.evaluate import trajectory_metrics
+    from simvo.jobs.evaluate import trajectory_metrics
 
     path_m = float(np.sum(np.linalg.norm(np.diff(T_gt[:, :3, 3], axis=0), axis=1)))
     lengths = tuple(round(path_m * f, 2) for f in (0.25, 0.5, 0.75))
@@ -270,7 +273,7 @@ def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Pa
         data: a folder holding the benchmark flight (generated there when empty); default: a
             temporary folder.
     """
-    from simvo.commands.stream import bounded_openmp_spin
+    from simvo.stream.threads import bounded_openmp_spin
 
     bounded_openmp_spin()  # as simvo stream runs
     import torch

@@ -1,6 +1,6 @@
 """``simvo evaluate``: trained models and baselines on whole trajectories -> poses, metrics.json, report.md.
 
-A thin layer over :func:`simvo.evaluate.evaluate`; see that module for the output folder.
+A thin layer over :func:`simvo.jobs.evaluate.evaluate`; see that module for the output folder.
 """
 
 from __future__ import annotations
@@ -106,7 +106,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from simvo.evaluate import EvaluateOptions, evaluate
+    from simvo.jobs.evaluate import EvaluateOptions, evaluate
 
     opts = EvaluateOptions(
         window_frames=args.window, overlap_frames=args.overlap, max_length_m=args.max_length,

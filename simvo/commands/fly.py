@@ -50,7 +50,7 @@ def _run_suite(args) -> int:
     from dataclasses import asdict
     from pathlib import Path
 
-    from simvo.fly import fly_suite, suite_table_md
+    from simvo.jobs.fly import fly_suite, suite_table_md
     from simvo.io.atomic import atomic_write_text
 
     jitter = 0.5 if args.jitter is None else args.jitter
@@ -79,7 +79,7 @@ def run(args) -> int:
 
     if args.suite:
         return _run_suite(args)
-    from simvo.fly import fly_mission, plot_flight
+    from simvo.jobs.fly import fly_mission, plot_flight
     from simvo.io.atomic import atomic_write_text
 
     report = fly_mission(args.mission, nav_source=args.nav_source, checkpoint=args.checkpoint, seed=args.seed,

@@ -42,7 +42,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import sys
 
-    from simvo.generate import generate, parse_shard, plan_jobs, plan_recipe
+    from simvo.jobs.generate import generate, parse_shard, plan_jobs, plan_recipe
     from simvo.io.output_policy import check_dataset_root
 
     climates = [c for c in args.climates.split(",") if c] + [s for s in args.seasons.split(",") if s]

@@ -46,7 +46,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from simvo.training.study import StudyConfig, run_study, summarize_study
+    from simvo.jobs.study import StudyConfig, run_study, summarize_study
 
     cfg = StudyConfig(data=args.data, val=args.val, test=args.test, out=args.out, models=args.models,
                       seeds=args.seeds, preset=args.preset, epochs=args.epochs, patience=args.patience,

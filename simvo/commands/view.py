@@ -20,7 +20,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from simvo.view import record_dataset
+    from simvo.jobs.view import record_dataset
 
     out = record_dataset(args.path, args.out, trajectory=args.trajectory, max_frames=args.max_frames,
                          every=max(1, args.every), spawn=args.spawn, overwrite=args.overwrite)

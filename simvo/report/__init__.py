@@ -1,7 +1,7 @@
 """Evaluation reports: Markdown tables, matplotlib figures, ``report.md`` and rerun recordings.
 
 Everything here renders an evaluation document (the ``metrics.json`` dict of
-:mod:`simvo.evaluate`) and trajectories; nothing computes metrics.
+:mod:`simvo.jobs.evaluate`) and trajectories; nothing computes metrics.
 """
 
 from simvo.report.plots import estimator_styles, plot_drift_per_length, plot_positions_error, plot_trajectory_views

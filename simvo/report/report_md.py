@@ -1,6 +1,6 @@
 """``report.md``: the human-readable evaluation report, built from the evaluation document.
 
-The document is the ``metrics.json`` dict of :mod:`simvo.evaluate`; figures are referenced by
+The document is the ``metrics.json`` dict of :mod:`simvo.jobs.evaluate`; figures are referenced by
 paths relative to the report's folder. Everything a reader needs to interpret the numbers is
 stated in the report itself: the window, the truncation, the segment lengths (and whether they
 are the KITTI devkit's), the alignment, the classical baseline's scale policy and parameters,

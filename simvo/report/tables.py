@@ -1,4 +1,4 @@
-"""Markdown tables of an evaluation document (the ``metrics.json`` of :mod:`simvo.evaluate`).
+"""Markdown tables of an evaluation document (the ``metrics.json`` of :mod:`simvo.jobs.evaluate`).
 
 * :func:`per_length_table` - paper Table 1 style: one row per segment length, t_rel and r_rel of
   every estimator (segments pooled over all trajectories, as the KITTI devkit's plots do).

@@ -23,3 +23,26 @@ def camera_local_positions(model) -> dict[str, np.ndarray]:
         if cid >= 0:
             out[view] = geo.R_FRD_FLU @ np.asarray(model.cam_pos[cid], dtype=np.float64)
     return out
+
+
+def camera_poses_gl(model, qpos: np.ndarray, camera: str = "color_left") -> np.ndarray:
+    """(N, 4, 4) world poses of a camera (MuJoCo world, OpenGL camera axes) at recorded states (N, nq)."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    poses = np.empty((len(qpos), 4, 4))
+    for i, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        poses[i] = np.eye(4)
+        poses[i, :3, :3] = data.cam_xmat[cam].reshape(3, 3)
+        poses[i, :3, 3] = data.cam_xpos[cam]
+    return poses
+
+
+def default_qpos(model) -> np.ndarray:
+    """(nq,) the model's first keyframe, else its reference configuration."""
+    import mujoco
+
+    return (model.key_qpos[0] if model.nkey else mujoco.MjData(model).qpos).copy()

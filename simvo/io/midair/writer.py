@@ -95,7 +95,7 @@ class _FileLock:
 @contextlib.contextmanager
 def climate_lock(climate_dir):
     """Hold the lock that serialises every writer of ``<climate_dir>/sensor_records.hdf5`` (and of
-    the image folders its groups list; see :func:`simvo.generate.run_job`). Not re-entrant: inside
+    the image folders its groups list; see :func:`simvo.jobs.generate.run_job`). Not re-entrant: inside
     it call :func:`write_trajectory` with ``lock=False``."""
     with _FileLock(Path(climate_dir) / SENSOR_RECORDS):
         yield

@@ -171,7 +171,7 @@ def summarize_study(cfg: StudyConfig, log: Callable[[str], None] = print) -> dic
                          "checkpoint": str(d / "best.pt"), "_rows": rows})
     baseline = None
     if cfg.test is not None:
-        from simvo.evaluate import EvaluateOptions, evaluate
+        from simvo.jobs.evaluate import EvaluateOptions, evaluate
 
         opts = EvaluateOptions(lengths_m=tuple(cfg.lengths_m), baselines=("zero",), plots=False, max_length_m=None)
         doc = evaluate([r["checkpoint"] for r in runs], cfg.test, cfg.out / "eval", opts, log=lambda s: None)

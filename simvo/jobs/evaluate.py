@@ -63,7 +63,7 @@ from simvo.baselines.runner import BASELINES, baseline_entries, run_baselines
 from simvo.errors import ConfigError, SimvoError, TrajectoryError
 from simvo.metrics import KITTI_LENGTHS_M, AlignmentError, ate, default_step_frames, kitti_drift, rpe
 from simvo.trajectory import Trajectory
-from simvo.training.checkpoints import LoadedModel, load_models  # noqa: F401  (re-exported: simvo.evaluate.load_models)
+from simvo.training.checkpoints import LoadedModel, load_models  # noqa: F401  (re-exported: simvo.jobs.evaluate.load_models)
 
 DOC_FORMAT = "simvo-evaluation"
 #: The output-policy kind of an evaluation folder (:mod:`simvo.io.output_policy`).

@@ -1,8 +1,8 @@
 """VO regression on the CI scene: render the CI test flights, evaluate the committed checkpoints,
 compare with the versioned goldens.
 
-    python -m simvo.regression                 # check (what tests/test_ci_regression.py runs)
-    python -m simvo.regression --update        # re-measure and rewrite model/ci/goldens.json on purpose
+    python -m simvo.jobs.regression                 # check (what tests/test_ci_regression.py runs)
+    python -m simvo.jobs.regression --update        # re-measure and rewrite model/ci/goldens.json on purpose
 
 The test flights come from ``model/ci/recipe.yaml`` (its ``test`` split, re-rendered from the
 fixed seeds every time, so a change to the scene or renderer shows up here). The checkpoints
@@ -50,7 +50,7 @@ TOLERANCE_ABS = {"t_rel_percent": 0.5, "r_rel_deg_per_100m": 1.0, "ate_trans_m":
 
 def render_test_flights(out_root: Path, climates: tuple[str, ...] | None = None) -> Path:
     """Render the recipe's test split under ``out_root``; returns the split's folder."""
-    from simvo.generate import generate, plan_recipe
+    from simvo.jobs.generate import generate, plan_recipe
 
     jobs = [j for j in plan_recipe(RECIPE, out_root) if Path(j.out_root).name == "test"]
     if climates is not None:
@@ -66,8 +66,8 @@ def render_test_flights(out_root: Path, climates: tuple[str, ...] | None = None)
 
 def evaluate_checkpoints(data_dir: Path, out_dir: Path) -> dict:
     """Evaluate the committed checkpoints and the zero-motion baseline on ``data_dir``, motion diagnostics
-    included; returns the evaluation document (:mod:`simvo.evaluate`)."""
-    from simvo.evaluate import EvaluateOptions, evaluate
+    included; returns the evaluation document (:mod:`simvo.jobs.evaluate`)."""
+    from simvo.jobs.evaluate import EvaluateOptions, evaluate
 
     missing = [str(p) for p in CHECKPOINTS.values() if not p.is_file()]
     if missing:
@@ -144,7 +144,7 @@ def compare(measured: dict, goldens: dict) -> list[str]:
 
 
 def motion_report(motion: dict) -> str:
-    """The motion diagnostics as printed by ``python -m simvo.regression`` (a markdown table, not gated)."""
+    """The motion diagnostics as printed by ``python -m simvo.jobs.regression`` (a markdown table, not gated)."""
     from simvo.metrics.motion_diagnostics import diagnostics_table
 
     return (f"motion diagnostics ({MOTION_CLIPS_PER_TRAJECTORY} clips of {MOTION_CLIP_FRAMES} frames per test flight; "
@@ -152,7 +152,7 @@ def motion_report(motion: dict) -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m simvo.regression", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m simvo.jobs.regression", description=__doc__.splitlines()[0])
     p.add_argument("--update", action="store_true", help="rewrite model/ci/goldens.json with the measured figures")
     args = p.parse_args(argv)
     from simvo.io.atomic import atomic_write_text
