@@ -564,7 +564,8 @@ def _generate_cmd(flight: Path, out: Path, resolution: int) -> list[str]:
 
 
 def _assert_consistent_dataset(out: Path) -> int:
-    """Every listed image exists at the resolution the sidecar states; no temporaries or journals."""
+    """Every listed image exists at the resolution the sidecar states; no temporaries or journals (the
+    per-trajectory HDF5 store, ``.sensor_records/``, is the writer's own)."""
     climate = out / "ci_small" / "sunny"
     side = json.loads((climate / "simvo_scene.json").read_text())
     with midair.open_climate(climate) as c:
@@ -574,7 +575,7 @@ def _assert_consistent_dataset(out: Path) -> int:
             assert len(paths) == t.num_frames and all(p.is_file() for p in paths)
             assert sorted(p.name for p in paths[0].parent.iterdir()) == sorted(p.name for p in paths)
         assert read_color(t.image_paths()[0]).shape[:2] == (side["resolution_px"],) * 2
-    hidden = [p for p in out.rglob(".*") if not p.name.endswith(".lock")]
+    hidden = [p for p in out.rglob(".*") if not p.name.endswith(".lock") and p.name != midair.TRAJECTORY_STORE]
     assert hidden == [], hidden
     return side["resolution_px"]
 
