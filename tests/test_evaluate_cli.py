@@ -217,3 +217,26 @@ def test_evaluate_reports_motion_diagnostics_per_model(tmp_path, tiny):
     assert run_cli("--data", data, "--out", tmp_path / "none", "--baselines", "zero", "--no-plots", "--lengths", "0.2",
                    "--motion-clips", "none") == 0
     assert "motion_diagnostics" not in json.loads((tmp_path / "none" / "metrics.json").read_text())
+
+
+def test_simvo_metrics_rescores_evaluates_own_files_to_the_same_figures(tmp_path, tiny, capsys):
+    """KITTI pose files carry no time: evaluate writes KITTI's times.txt beside them, so `simvo metrics`
+    scores its KITTI files at their 25 Hz (default drift step one second of frames) as evaluate did,
+    and the TUM files alike (it once defaulted KITTI files to 10 Hz: another step, another t_rel)."""
+    from simvo.cli import main
+
+    data, ckpts = tiny
+    out = tmp_path / "out"
+    assert run_cli("--checkpoint", ckpts[1], "--data", data, "--out", out, "--window", 6, "--overlap", 2,
+                   "--lengths", "0.2,0.4", "--baselines", "none", "--no-plots") == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    t = next(t for t in doc["trajectories"] if t["name"] == "Synth/sunny/trajectory_0000")
+    m = doc["estimators"]["DeepVO"]["trajectories"][t["name"]]
+    assert (out / t["groundtruth_files"]["kitti"]).with_name("times.txt").is_file()
+    capsys.readouterr()
+    for fmt in ("kitti", "tum"):
+        assert main(["metrics", str(out / t["groundtruth_files"][fmt]), str(out / m["pose_files"][fmt]),
+                     "--lengths", "0.2,0.4", "--json"]) == 0
+        res = json.loads(capsys.readouterr().out)
+        assert res["rate_hz"] == pytest.approx(25.0)
+        assert res["t_rel_percent"] == pytest.approx(m["t_rel_percent"], rel=1e-6), fmt

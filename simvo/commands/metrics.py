@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-from simvo.commands.argtypes import positive_float, positive_int
+from simvo.commands.argtypes import lengths_m, positive_float, positive_int
 
 NAME = "metrics"
 HELP = "KITTI drift (t_rel, r_rel), ATE and RPE of an estimated trajectory against ground truth"
@@ -49,7 +49,10 @@ def add_arguments(parser) -> None:
                         help="KITTI drift: frames between segment starts (default: one second of frames, "
                              "round(rate), i.e. 10 at 10 Hz like the devkit, 25 at 25 Hz)")
     parser.add_argument("--rate", type=positive_float, default=argparse.SUPPRESS,
-                        help="frame rate in Hz (default: 10 for KITTI files, 1 / median time step for TUM)")
+                        help="frame rate in Hz (default: KITTI files: from times.txt beside GT, as simvo "
+                             "evaluate writes it, else 10; TUM: 1 / median time step)")
+    parser.add_argument("--lengths", type=lengths_m, default="100,200,300,400,500,600,700,800", metavar="M,M,...",
+                        help="KITTI drift segment lengths in metres (the devkit's by default; as simvo evaluate --lengths)")
     parser.add_argument("--align", choices=("se3", "sim3", "none"), default="se3",
                         help="alignment of the estimate before ATE/RPE (Umeyama on positions). se3 suits "
                              "metric-scale estimates such as the learned VO models here; use sim3 for "
@@ -64,6 +67,27 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument("--segments", action="store_true",
                         help="with --json: include every (start, length) drift segment")
+
+
+def _kitti_rate(args, num_frames: int) -> tuple[float, str]:
+    """The frame rate of KITTI pose files: --rate, else ``times.txt`` beside GT (KITTI's own file,
+    which ``simvo evaluate`` writes beside its pose files), else KITTI's 10 Hz."""
+    import numpy as np
+
+    from simvo.errors import FormatError
+    from simvo.io.poses import KITTI_TIMES_FILE, read_kitti_times
+
+    given = getattr(args, "rate", None)
+    if given:
+        return given, f"{num_frames} frames at {given:g} Hz (--rate)"
+    times = args.gt.parent / KITTI_TIMES_FILE
+    if times.is_file():
+        t_s = read_kitti_times(times)
+        if len(t_s) != num_frames or num_frames < 2 or not np.all(np.diff(t_s) > 0):
+            raise FormatError(f"{times}: {len(t_s)} increasing timestamps needed for the {num_frames} poses of {args.gt}")
+        rate_hz = float(1.0 / np.median(np.diff(t_s)))
+        return rate_hz, f"{num_frames} frames at {rate_hz:g} Hz ({times.name} beside GT)"
+    return 10.0, f"{num_frames} frames at 10 Hz (KITTI's rate; no {KITTI_TIMES_FILE} beside GT, --rate to change)"
 
 
 def _sniff_format(path: Path) -> str:
@@ -104,8 +128,8 @@ def _load_pair(args):
         T_gt = as_pose_stack(read_kitti_matrices(args.gt), str(args.gt))
         T_est = as_pose_stack(read_kitti_matrices(args.est), str(args.est))
         check_same_length(T_gt, T_est)
-        rate_hz = getattr(args, "rate", None) or 10.0
-        return T_gt, T_est, "kitti", rate_hz, f"{len(T_gt)} frames"
+        rate_hz, note = _kitti_rate(args, len(T_gt))
+        return T_gt, T_est, "kitti", rate_hz, note
     traj_gt = read_tum_trajectory(args.gt)
     traj_est = read_tum_trajectory(args.est)
     idx_gt, idx_est = associate_timestamps(traj_gt.timestamps_s, traj_est.timestamps_s,
@@ -131,7 +155,7 @@ def evaluate(args) -> dict:
     num_total = len(T_gt)
     T_gt, T_est = truncate_at_path_length(T_gt, T_est, args.max_length)
     step = getattr(args, "step", None) or default_step_frames(rate_hz)
-    drift = kitti_drift(T_gt, T_est, step_frames=step, rate_hz=rate_hz)
+    drift = kitti_drift(T_gt, T_est, lengths_m=args.lengths, step_frames=step, rate_hz=rate_hz)
     abs_err = ate(T_gt, T_est, align=args.align)
     rel_err = rpe(T_gt, T_est, delta_frames=args.rpe_delta, align=args.align)
     out = {

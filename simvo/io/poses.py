@@ -92,6 +92,21 @@ def write_kitti_poses(path, traj_or_matrices) -> Path:
     return atomic_write_text(Path(path), format_kitti_poses(T))
 
 
+#: KITTI's per-sequence timestamp file (one time in seconds per frame), beside the poses here too.
+KITTI_TIMES_FILE = "times.txt"
+
+
+def write_kitti_times(path, timestamps_s) -> Path:
+    """Write KITTI ``times.txt`` (one ``%.6e`` second value per line, as the odometry devkit's), atomically."""
+    t = np.asarray(timestamps_s, dtype=np.float64).reshape(-1)
+    return atomic_write_text(Path(path), "".join(f"{v:.6e}\n" for v in t))
+
+
+def read_kitti_times(path) -> np.ndarray:
+    """(F,) seconds from a KITTI ``times.txt``."""
+    return _read_numeric_rows(Path(path), 1, "KITTI times")[:, 0]
+
+
 # ----------------------------------------------------------------------------- TUM
 
 
@@ -157,9 +172,9 @@ def read_kitti_sequence(sequence_dir, poses_file=None) -> KittiSequence:
                    sorted(p for p in img_dir.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg")))
     if not images:
         raise FormatError(f"{img_dir}: no images")
-    times_file = seq / "times.txt"
+    times_file = seq / KITTI_TIMES_FILE
     if times_file.is_file():
-        ts = _read_numeric_rows(times_file, 1, "KITTI times")[:, 0]
+        ts = read_kitti_times(times_file)
     else:
         ts = np.arange(len(images)) / 10.0
     if len(ts) != len(images):

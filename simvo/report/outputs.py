@@ -2,7 +2,7 @@
 
 Layout (paths relative to the output folder)::
 
-    poses/<trajectory>/groundtruth.kitti.txt   poses/<trajectory>/groundtruth.tum.txt
+    poses/<trajectory>/groundtruth.kitti.txt   poses/<trajectory>/groundtruth.tum.txt   poses/<trajectory>/times.txt
     poses/<trajectory>/<estimator>.kitti.txt   poses/<trajectory>/<estimator>.tum.txt
     plots/<trajectory>_top.png  _side.png  _drift.png  _error.png      plots/drift_per_length.png
     rerun/<trajectory>.rrd
@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from simvo.io.atomic import atomic_write_text
-from simvo.io.poses import write_kitti_poses, write_tum_trajectory
+from simvo.io.poses import KITTI_TIMES_FILE, write_kitti_poses, write_kitti_times, write_tum_trajectory
 from simvo.report.plots import estimator_styles, plot_drift_per_length, plot_positions_error, plot_trajectory_views
 from simvo.report.report_md import write_report_md
 from simvo.trajectory import Trajectory
@@ -60,6 +60,9 @@ def write_trajectory_outputs(root, entry: dict, gt: Trajectory, estimates: Mappi
     slug, name = entry["slug"], entry["name"]
     pose_dir = root / "poses" / slug
     files = {"groundtruth": write_pose_files(pose_dir, "groundtruth", gt, root)}
+    # KITTI pose files carry no time: times.txt beside them, as in a KITTI sequence, so that
+    # `simvo metrics` re-scores them at their own rate (the TUM files carry it per line)
+    write_kitti_times(pose_dir / KITTI_TIMES_FILE, gt.timestamps_s)
     for est_name, traj in estimates.items():
         files[est_name] = write_pose_files(pose_dir, estimators[est_name]["slug"], traj, root)
     figures: dict[str, str] = {}
