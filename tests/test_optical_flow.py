@@ -106,7 +106,8 @@ def test_range_to_z_depth():
 def write_sideways_climate(climate_dir, number: int, num_frames: int, step_m: float, wall_m: float,
                            depth: bool, depth_value=None) -> None:
     """A Mid-Air trajectory flying right (NED +y = body right = camera +x) by ``step_m`` per frame,
-    level and facing north, before a wall ``wall_m`` ahead: every pixel's z-depth is wall_m."""
+    level and facing north, before a wall ``wall_m`` ahead: every pixel's z-depth is wall_m (written as
+    range, Mid-Air's and simvo's depth definition)."""
     name = midair.trajectory_name(number)
     g = midair.GT_ROWS_PER_FRAME * (num_frames - 1) + 1
     dt = 1.0 / midair.GT_RATE_HZ
@@ -120,8 +121,8 @@ def write_sideways_climate(climate_dir, number: int, num_frames: int, step_m: fl
         paths["color_left"].append(rel)
         if depth:
             rel = midair.image_relpath("depth", name, j)
-            write_depth_png(climate_dir / rel, np.full((64, 64), wall_m if depth_value is None else depth_value,
-                                                       np.float32))
+            z = np.full((64, 64), wall_m if depth_value is None else depth_value, np.float64)
+            write_depth_png(climate_dir / rel, (z * np.linalg.norm(pixel_rays(K64, 64, 64), axis=-1)).astype(np.float32))
             paths["depth"].append(rel)
     vel = np.gradient(pos, dt, axis=0)
     rec = midair.TrajectoryRecord(
@@ -145,7 +146,7 @@ def test_dataset_flow_stats_measure_each_flight_once_at_every_input_size(tmp_pat
     doc = dataset_flow_stats(root, input_widths_px=(32, 128))
     assert doc["trajectories"] == ["Synth/cloudy/trajectory_3000", "Synth/sunny/trajectory_0001"]
     assert doc["no_depth"] == ["Synth/sunny/trajectory_0002"] and doc["num_pairs"] == 8
-    assert doc["native_width_px"] == [64] and doc["depth_kind"] == "z"
+    assert doc["native_width_px"] == [64] and doc["depth_kind"] == "range"
     # 4 pairs at 0.8 px and 4 at 1.6 px (64 px): percentiles by linear interpolation over the 8 values
     at128 = doc["per_input_width"]["128"]["median_px"]
     assert at128["p50"] == pytest.approx(2.4, rel=1e-3) and at128["mean"] == pytest.approx(2.4, rel=1e-3)
@@ -156,9 +157,9 @@ def test_dataset_flow_stats_measure_each_flight_once_at_every_input_size(tmp_pat
     text = format_flow_stats(doc)
     assert "| 128 | 1.600 | 2.400 | 3.200 | 1.600 | 2.400 | 3.200 | 0.000 |" in text
     assert "1 trajectories have no depth view" in text and "surface (not sky) per pair: median 100%" in text
-    # depth read as range: the same numbers shrink towards the edges, so the flow grows there
-    as_range = dataset_flow_stats(root, input_widths_px=(128,), depth_kind="range")
-    assert as_range["per_input_width"]["128"]["median_px"]["p50"] > 2.4 * 1.05
+    # range files misread as z: depth too large towards the edges, so the flow shrinks there
+    as_z = dataset_flow_stats(root, input_widths_px=(128,), depth_kind="z")
+    assert as_z["per_input_width"]["128"]["median_px"]["p50"] < 2.4 / 1.05
 
 
 def test_stats_cli_flow_only_and_no_depth(tmp_path, capsys):

@@ -329,7 +329,7 @@ def test_checkpoint_presets_are_bounded(tmp_path, tiny, capsys):
     preset = tmp_path / "big.yaml"
     preset.write_text(TINY_YAML.replace("rnn_hidden_size: 8", "rnn_hidden_size: 4000000"))
     code, err = cli(capsys, "train", "--data", data, "--preset", preset, "--out", tmp_path / "run", "--epochs", "1",
-                    "--workers", "0", "--no-progress")
+                    "--loader-workers", "0", "--quiet")
     assert_one_line_error(code, err, "above the limit")
 
 
@@ -433,7 +433,7 @@ def test_broken_yaml_files_are_one_line(tmp_path, tiny, capsys, content):
     for argv in (("generate", "--flight", path, "--out", tmp_path / "out", "--quiet"),
                  ("generate", "--recipe", path, "--out", tmp_path / "out", "--quiet"),
                  ("train", "--data", data, "--preset", path, "--out", tmp_path / "run", "--epochs", "1",
-                  "--workers", "0", "--no-progress")):
+                  "--loader-workers", "0", "--quiet")):
         code, err = cli(capsys, *argv)
         assert_one_line_error(code, err, "bad.yaml")
     assert not list((tmp_path / "out").rglob("*.JPEG")) if (tmp_path / "out").exists() else True
@@ -492,8 +492,8 @@ def test_a_file_where_a_folder_belongs_is_one_line(tmp_path, tiny, capsys):
     data, _, _ = tiny
     a_file = tmp_path / "file"
     a_file.write_text("mine")
-    for argv, needle in ((("train", "--data", data, "--out", a_file, "--epochs", "1", "--workers", "0"), "is a file"),
-                         (("train", "--data", data, "--out", "/proc/simvo-run", "--epochs", "1", "--workers", "0"),
+    for argv, needle in ((("train", "--data", data, "--out", a_file, "--epochs", "1", "--loader-workers", "0"), "is a file"),
+                         (("train", "--data", data, "--out", "/proc/simvo-run", "--epochs", "1", "--loader-workers", "0"),
                           "cannot write"),
                          (("stats", "--data", a_file), "is a file"),
                          (("evaluate", "--data", a_file, "--out", tmp_path / "e", *EVAL), "is a file")):
@@ -523,8 +523,8 @@ def test_train_resume_from_an_exported_checkpoint_is_one_line(tmp_path, tiny, ca
     run = tmp_path / "run"
     run.mkdir()
     export_checkpoint(ckpt, run / "last.pt")
-    code, err = cli(capsys, "train", "--data", data, "--out", run, "--resume", "--epochs", "1", "--workers", "0",
-                    "--no-progress")
+    code, err = cli(capsys, "train", "--data", data, "--out", run, "--resume", "--epochs", "1", "--loader-workers", "0",
+                    "--quiet")
     assert_one_line_error(code, err, "--init")
 
 
@@ -678,7 +678,7 @@ def test_train_killed_at_random_points_then_resumed_gives_the_unbroken_weights(t
 
     def cmd(out, *extra):
         return [sys.executable, "-m", "simvo", "train", "--data", str(data), "--preset", str(tiny_preset),
-                "--epochs", "3", "--batch-size", "3", "--workers", "0", "--seed", "5", "--no-progress",
+                "--epochs", "3", "--batch-size", "3", "--loader-workers", "0", "--seed", "5", "--quiet",
                 "--cache-dir", str(tmp_path / "cache"), "--out", str(out), *extra]
 
     t0 = time.monotonic()

@@ -46,7 +46,7 @@ def _assert_same_state(a: dict, b: dict):
 def test_train_writes_checkpoints_log_and_plot(setup):
     data, preset, base = setup
     rc = cli_main(["train", "--data", str(data), "--preset", str(preset), "--epochs", "2", "--out", str(base / "cli"),
-                   "--workers", "0", "--batch-size", "3", "--no-progress", "--cache-dir", str(base / "cache")])
+                   "--loader-workers", "0", "--batch-size", "3", "--quiet", "--cache-dir", str(base / "cache")])
     assert rc == 0
     run = base / "cli"
     for name in ("last.pt", "best.pt", "log.csv", "loss_curve.png"):
@@ -153,8 +153,8 @@ def test_ddp_two_cpu_processes(setup):
     env = dict(os.environ, OMP_NUM_THREADS="1", GLOO_SOCKET_IFNAME=os.environ.get("GLOO_SOCKET_IFNAME", "lo"))
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_addr=127.0.0.1",
            f"--master_port={_free_port()}", "-m", "simvo", "train", "--data", str(data), "--preset", str(preset),
-           "--epochs", "2", "--out", str(out), "--workers", "0", "--batch-size", "4", "--device", "cpu",
-           "--no-progress", "--seed", "5", "--cache-dir", str(base / "cache_ddp")]
+           "--epochs", "2", "--out", str(out), "--loader-workers", "0", "--batch-size", "4", "--device", "cpu",
+           "--quiet", "--seed", "5", "--cache-dir", str(base / "cache_ddp")]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     ckpt = read_checkpoint(out / "last.pt")
@@ -172,7 +172,7 @@ def test_train_with_motion_augmentation_records_it_and_changes_the_training(setu
     segments it serves differ from the plain run's, so the weights do too."""
     data, preset, base = setup
     rc = cli_main(["train", "--data", str(data), "--preset", str(preset), "--epochs", "1", "--out",
-                   str(base / "motion"), "--workers", "0", "--batch-size", "3", "--no-progress", "--seed", "5",
+                   str(base / "motion"), "--loader-workers", "0", "--batch-size", "3", "--quiet", "--seed", "5",
                    "--cache-dir", str(base / "cache"), "--motion-augment", "--max-stride", "2"])
     assert rc == 0
     ckpt = read_checkpoint(base / "motion" / "last.pt")

@@ -55,3 +55,42 @@ def lengths_m(text: str) -> tuple[float, ...]:
     if not vals or any(not (v > 0 and math.isfinite(v)) for v in vals):
         raise argparse.ArgumentTypeError(f"segment lengths must be positive metres, got {text!r}")
     return vals
+
+
+def probability(text: str) -> float:
+    """A number in [0, 1]."""
+    value = _number(text, float)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {text!r}")
+    return value
+
+
+def seed(text: str) -> int:
+    """A random seed: a whole number >= 0 (numpy's generators take no negative seeds)."""
+    return nonnegative_int(text)
+
+
+class _DeprecatedAlias(argparse.Action):
+    """An old spelling of an option: stores like the new one and says once, on stderr, to use that."""
+
+    def __init__(self, option_strings, dest, replacement: str, **kwargs):
+        self.replacement = replacement
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        import sys
+
+        print(f"simvo {parser.prog.split()[-1]}: warning: {option_string} is deprecated and goes in the next "
+              f"release; use {self.replacement}", file=sys.stderr)
+        setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
+
+
+def deprecated_alias(parser, old: str, replacement: str, *, dest: str, flag: bool = False, **kwargs) -> None:
+    """Accept ``old`` as a hidden, warned spelling of ``replacement`` (stored in ``dest``) for one release.
+
+    ``flag=True`` for a ``store_true`` option; otherwise ``kwargs`` (``type=``, ``metavar=``) as the new one's.
+    """
+    if flag:
+        kwargs.update(nargs=0, const=True)
+    parser.add_argument(old, dest=dest, action=_DeprecatedAlias, replacement=replacement, help=argparse.SUPPRESS,
+                        default=argparse.SUPPRESS, **kwargs)

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import nonnegative_float, positive_int
+from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_int
 
 NAME = "fly"
 HELP = ("fly a mission (flights/missions/) with VO as the only navigation source; report success and errors "
@@ -32,7 +32,7 @@ def add_arguments(p) -> None:
                         "estimate's roll and pitch; ground truth (privileged, bypasses the stack); or simulated "
                         "odometry with drift")
     p.add_argument("--resolution", type=positive_int, default=128, help="onboard camera size in pixels")
-    p.add_argument("--seed", type=int, default=0, help="seed of the jittered start and the sensor noise (one mission)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the jittered start and the sensor noise (one mission)")
     p.add_argument("--jitter", type=nonnegative_float, default=None,
                    help="true start displaced up to this many metres per axis, unknown to the drone "
                         "(default 0, or 0.5 with --suite)")

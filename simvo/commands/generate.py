@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import nonnegative_int, positive_int
+from simvo.commands.argtypes import deprecated_alias, nonnegative_int, positive_int
 
 NAME = "generate"
 HELP = "render synthetic flights into a Mid-Air-format dataset (default: a short ci_small flight into ./data)"
@@ -32,7 +32,8 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of flight i is seed + i (random flights, sensor noise)")
     p.add_argument("--count", type=positive_int, default=1, help="flights per flight spec (random specs draw a new path each)")
     p.add_argument("--out", default="data", help="dataset root")
-    p.add_argument("--workers", type=positive_int, default=1, help="parallel processes (one trajectory each)")
+    p.add_argument("--jobs", type=positive_int, default=1, help="parallel processes (one trajectory each)")
+    deprecated_alias(p, "--workers", "--jobs", dest="jobs", type=positive_int)
     p.add_argument("--shard", default=None, help="i/N: only this share of the job list (cluster job arrays)")
     p.add_argument("--recipe", default=None,
                    help="a dataset recipe YAML (e.g. model/ci/recipe.yaml): its splits replace the flight options")
@@ -54,7 +55,7 @@ def run(args) -> int:
                          out_root=args.out, shard=parse_shard(args.shard), quality=args.quality)
     for root in sorted({j.out_root for j in jobs}):
         check_dataset_root(root)
-    results = generate(jobs, workers=args.workers, show_progress=not args.quiet)
+    results = generate(jobs, workers=args.jobs, show_progress=not args.quiet)
     failed = [r for r in results if r.status == "failed"]
     for r in results:
         where = f"{r.job.climate_dir}/{r.job.trajectory}"

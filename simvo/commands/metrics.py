@@ -62,7 +62,7 @@ def add_arguments(parser) -> None:
                              "0 or 'none' disables")
     parser.add_argument("--rpe-delta", type=positive_int, default=1, metavar="FRAMES",
                         help="RPE: frame step between the poses of a pair (consecutive pairs, like evo_rpe)")
-    parser.add_argument("--max-time-diff", type=float, default=0.01, metavar="SECONDS",
+    parser.add_argument("--max-time-diff", type=positive_float, default=0.01, metavar="SECONDS",
                         help="TUM: largest timestamp difference accepted when pairing poses")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument("--segments", action="store_true",

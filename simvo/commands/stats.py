@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from simvo.commands.argtypes import deprecated_alias, positive_int
+
 NAME = "stats"
 HELP = ("compute per-channel RGB mean/std of a dataset (stored as <data>/simvo_stats.json); with --flow, the "
         "per-pair optical-flow distribution at the network input sizes")
@@ -27,33 +29,36 @@ def _widths(text: str) -> tuple[int, ...]:
 
 def add_arguments(parser) -> None:
     parser.add_argument("--data", default="data", help="dataset root (Mid-Air climates or KITTI sequences)")
-    parser.add_argument("--stride", type=int, default=1, help="use every N-th frame of each trajectory")
-    parser.add_argument("--workers", type=int, default=4, help="decoding threads")
+    parser.add_argument("--every", type=positive_int, default=1, metavar="N", help="use every N-th frame of each trajectory")
+    deprecated_alias(parser, "--stride", "--every", dest="every", type=positive_int)
+    parser.add_argument("--threads", type=positive_int, default=4, help="image decoding threads")
+    deprecated_alias(parser, "--workers", "--threads", dest="threads", type=positive_int)
     parser.add_argument("--flow", action="store_true",
                         help="also report the per-pair optical-flow distribution (needs a depth view)")
     parser.add_argument("--flow-only", action="store_true", help="only the flow report (no RGB stats, nothing written)")
     parser.add_argument("--input-size", type=_widths, default="64,128", metavar="PX,PX",
                         help="network input widths (square, 90 degree field of view) to give the flow at")
-    parser.add_argument("--flow-stride", type=int, default=1, metavar="N", help="flow: every N-th frame pair")
-    parser.add_argument("--depth-kind", choices=("z", "range"), default="z",
-                        help="what the depth PNGs hold: z (planar z-depth, what this build's writer stores) or range "
-                             "(Euclidean range, Mid-Air's definition)")
+    parser.add_argument("--flow-every", type=positive_int, default=1, metavar="N", help="flow: every N-th frame pair")
+    deprecated_alias(parser, "--flow-stride", "--flow-every", dest="flow_every", type=positive_int)
+    parser.add_argument("--depth-kind", choices=("z", "range"), default="range",
+                        help="what the depth PNGs hold: range (Euclidean range, Mid-Air's definition and what simvo "
+                             "writes) or z (planar z-depth, simvo datasets written before the range change)")
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the flow figures as JSON")
 
 
 def run(args) -> int:
     from simvo.errors import ConfigError
 
-    if args.stride < 1 or args.flow_stride < 1:
-        raise ConfigError(f"--stride and --flow-stride must be >= 1, got {args.stride}, {args.flow_stride}")
+    if args.every < 1 or args.flow_every < 1:
+        raise ConfigError(f"--every and --flow-every must be >= 1, got {args.every}, {args.flow_every}")
     if not args.flow_only:
         from simvo.data.normalization import compute_stats, save_stats
         from simvo.data.sources import discover_sequences
 
         seqs = discover_sequences(args.data)
-        paths = [p for s in seqs for p in s.image_paths[:: args.stride]]
-        norm, frames, pixels = compute_stats(paths, workers=args.workers, progress=True)
-        path = save_stats(args.data, norm, frames, pixels, frame_stride=args.stride, sequences=len(seqs))
+        paths = [p for s in seqs for p in s.image_paths[:: args.every]]
+        norm, frames, pixels = compute_stats(paths, workers=args.threads, progress=True)
+        path = save_stats(args.data, norm, frames, pixels, frame_stride=args.every, sequences=len(seqs))
         mean = ", ".join(f"{v:.4f}" for v in norm.mean_rgb)
         std = ", ".join(f"{v:.4f}" for v in norm.std_rgb)
         print(f"{len(seqs)} trajectories, {frames} frames: mean RGB [{mean}], std RGB [{std}] (0..1 units) -> {path}")
@@ -64,7 +69,7 @@ def run(args) -> int:
         from simvo.data.flow_stats import dataset_flow_stats, format_flow_stats
         from simvo.io.atomic import atomic_write_text
 
-        doc = dataset_flow_stats(args.data, input_widths_px=args.input_size, pair_stride=args.flow_stride,
+        doc = dataset_flow_stats(args.data, input_widths_px=args.input_size, pair_stride=args.flow_every,
                                  depth_kind=args.depth_kind)
         print(format_flow_stats(doc))
         if args.json:

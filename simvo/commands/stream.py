@@ -9,7 +9,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_float, positive_int
+from simvo.commands.argtypes import deprecated_alias, nonnegative_float, nonnegative_int, positive_float, positive_int
+from simvo.rates import MIDAIR_CAMERA_RATE_HZ
 
 NAME = "stream"
 HELP = "real-time VO on a video file, image folder, Mid-Air trajectory, camera or network stream -> JSON lines"
@@ -75,8 +76,9 @@ def add_arguments(parser) -> None:
                         help="network/camera: seconds without a frame before the stream counts as stalled")
     parser.add_argument("--retries", type=nonnegative_int, default=3, metavar="N",
                         help="network/camera: reconnect attempts after a stall before the run ends")
-    parser.add_argument("--fps", type=positive_float, default=25.0, metavar="HZ",
+    parser.add_argument("--rate", type=positive_float, default=MIDAIR_CAMERA_RATE_HZ, metavar="HZ",
                         help="frame rate of an image folder (timestamps); videos and streams carry their own")
+    deprecated_alias(parser, "--fps", "--rate", dest="rate", type=positive_float, metavar="HZ")
     parser.add_argument("--stats-interval", type=nonnegative_float, default=2.0, metavar="S",
                         help="seconds between live fps/latency lines on stderr (0: none)")
     parser.add_argument("--threads", type=positive_int, default=None, metavar="N",
@@ -110,7 +112,7 @@ def run(args) -> int:
 
     check_window(args.window, args.overlap)
     cfg = PrecisionConfig(args.precision, channels_last=args.channels_last, compile=args.compile)
-    source = open_source(args.source, trajectory=args.trajectory, rate_hz=args.fps, timeout_s=args.timeout,
+    source = open_source(args.source, trajectory=args.trajectory, rate_hz=args.rate, timeout_s=args.timeout,
                          retries=args.retries, log=log)
     device = resolve_device(args.device)
     model, meta = load_model(args.checkpoint, device=device)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import lengths_m
+from simvo.commands.argtypes import deprecated_alias, lengths_m, nonnegative_int, positive_float, positive_int
 
 NAME = "study"
 HELP = "train each model with several seeds to early stopping; table epochs-to-best and test metrics"
@@ -33,15 +33,16 @@ def add_arguments(parser) -> None:
     parser.add_argument("--models", type=_csv(str), default=("selfattention", "deepvo"), help="comma-separated")
     parser.add_argument("--seeds", type=_csv(int), default=(0, 1, 2), help="comma-separated training seeds")
     parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")
-    parser.add_argument("--epochs", type=int, default=100, help="epoch cap per run")
-    parser.add_argument("--patience", type=int, default=15, help="early stopping (the paper: 15)")
+    parser.add_argument("--epochs", type=positive_int, default=100, help="epoch cap per run")
+    parser.add_argument("--patience", type=positive_int, default=15, help="early stopping (the paper: 15)")
     parser.add_argument("--lengths", type=lengths_m, default=(5.0, 10.0, 15.0, 20.0, 25.0),
                         help="KITTI drift segment lengths in metres for the test metrics")
     parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
                         help="adagrad: the paper's; adam: a stated deviation")
-    parser.add_argument("--lr", type=float, default=0.0005, help="learning rate (the paper: Adagrad 0.0005)")
-    parser.add_argument("--jobs", type=int, default=1, help="runs at a time (each gets cores / jobs threads)")
-    parser.add_argument("--workers", type=int, default=0, help="DataLoader workers per run")
+    parser.add_argument("--lr", type=positive_float, default=0.0005, help="learning rate (the paper: Adagrad 0.0005)")
+    parser.add_argument("--jobs", type=positive_int, default=1, help="runs at a time (each gets cores / jobs threads)")
+    parser.add_argument("--loader-workers", type=nonnegative_int, default=0, help="DataLoader worker processes per run")
+    deprecated_alias(parser, "--workers", "--loader-workers", dest="loader_workers", type=nonnegative_int)
     parser.add_argument("--summary-only", action="store_true", help="do not train; summarise the runs there are")
 
 
@@ -50,7 +51,7 @@ def run(args) -> int:
 
     cfg = StudyConfig(data=args.data, val=args.val, test=args.test, out=args.out, models=args.models,
                       seeds=args.seeds, preset=args.preset, epochs=args.epochs, patience=args.patience,
-                      lengths_m=args.lengths, jobs=args.jobs, extra_train_args=("--workers", str(args.workers), "--optimizer", args.optimizer,
+                      lengths_m=args.lengths, jobs=args.jobs, extra_train_args=("--loader-workers", str(args.loader_workers), "--optimizer", args.optimizer,
                                                           "--lr", repr(args.lr)))
     if not args.summary_only:
         run_study(cfg)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import nonnegative_int, positive_int
+from simvo.commands.argtypes import deprecated_alias, nonnegative_int, positive_float, positive_int, probability
 
 NAME = "train"
 HELP = "train SelfAttentionVO or DeepVO (paper procedure: eq. 3 loss, Adagrad, early stopping)"
@@ -29,11 +29,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--freeze-encoder", action="store_true", help="do not train the FlowNetS encoder")
     parser.add_argument("--seed", type=nonnegative_int, default=0)
     parser.add_argument("--batch-size", type=positive_int, default=15, help="segments per (global) batch")
-    parser.add_argument("--lr", type=float, default=0.0005, help="learning rate")
+    parser.add_argument("--lr", type=positive_float, default=0.0005, help="learning rate")
     parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
                         help="adagrad: the paper's; adam: a deviation for experiments")
     parser.add_argument("--patience", type=positive_int, default=15, help="early stopping: epochs without improvement")
-    parser.add_argument("--workers", type=nonnegative_int, default=2, help="DataLoader worker processes")
+    parser.add_argument("--loader-workers", type=nonnegative_int, default=2, help="DataLoader worker processes")
+    deprecated_alias(parser, "--workers", "--loader-workers", dest="loader_workers", type=nonnegative_int)
     parser.add_argument("--cache-dir", default=None, help="resized-frame cache (default: RUNDIR/cache)")
     parser.add_argument("--no-augment", action="store_true",
                         help="train without the photometric augmentation (brightness, contrast, saturation, holes)")
@@ -41,17 +42,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("--motion-augment", action="store_true",
                         help="motion augmentation with the suggested probabilities: time reversal 0.25, static "
                              "segments 0.1, frame skipping with strides 1-3 (each settable below)")
-    parser.add_argument("--reverse-prob", type=float, default=None, metavar="P",
+    parser.add_argument("--reverse-prob", type=probability, default=None, metavar="P",
                         help="chance a training segment is played backwards, targets inverted (default 0, or 0.25 "
                              "with --motion-augment)")
-    parser.add_argument("--static-prob", type=float, default=None, metavar="P",
+    parser.add_argument("--static-prob", type=probability, default=None, metavar="P",
                         help="chance a training segment is one frame repeated, identity targets (default 0, or 0.1 "
                              "with --motion-augment)")
-    parser.add_argument("--max-stride", type=int, default=None, metavar="N",
+    parser.add_argument("--max-stride", type=positive_int, default=None, metavar="N",
                         help="frame skipping: each segment takes every s-th frame, s uniform in 1..N, targets "
                              "composed (default 1 = off, or 3 with --motion-augment)")
     parser.add_argument("--device", default=None, choices=("cpu", "cuda"), help="default: CUDA when available")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    deprecated_alias(parser, "--no-progress", "--quiet", dest="quiet", flag=True)
 
 
 def _motion_options(args) -> dict:
@@ -70,8 +72,8 @@ def run(args) -> int:
                       out=args.out, resume=args.resume, init=args.init, freeze_encoder=args.freeze_encoder,
                       seed=args.seed, batch_size=args.batch_size, lr=args.lr, optimizer=args.optimizer,
                       patience=args.patience,
-                      workers=args.workers, cache_dir=args.cache_dir, augment=not args.no_augment,
-                      device=args.device, progress=not args.no_progress, **_motion_options(args))
+                      workers=args.loader_workers, cache_dir=args.cache_dir, augment=not args.no_augment,
+                      device=args.device, progress=not args.quiet, **_motion_options(args))
     result = train(cfg)
     if int(__import__("os").environ.get("RANK", "0")) == 0:
         how = "stopped early" if result.stopped_early else "finished"

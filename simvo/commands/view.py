@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from simvo.commands.argtypes import positive_int
+
 NAME = "view"
 HELP = "write a rerun recording (.rrd) of a Mid-Air-format dataset: images, depth, ground-truth path and camera"
 
@@ -14,8 +16,8 @@ def add_arguments(p) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing --out file that simvo did not write (never a file of the dataset)")
     p.add_argument("--trajectory", default=None, help="only this trajectory, e.g. trajectory_0000")
-    p.add_argument("--max-frames", type=int, default=None, help="at most this many frames per trajectory")
-    p.add_argument("--every", type=int, default=1, help="log every n-th frame")
+    p.add_argument("--max-frames", type=positive_int, default=None, help="at most this many frames per trajectory")
+    p.add_argument("--every", type=positive_int, default=1, help="log every n-th frame")
     p.add_argument("--spawn", action="store_true", help="open a rerun viewer instead of writing a file (needs a display)")
 
 

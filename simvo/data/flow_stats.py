@@ -10,9 +10,9 @@ reported in pixels at each requested network input width (flow scales with the i
 views are square with Mid-Air's 90 degree field of view, K from :func:`simvo.geometry.intrinsics_from_fov`).
 
 Depth meaning: the depth files are read with :func:`simvo.io.images.read_depth` and interpreted as
-``depth_kind``: ``"z"`` (planar z-depth, what this build's writer stores: MuJoCo's depth as
-rendered) or ``"range"`` (Euclidean range, Mid-Air's definition, converted with
-:func:`simvo.sensors.optical_flow.range_to_z_depth`). A trajectory without depth is listed in
+``depth_kind``: ``"range"`` (Euclidean range, Mid-Air's definition and what simvo writes, converted
+with :func:`simvo.sensors.camera.zdepth_from_range`) or ``"z"`` (planar z-depth, as simvo wrote
+datasets before it followed Mid-Air's definition). A trajectory without depth is listed in
 ``no_depth`` and contributes nothing; a dataset without any depth gets no figures.
 
 Climates of one flight (Mid-Air renders the same path once per condition, the thousands digit of
@@ -44,7 +44,7 @@ def _distribution(values: np.ndarray) -> dict[str, float]:
 
 
 def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair_stride: int = 1,
-                       depth_kind: DepthKind = "z", view: str = "color_left",
+                       depth_kind: DepthKind = "range", view: str = "color_left",
                        progress: Callable[[str], None] = lambda s: None) -> dict:
     """The per-pair flow distribution of the dataset under ``root`` (module docstring).
 

@@ -99,7 +99,7 @@ def run_state(log: list[dict], epochs: int, patience: int) -> str:
 def _train_command(cfg: StudyConfig, model: str, seed: int, resume: bool) -> list[str]:
     cmd = [sys.executable, "-m", "simvo", "train", "--data", str(cfg.data), "--val", str(cfg.val),
            "--model", model, "--preset", cfg.preset, "--epochs", str(cfg.epochs), "--patience", str(cfg.patience),
-           "--seed", str(seed), "--out", str(cfg.run_dir(model, seed)), "--no-progress", *cfg.extra_train_args]
+           "--seed", str(seed), "--out", str(cfg.run_dir(model, seed)), "--quiet", *cfg.extra_train_args]
     return cmd + (["--resume"] if resume else [])
 
 

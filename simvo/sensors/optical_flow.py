@@ -43,8 +43,9 @@ def range_to_z_depth(range_m: np.ndarray, K: np.ndarray) -> np.ndarray:
     ``z = d / |K^-1 [u, v, 1]|`` at each pixel centre (the public Mid-Air loaders'
     ``z = d f / sqrt((u - cx)^2 + (v - cy)^2 + f^2)`` for fx = fy = f).
     """
-    d = np.asarray(range_m, dtype=np.float64)
-    return d / np.linalg.norm(pixel_rays(K, *d.shape), axis=-1)
+    from simvo.sensors.camera import zdepth_from_range
+
+    return zdepth_from_range(range_m, K)  # one conversion for the whole project
 
 
 def flow_from_z_depth(z_depth_m: np.ndarray, K: np.ndarray, T_i_j: np.ndarray) -> tuple[np.ndarray, np.ndarray,
