@@ -60,7 +60,22 @@ def test_compare_flags_a_regression(goldens):
     worse = json.loads(json.dumps(goldens["metrics"]))
     worse["DeepVO"]["t_rel_percent"] = goldens["metrics"]["DeepVO"]["t_rel_percent"] * 1.5 + 1.0
     problems = regression.compare(worse, goldens)
-    assert len(problems) == 1 and "DeepVO t_rel_percent" in problems[0]
+    assert len(problems) == 1 and "DeepVO t_rel_percent" in problems[0] and "regressed" in problems[0]
+
+
+def test_compare_is_two_sided_and_exact_for_ground_truth_rows(goldens):
+    """A figure that falls past the tolerance is reported too; zero motion (ground truth only) must match
+    to round-off, while a model row passes a change inside its tolerance."""
+    g = goldens["metrics"]
+    better = json.loads(json.dumps(g))
+    better["SelfAttentionVO"]["ate_trans_m"] = g["SelfAttentionVO"]["ate_trans_m"] * 0.5 - 0.2
+    problems = regression.compare(better, goldens)
+    assert len(problems) == 1 and "improved past" in problems[0] and "--update" in problems[0]
+    nudged = json.loads(json.dumps(g))
+    nudged["DeepVO"]["t_rel_percent"] = g["DeepVO"]["t_rel_percent"] * 1.01
+    nudged["zero motion"]["ate_trans_m"] = g["zero motion"]["ate_trans_m"] * (1 + 1e-4)
+    problems = regression.compare(nudged, goldens)
+    assert len(problems) == 1 and problems[0].startswith("zero motion ate_trans_m") and "differs" in problems[0]
 
 
 def test_motion_diagnostics_are_reported_beside_the_reference_predictors(evaluation):

@@ -98,7 +98,7 @@ def test_metrics_agree_with_the_written_pose_files_and_the_dataset(tmp_path, tin
     d = kitti_drift(gt.as_matrices(), est, lengths_m=(0.2,), step_frames=1, rate_hz=25.0)
     assert m["t_rel_percent"] == pytest.approx(d.t_rel_percent, rel=1e-6)
     assert m["ate_trans_m"] == pytest.approx(ate(gt.as_matrices(), est, align="se3").trans_rmse_m, rel=1e-6)
-    assert doc["estimators"]["zero motion"]["trajectories"][t["name"]]["ate_align"] == "none"
+    assert doc["estimators"]["zero motion"]["trajectories"][t["name"]]["ate_align"] == "se3"  # one rule for all
     assert not (out / "plots").exists()
 
 

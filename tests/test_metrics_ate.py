@@ -129,9 +129,32 @@ def test_align_poses_recovers_se3_of_whole_trajectory():
 @pytest.mark.parametrize("with_scale", [False, True])
 def test_degenerate_alignment_raises_clear_error(x, message, with_scale):
     y = np.random.default_rng(6).normal(size=x.shape)
+    if message == "degenerate" and x.std() == 0 and not with_scale:
+        pytest.skip("constant points align rigidly (test_constant_estimate_aligns_by_its_centroid)")
     with pytest.raises(AlignmentError, match=message) as info:
         umeyama_alignment(x, y, with_scale=with_scale)
     assert isinstance(info.value, TrajectoryError) and isinstance(info.value, SimvoError)
+
+
+def test_constant_estimate_aligns_by_its_centroid():
+    """Zero motion (all positions equal) is SE(3)-aligned like every estimate: any rotation is optimal,
+    so the identity with the centroids matched; its ATE is the spread of the truth about its centroid."""
+    rng = np.random.default_rng(8)
+    y = rng.normal(size=(20, 3)) * 4.0
+    x = np.tile([1.0, -2.0, 0.5], (20, 1))
+    t = umeyama_alignment(x, y, with_scale=False)
+    np.testing.assert_allclose(t.rotation, np.eye(3))
+    np.testing.assert_allclose(t.translation_m, y.mean(0) - x[0])
+    # no other rigid transform does better
+    for _ in range(20):
+        R = geo.so3_exp(rng.normal(size=3))
+        cost = np.sum((y - (x @ R.T + (y.mean(0) - R @ x[0]))) ** 2)
+        assert cost >= np.sum((y - (x + t.translation_m)) ** 2) - 1e-9
+    T_gt = np.tile(np.eye(4), (20, 1, 1))
+    T_gt[:, :3, 3] = y
+    T_est = np.tile(np.eye(4), (20, 1, 1))
+    res = ate(T_gt, T_est, align="se3")
+    assert res.trans_rmse_m == pytest.approx(float(np.sqrt(np.mean(np.sum((y - y.mean(0)) ** 2, axis=1)))))
 
 
 def test_unknown_alignment_and_shape_mismatch():

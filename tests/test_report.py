@@ -65,10 +65,12 @@ def test_trajectory_metrics_match_the_metric_functions(rng):
     assert m["num_segments"] == len(d.segments) and m["step_frames"] == 25
     assert m["per_length"]["10"]["num_segments"] == d.per_length[10.0].num_segments
     assert m["ate_align"] == "se3" and m["rpe"]["num_pairs"] == 79
-    # zero motion: constant positions cannot be aligned -> scored unaligned, and said so
+    # zero motion: SE(3)-aligned like every estimate (constant positions: matched centroids), so its ATE
+    # is the truth's spread about its centroid
     zero = trajectory_metrics(gt.as_matrices(), np.broadcast_to(np.eye(4), (80, 4, 4)), rate_hz=25.0, lengths_m=LENGTHS)
-    assert zero["ate_align"] == "none"
-    np.testing.assert_allclose(zero["ate_trans_m"], np.sqrt(np.mean(np.sum(gt.positions_xyz**2, 1))), rtol=1e-12)
+    assert zero["ate_align"] == "se3"
+    p = gt.positions_xyz
+    np.testing.assert_allclose(zero["ate_trans_m"], np.sqrt(np.mean(np.sum((p - p.mean(0)) ** 2, 1))), rtol=1e-12)
     # shorter than every length: no drift figure, but ATE/RPE still there
     short = trajectory_metrics(gt.as_matrices()[:5], est.as_matrices()[:5], rate_hz=25.0, lengths_m=(100.0,))
     assert short["t_rel_percent"] is None and short["per_length"]["100"] is None and short["ate_trans_m"] is not None

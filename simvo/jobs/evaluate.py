@@ -158,8 +158,10 @@ def trajectory_metrics(T_gt, T_est, *, rate_hz: float, lengths_m=KITTI_LENGTHS_M
         T_gt, T_est: (N, 4, 4) poses (or Trajectories), frame by frame, already truncated.
         rate_hz: frame rate (default drift step = one second of frames).
         lengths_m, step_frames: KITTI drift settings.
-        align: ATE/RPE alignment; an estimate whose positions cannot be aligned (constant, e.g.
-            zero motion) is scored unaligned, and ``ate_align`` says so.
+        align: ATE/RPE alignment, the same for every estimate (zero motion's constant positions
+            align rigidly by their centroid, :func:`simvo.metrics.alignment.umeyama_alignment`); an
+            estimate that cannot be aligned (collinear positions) is scored unaligned, and
+            ``ate_align`` says so.
         rpe_delta_frames: RPE frame step.
 
     Returns:

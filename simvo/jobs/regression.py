@@ -41,11 +41,14 @@ MOTION_FIGURES = ("moving_pred_trans_m", "moving_true_trans_m", "static_pred_tra
                   "reversed_corr_translation", "reversed_corr_rotation", "reversed_pred_forward_m",
                   "reversed_true_forward_m", "stride2_pred_trans_m", "stride2_ratio", "stride2_true_ratio")
 _NAMES = {"selfattention": "SelfAttentionVO", "deepvo": "DeepVO"}
-#: Allowed regression before the test fails: relative to the golden, plus an absolute floor
+#: Allowed change either way before the test fails: relative to the golden, plus an absolute floor
 #: (the same renders and weights reproduce the goldens to float precision on one machine; the
 #: tolerance absorbs BLAS and Mesa differences between machines).
 TOLERANCE_REL = 0.05
 TOLERANCE_ABS = {"t_rel_percent": 0.5, "r_rel_deg_per_100m": 1.0, "ate_trans_m": 0.1}
+#: Rows computed from the ground truth alone, compared to float round-off (relative, floor 1).
+EXACT_ROWS = ("zero motion",)
+EXACT_REL = 1e-6
 
 
 def render_test_flights(out_root: Path, climates: tuple[str, ...] | None = None) -> Path:
@@ -125,7 +128,13 @@ def groundtruth_checksums(data_dir: Path) -> dict:
 
 
 def compare(measured: dict, goldens: dict) -> list[str]:
-    """Regressions of ``measured`` against ``goldens`` (empty when everything is within tolerance)."""
+    """Figures of ``measured`` outside the goldens' tolerance (empty when everything agrees).
+
+    Two-sided: a figure that improved past the tolerance is reported too (update the goldens on
+    purpose, ``--update``, so the next regression is measured from there). Rows that depend on the
+    ground truth alone (:data:`EXACT_ROWS`: zero motion) must match to float round-off
+    (:data:`EXACT_REL`): any difference there means the flights or the metrics changed.
+    """
     problems = []
     for est, gold in goldens["metrics"].items():
         if est not in measured:
@@ -137,9 +146,17 @@ def compare(measured: dict, goldens: dict) -> list[str]:
                 if v != g:
                     problems.append(f"{est} {m}: {v} vs golden {g}")
                 continue
-            limit = g * (1 + TOLERANCE_REL) + TOLERANCE_ABS[m]
-            if v > limit:
-                problems.append(f"{est} {m} = {v:.4g} regressed past {limit:.4g} (golden {g:.4g})")
+            if est in EXACT_ROWS:
+                if abs(v - g) > EXACT_REL * max(abs(g), 1.0):
+                    problems.append(f"{est} {m} = {v:.10g} differs from its golden {g:.10g} (ground truth only: "
+                                    "the flights or the metric changed)")
+                continue
+            tol = abs(g) * TOLERANCE_REL + TOLERANCE_ABS[m]
+            if v > g + tol:
+                problems.append(f"{est} {m} = {v:.4g} regressed past {g + tol:.4g} (golden {g:.4g})")
+            elif v < g - tol:
+                problems.append(f"{est} {m} = {v:.4g} improved past {g - tol:.4g} (golden {g:.4g}): update the "
+                                "goldens on purpose (python -m simvo.jobs.regression --update)")
     return problems
 
 

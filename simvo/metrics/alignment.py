@@ -82,8 +82,10 @@ def umeyama_alignment(source_xyz, target_xyz, *, with_scale: bool = False) -> Si
         The :class:`Sim3` minimising ``sum |target - (s R source + t)|^2``.
 
     Raises:
-        AlignmentError: shapes differ, fewer than 3 points, NaN/infinity, or the points are
-            constant or collinear (the rotation about their line is undetermined).
+        AlignmentError: shapes differ, fewer than 3 points, NaN/infinity, or the source points
+            are collinear (the rotation about their line is undetermined) or, with scale,
+            constant. Constant source points without scale (a zero-motion estimate) are not an
+            error: every rotation is optimal, and the identity with matched centroids is returned.
     """
     x = np.asarray(source_xyz, dtype=np.float64)
     y = np.asarray(target_xyz, dtype=np.float64)
@@ -101,6 +103,10 @@ def umeyama_alignment(source_xyz, target_xyz, *, with_scale: bool = False) -> Si
     yc = y - mean_y
     sigma2_x = float(np.sum(xc * xc)) / n  # eq. 36
     cov_yx = yc.T @ xc / n  # eq. 38, (3, 3)
+    if sigma2_x <= DEGENERACY_RTOL * max(1.0, float(np.sum(y * y)) / n) and not with_scale:
+        # constant source (a zero-motion estimate): every rotation gives the same cost, so the rigid
+        # optimum is the identity rotation with the centroids matched (one SE(3) rule for every estimate)
+        return Sim3(np.eye(3), mean_y - mean_x, 1.0)
     u, d, vt = np.linalg.svd(cov_yx)
     if not d[0] > 0 or d[1] <= DEGENERACY_RTOL * d[0] or sigma2_x <= 0.0:
         raise AlignmentError(
