@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import simvo.envs  # noqa: F401  (registers simvo/VONav-v0)
 from simvo.errors import ConfigError
-from simvo.fly import fly_mission, waypoint_policy
+from simvo.jobs.fly import fly_mission, waypoint_policy
 
 FAST = dict(resolution_px=32)
 
@@ -79,7 +79,7 @@ def test_ground_truth_navigation_reaches_the_goal(tmp_path):
 
 
 def test_the_suite_has_low_and_high_missions_of_every_kind():
-    from simvo.fly import suite_missions
+    from simvo.jobs.fly import suite_missions
     from simvo.sim.flight_spec import load_mission
 
     missions = [load_mission(n) for n in suite_missions()]
@@ -94,7 +94,7 @@ def test_the_suite_has_low_and_high_missions_of_every_kind():
 
 def test_ground_truth_succeeds_on_every_suite_mission_from_jittered_starts():
     """"Always succeeds": every mission, from take-off points up to 0.5 m off per axis."""
-    from simvo.fly import fly_suite
+    from simvo.jobs.fly import fly_suite
 
     rows, reports = fly_suite(seeds=(1, 2), start_jitter_m=0.5, nav_source="groundtruth", resolution_px=32)
     failed = [(r.mission, r.reason, round(r.final_true_error_m, 2)) for r in reports if not r.success]
@@ -141,22 +141,23 @@ def test_leaving_the_geofence_terminates_with_penalty():
 #: through the onboard stack (IMU + Mahony attitude + Kalman filter on the VO pose), measured on the
 #: 2-core Intel Xeon dev machine on 2026-12-15 with `simvo fly --checkpoint model/ci/selfattention_small.pt`:
 #: the checkpoint replays its training prior (forward flight at ~3.5 m/s while the drone hovers), the
-#: velocity loop closes on that estimate and flies the drone backwards out of the scene: geofence after
-#: 3.4 s, 20.3 m from the goal, the estimate 24.3 m off after 28.5 m flown (85% of the distance). The
-#: same flight on model/ci/deepvo_small.pt crashes after 7.7 s. Bounds: the measured figures + ~15%;
-#: the test must assert success once a VO that reads motion lands (the next issue).
-VO_MISSION_FINAL_ERROR_BOUND_M = 23.5
+#: velocity loop closes on that estimate and flies the drone backwards and down out of the scene:
+#: it hits the ground after 3.8 s, 21.6 m from the goal, the estimate 25.9 m off after 30.3 m flown
+#: (85% of the distance); seed 1 leaves the geofence (20.7 m, 85%). DeepVO (model/ci/deepvo_small.pt)
+#: fails alike (19.3-21.6 m, 79-93%). Bounds: the measured figures + ~15%; the test must assert
+#: success once a VO that reads motion lands (the next issue).
+VO_MISSION_FINAL_ERROR_BOUND_M = 24.8
 VO_MISSION_DRIFT_BOUND = 0.98
 
 
 def test_gps_free_mission_on_vo_ends_within_the_measured_radius():
     """The CI mission on the small CI checkpoint ends within the radius measured for it (above),
     and the closed loop depends on the estimate: the VO flight is not the ground-truth flight."""
-    from simvo.regression import CHECKPOINTS
+    from simvo.jobs.regression import CHECKPOINTS
 
     report = fly_mission("ci_small_hop", nav_source="vo", checkpoint=str(CHECKPOINTS["SelfAttentionVO"]),
                          resolution_px=128, seed=0)
-    assert report.reason in {"goal", "missed", "geofence", "time limit"}  # not a crash
+    assert report.reason in {"goal", "missed", "crash", "geofence", "time limit"}
     assert np.all(np.isfinite(report.est_xyz)) and report.final_nav_error_m > 0.01  # the estimate is VO
     np.testing.assert_allclose(report.est_xyz[0], report.true_xyz[0], atol=1e-9)  # known take-off pose
     assert report.final_true_error_m <= VO_MISSION_FINAL_ERROR_BOUND_M
@@ -369,3 +370,25 @@ def test_readme_gym_lines_work_in_a_fresh_process():
     out = subprocess.run([sys.executable, "-c", README_LINES], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "ok ['attitude', 'goal', 'position', 'velocity'] (3,)" in out.stdout
+
+
+def test_onboard_estimate_tracks_the_truth_through_a_hover_mission():
+    """The attitude and velocity the loops close on stay close to the truth while the drone
+    accelerates, hovers and goes on (low_hover on noisy nav): a tilt estimate that trusted the
+    accelerometer as gravity (Mahony k_p = 1/s) was 5-7 deg off on average and never arrived."""
+    env = make(mission="low_hover", nav_source="noisy", start_jitter_m=0.5)
+    obs, info = env.reset(seed=0)
+    tilt_deg, vel_err = [], []
+    while True:
+        a = waypoint_policy(obs, cruise_speed_mps=2.5, max_speed_mps=5, max_climb_mps=2, max_yaw_rate_rad_s=1)
+        obs, _, term, trunc, info = env.step(a)
+        up_est = env.onboard.ahrs.R_world_body.T @ np.array([0, 0, 1.0])
+        up_true = env.sim.state.rotation.T @ np.array([0, 0, 1.0])
+        tilt_deg.append(np.degrees(np.arccos(np.clip(up_est @ up_true, -1, 1))))
+        vel_err.append(np.linalg.norm(env.onboard.filter.velocity_xyz - env.sim.state.velocity_xyz))
+        if term or trunc:
+            break
+    env.close()
+    assert info["outcome"] == "goal"
+    assert np.mean(tilt_deg) < 2.0 and np.max(tilt_deg) < 5.0
+    assert np.mean(vel_err) < 0.2 and np.max(vel_err) < 0.5

@@ -30,7 +30,8 @@ TINY = ModelPreset(name="tiny", image_width_px=64, image_height_px=64, channel_m
 NORM = Normalization((0.4, 0.5, 0.6), (0.2, 0.25, 0.3))
 WINDOW, OVERLAP = 10, 4
 N_FRAMES = 40
-COMMON = ["--window", str(WINDOW), "--overlap", str(OVERLAP), "--threads", "1", "--stats-interval", "0"]
+COMMON = ["--window", str(WINDOW), "--overlap", str(OVERLAP), "--threads", "1", "--stats-interval", "0",
+          "--precision", "fp32"]  # exact: these tests compare with simvo evaluate's poses
 FFMPEG = shutil.which("ffmpeg")
 needs_ffmpeg = pytest.mark.skipif(FFMPEG is None, reason="ffmpeg is not installed (scripts/setup.sh installs it; "
                                                          "CI has it): the network-stream tests need a real sender")
@@ -129,6 +130,25 @@ def test_midair_trajectory_streams_the_offline_poses(tmp_path, tiny):
         assert all(r["latency_s"] >= 0 for r in lines)
 
 
+def test_default_precision_is_auto_and_says_what_it_picked(tmp_path, tiny, capsys):
+    from simvo.stream.precision import auto_precision
+
+    climate, ckpt = tiny
+    T_off, p_off = offline(ckpt, [read_color(p) for p in images_of(climate)])
+    out = tmp_path / "auto.jsonl"
+    common = COMMON[:-2]  # no --precision
+    assert main(["stream", str(climate / "trajectory_0000"), "--checkpoint", str(ckpt), "--out", str(out), *common]) == 0
+    pick = auto_precision("cpu")[0]
+    assert f"precision auto -> {pick}" in capsys.readouterr().err
+    finals = [r for r in read_lines(out) if r["final"]]
+    assert [r["index"] for r in finals] == list(range(N_FRAMES))
+    err = np.abs(np.array([r["pose6"] for r in finals[1:]]) - p_off).max()
+    if pick == "fp32":
+        assert err < 1e-5
+    else:  # bf16 products: close to the fp32 motions, not equal
+        assert 0 < err < 0.05 * np.abs(p_off).max()
+
+
 def test_stdout_provisional_rerun_and_max_frames(tmp_path, tiny, capsys):
     climate, ckpt = tiny
     T_off, p_off = offline(ckpt, [read_color(p) for p in images_of(climate)[:23]])
@@ -201,18 +221,18 @@ def test_video_file_matches_offline_on_the_decoded_frames(tmp_path, tiny, capsys
     assert "end of file (40 frames)" in capsys.readouterr().err
 
 
-def test_source_that_breaks_mid_way_ends_cleanly_with_every_pose_so_far(tmp_path, tiny, capsys):
+def test_source_that_breaks_mid_way_keeps_every_pose_so_far_and_exits_non_zero(tmp_path, tiny, capsys):
     climate, ckpt = tiny
     folder = tmp_path / "frames"
     shutil.copytree(climate / "color_left" / "trajectory_0000", folder)
     (folder / "000025.JPEG").write_bytes(b"not a jpeg")  # the stream breaks at frame 25
     T_off, p_off = offline(ckpt, [read_color(p) for p in sorted(folder.glob("*.JPEG"))[:25]])
     out = tmp_path / "broken.jsonl"
-    assert main(["stream", str(folder), "--checkpoint", str(ckpt), "--out", str(out), *COMMON]) == 0
+    assert main(["stream", str(folder), "--checkpoint", str(ckpt), "--out", str(out), *COMMON]) == 2
     assert_matches_offline(read_lines(out), T_off, p_off)  # 25 poses: the short last window ran at the end
     err = capsys.readouterr().err
     assert "unreadable image at frame 25" in err and "25 final poses written" in err
-    assert "Traceback" not in err
+    assert "simvo: error:" in err and "ended in error" in err and "Traceback" not in err
 
 
 def test_dropping_frames_keeps_indices_dense_and_counts_drops(tmp_path, tiny, capsys):

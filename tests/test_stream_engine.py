@@ -11,7 +11,8 @@ from simvo.inference import TensorFrames, compose_pose6, plan_windows, predict_p
 from simvo.models import build_model
 from simvo.models.presets import ModelPreset
 from simvo.stream.engine import ProjectedLSTM, RecomputeEngine, StreamingEngine, emission_note
-from simvo.stream.precision import PrecisionConfig, cpu_flags, precision_warnings
+from simvo.stream import kernels
+from simvo.stream.precision import CONCRETE_PRECISIONS, PrecisionConfig, auto_precision, cpu_flags, precision_warnings
 from simvo.stream.runner import FrameQueue
 
 TINY = ModelPreset(name="tiny", image_width_px=64, image_height_px=64, channel_multiplier=0.0625, rnn_hidden_size=8,
@@ -44,6 +45,19 @@ def tiny_model(kind: str, seed: int = 0, motion_scale: float = 0.1):
 def frames(n: int, seed: int = 1) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
     return torch.randn(n, 3, 64, 64, generator=g)
+
+
+def counted_encoder(engine, calls: list):
+    """Record the batch size of every encoder call the engine makes (its prepared encoder, which
+    is not ``model.encoder`` itself: prepacked kernels or a converted copy)."""
+    encode = engine._encode
+
+    def counting(pairs):
+        calls.append(pairs.shape[0])
+        return encode(pairs)
+
+    engine._encode = counting
+    return engine
 
 
 def stream_all(engine, fr):
@@ -86,11 +100,51 @@ def test_projected_lstm_shares_weights_and_leaves_the_model_alone():
     engine = StreamingEngine(model, window=6, overlap=2)
     assert isinstance(model.rnn, nn.LSTM) and model.encoder is not None
     assert engine.head_model.rnn.input_projection[0].weight is model.rnn.weight_ih_l0
-    assert engine.head_model.rnn.rest.weight_hh_l0_reverse is model.rnn.weight_hh_l1_reverse
+    assert engine.head_model.rnn.upper_projection[0][1].weight is model.rnn.weight_ih_l1_reverse
     StreamingEngine(model, window=6, overlap=2, precision="int8")
+    StreamingEngine(model, window=6, overlap=2, precision="bf16")
     for k, v in model.state_dict().items():
         assert torch.equal(v, before[k]), k
-    assert type(model.rnn) is nn.LSTM and type(model.fc[0]) is nn.Linear
+    assert type(model.rnn) is nn.LSTM and type(model.fc[0]) is nn.Linear and model.fc[0].weight.dtype == torch.float32
+
+
+needs_onednn = pytest.mark.skipif(not kernels.onednn_kernels(), reason="this torch build has no oneDNN CPU kernels")
+
+
+@needs_onednn
+@pytest.mark.parametrize("kind", ["selfattention", "deepvo"])
+def test_packed_encoder_and_projection_match_the_modules(kind):
+    model = tiny_model(kind)
+    with torch.no_grad():  # non-trivial BatchNorm statistics, so that folding them is exercised
+        for m in model.encoder.modules():
+            if isinstance(m, nn.BatchNorm2d):
+                m.running_mean.normal_(0, 0.3)
+                m.running_var.uniform_(0.5, 2.0)
+                m.weight.normal_(1, 0.2)
+                m.bias.normal_(0, 0.2)
+    fr = frames(6)
+    pairs = torch.cat((fr[:-1], fr[1:]), dim=1)  # (5, 6, 64, 64)
+    x = torch.randn(7, model.rnn.input_size)
+    with torch.inference_mode():
+        ref = model.encoder(pairs).reshape(5, -1)
+        scale = ref.abs().max()
+        for batch in (1, 5):  # weights packed once serve any batch
+            got = kernels.PackedFlowNet(model.encoder)(pairs[:batch])
+            assert got.shape == (batch, model.feature_size) and got.dtype == torch.float32
+            assert (got - ref[:batch]).abs().max() < 1e-5 * scale
+            assert (kernels.folded_flownet(model.encoder)(pairs[:batch]).reshape(batch, -1)
+                    - ref[:batch]).abs().max() < 1e-5 * scale
+        lin = list(ProjectedLSTM(model.rnn).input_projection)
+        want = torch.cat([m(x) for m in lin], dim=-1)
+        assert (kernels.PackedLinear(lin)(x) - want).abs().max() < 1e-5 * want.abs().max()
+        if kernels.onednn_kernels(torch.bfloat16):
+            bf = kernels.PackedFlowNet(model.encoder, torch.bfloat16)(pairs)
+            assert bf.dtype == torch.float32 and 0 < (bf - ref).abs().max() < 0.05 * scale
+            pb = kernels.PackedLinear(lin, torch.bfloat16)(x)
+            assert 0 < (pb - want).abs().max() < 0.05 * want.abs().max()
+    model.encoder.train()
+    with pytest.raises(ConfigError, match="eval mode"):
+        kernels.PackedFlowNet(model.encoder)
 
 
 # ----------------------------------------------------------------------------- equivalence with offline
@@ -121,25 +175,31 @@ def test_engine_equals_offline_sliding_window(kind, n, window, overlap):
 
 @pytest.mark.parametrize("kind", ["selfattention", "deepvo"])
 def test_engine_matches_offline_with_untrained_magnitudes(kind):
-    """Unscaled heads (~1 rad per frame): motions still agree to 1e-5, poses to 1e-6 of the path scale."""
+    """Unscaled heads (~1 rad per frame): motions still agree to 1e-5, and the poses differ by no more
+    than those motion differences can move them: to first order each motion's error eps moves every
+    later pose by at most eps (translation) + eps * lever arm (rotation), so over N motions
+    |dT| <= N * eps * (1 + path scale)."""
     model = tiny_model(kind, motion_scale=1.0)
     fr = frames(61)
     offline = predict_pose6(model, TensorFrames(fr), window=30, overlap=15)
     T_off = compose_pose6(offline, np.arange(61) / 25.0).as_matrices()
     out = stream_all(StreamingEngine(model, window=30, overlap=15), fr)
-    assert np.abs(np.stack([p.pose6 for p in out[1:]]) - offline).max() < 1e-5
+    eps = np.abs(np.stack([p.pose6 for p in out[1:]]) - offline).max()
+    assert eps < 1e-5
     scale = max(1.0, np.abs(T_off[:, :3, 3]).max())
-    assert np.abs(np.stack([p.T_world_cam for p in out]) - T_off).max() < 1e-6 * scale
+    assert np.abs(np.stack([p.T_world_cam for p in out]) - T_off).max() <= 60 * max(eps, 1e-7) * (1 + scale)
 
 
 def test_each_pair_is_encoded_once_and_the_baseline_encodes_about_twice():
     model = tiny_model("selfattention")
     pairs_seen = []
-    hook = model.encoder.register_forward_hook(lambda m, inp, out: pairs_seen.append(inp[0].shape[0]))
     n = 76  # windows [0,30) [15,45) [30,60) [45,75) and the short [60,76)
-    stream_all(StreamingEngine(model, window=30, overlap=15), frames(n))
+    engine = StreamingEngine(model, window=30, overlap=15)
+    counted_encoder(engine, pairs_seen)
+    stream_all(engine, frames(n))
     cached = sum(pairs_seen)
     pairs_seen.clear()
+    hook = model.encoder.register_forward_hook(lambda m, inp, out: pairs_seen.append(inp[0].shape[0]))
     stream_all(RecomputeEngine(model, window=30, overlap=15), frames(n))
     recompute = sum(pairs_seen)
     hook.remove()
@@ -219,14 +279,12 @@ def test_pair_batching_gives_the_same_poses_at_the_same_frames():
     model = tiny_model("selfattention")
     fr = frames(33)
     calls = []
-    hook = model.encoder.register_forward_hook(lambda m, inp, out: calls.append(inp[0].shape[0]))
-    one = StreamingEngine(model, window=10, overlap=4)
+    one = counted_encoder(StreamingEngine(model, window=10, overlap=4), calls)
     a = [one.push(fr[i], i / 25.0) for i in range(33)] + [one.finish()]
     assert calls == [1] * 32  # nothing queued: each pair as its frame arrives
     calls.clear()
-    batched = StreamingEngine(model, window=10, overlap=4, pair_batch=4)
+    batched = counted_encoder(StreamingEngine(model, window=10, overlap=4, pair_batch=4), calls)
     b = [batched.push(fr[i], i / 25.0, more_queued=True) for i in range(33)] + [batched.finish()]
-    hook.remove()
     assert max(calls) == 4 and sum(calls) == 32 and len(calls) < 32
     assert [len(x) for x in a] == [len(x) for x in b]  # poses become ready at the same frames
     Ta = np.stack([p.T_world_cam for x in a for p in x])
@@ -249,6 +307,75 @@ def test_engine_errors():
         StreamingEngine(model, emit="sometimes")
     with pytest.raises(ConfigError):
         PrecisionConfig("fp8")
+
+
+def test_module_path_as_on_a_gpu(monkeypatch):
+    """Without oneDNN kernels (as on CUDA) the engine runs a BatchNorm-folded module copy in the
+    precision's dtype, and Linear layers through converted weight copies: same poses as offline in
+    fp32, close in bf16."""
+    monkeypatch.setattr(kernels, "onednn_kernels", lambda dtype=torch.float32: False)
+    model = tiny_model("selfattention")
+    fr = frames(21)
+    offline = predict_pose6(model, TensorFrames(fr), window=10, overlap=4)
+    for cfg in (PrecisionConfig("fp32"), PrecisionConfig("fp32", channels_last=True), PrecisionConfig("bf16")):
+        engine = StreamingEngine(model, window=10, overlap=4, precision=cfg)
+        assert not isinstance(engine._encode, kernels.PackedFlowNet)
+        got = np.stack([p.pose6 for p in stream_all(engine, fr)[1:]])
+        err = np.abs(got - offline).max()
+        assert err < 1e-5 if cfg.exact else 0 < err < 0.05 * np.abs(offline).max()
+
+
+def test_auto_precision_follows_the_device():
+    assert auto_precision("cpu", flags=frozenset({"avx2", "amx_bf16"}))[0] == "bf16"
+    assert auto_precision("cpu", flags=frozenset({"avx2", "avx512_bf16"}))[0] == "bf16"
+    assert auto_precision("cpu", flags=frozenset({"avx2", "avx512_vnni"}))[0] == "int8"
+    assert auto_precision("cpu", flags=frozenset({"avx2", "fma"}))[0] == "fp32"
+    assert auto_precision("cuda", cuda_bf16=True)[0] == "bf16"
+    assert auto_precision("cuda:1", cuda_bf16=False)[0] == "fp32"
+    resolved = PrecisionConfig("auto", channels_last=True).resolve("cpu")
+    assert resolved.precision in CONCRETE_PRECISIONS and resolved.channels_last
+    engine = StreamingEngine(tiny_model("deepvo"), window=5, overlap=2, precision="auto")
+    assert engine.precision == PrecisionConfig(auto_precision("cpu")[0])
+    assert engine.requested_precision.precision == "auto"
+    with pytest.raises(ConfigError, match="resolve"):
+        PrecisionConfig("auto").compute_dtype()
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error where CUDA is absent")
+def test_cuda_without_a_gpu_is_a_config_error():
+    from simvo.jobs.evaluate import resolve_device
+
+    with pytest.raises(ConfigError, match="CUDA is not available"):
+        resolve_device("cuda")
+    assert resolve_device("auto").type == "cpu"
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no GPU here")
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_engine_on_cuda_matches_offline(precision):
+    model = tiny_model("selfattention").cuda()
+    fr = frames(21)
+    offline = predict_pose6(model, TensorFrames(fr), window=10, overlap=4)
+    got = np.stack([p.pose6 for p in stream_all(StreamingEngine(model, window=10, overlap=4, precision=precision),
+                                                fr.cuda())[1:]])
+    assert np.abs(got - offline).max() < (1e-4 if precision == "fp32" else 0.05 * np.abs(offline).max())
+    with pytest.raises(ConfigError, match="CPU only"):
+        StreamingEngine(model, precision="int8")
+
+
+def test_head_threads_are_restored():
+    torch.set_num_threads(2)
+    try:
+        engine = StreamingEngine(tiny_model("deepvo"), window=5, overlap=2, head_threads=1)
+        seen = []
+        head = engine.head_model.head
+        engine.head_model.head = lambda x: (seen.append(torch.get_num_threads()), head(x))[1]
+        stream_all(engine, frames(12))
+        assert seen and set(seen) == {1} and torch.get_num_threads() == 2
+        with pytest.raises(ConfigError):
+            StreamingEngine(tiny_model("deepvo"), head_threads=0)
+    finally:
+        torch.set_num_threads(1)
 
 
 def test_precision_notes_follow_the_cpu_flags():

@@ -1,6 +1,6 @@
 """``simvo evaluate``: trained models and baselines on whole trajectories -> poses, metrics.json, report.md.
 
-A thin layer over :func:`simvo.evaluate.evaluate`; see that module for the output folder.
+A thin layer over :func:`simvo.jobs.evaluate.evaluate`; see that module for the output folder.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import argparse
 import math
 from pathlib import Path
 
-from simvo.commands.argtypes import lengths_m, positive_int
+from simvo.commands.argtypes import lengths_m, nonnegative_int, positive_int
 from simvo.commands.metrics import _max_length
 
 NAME = "evaluate"
@@ -63,7 +63,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--data", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
                         help="Mid-Air-format root (every climate and trajectory) or KITTI sequence folder")
     parser.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
-                        help="output folder (replaced atomically at the end; must be new or an earlier evaluation)")
+                        help="output folder (written atomically at the end; must be new, empty or an earlier simvo "
+                             "evaluation that nothing was added to)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --out folder that simvo did not write (never the data)")
     parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")
     parser.add_argument("--overlap", type=positive_int, default=15, metavar="FRAMES",
                         help="frames shared by consecutive windows (1 .. window-1)")
@@ -94,7 +97,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--batch-windows", type=positive_int, default=8, metavar="N",
                         help="windows per forward pass")
     parser.add_argument("--device", default="auto", help="torch device: auto (CUDA if available), cpu, cuda, cuda:1")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the input corruptions")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the input corruptions")
     parser.add_argument("--motion-clips", type=_clip_frames, default=60, metavar="FRAMES",
                         help="motion diagnostics: frames per static / reversed / stride-2 clip cut from the "
                              "trajectories (0 or none: no diagnostics)")
@@ -103,7 +106,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from simvo.evaluate import EvaluateOptions, evaluate
+    from simvo.jobs.evaluate import EvaluateOptions, evaluate
 
     opts = EvaluateOptions(
         window_frames=args.window, overlap_frames=args.overlap, max_length_m=args.max_length,
@@ -114,7 +117,7 @@ def run(args) -> int:
         seed=args.seed, motion_clip_frames=args.motion_clips,
         motion_clips_per_trajectory=args.motion_clips_per_trajectory,
     )
-    doc = evaluate(getattr(args, "checkpoint", []), args.data, args.out, opts)
+    doc = evaluate(getattr(args, "checkpoint", []), args.data, args.out, opts, overwrite=args.overwrite)
     print()
     for name, est in doc["estimators"].items():
         m = est["mean"]

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import nonnegative_float, positive_int
+from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_int
 
 NAME = "fly"
 HELP = ("fly a mission (flights/missions/) with VO as the only navigation source; report success and errors "
@@ -32,7 +32,7 @@ def add_arguments(p) -> None:
                         "estimate's roll and pitch; ground truth (privileged, bypasses the stack); or simulated "
                         "odometry with drift")
     p.add_argument("--resolution", type=positive_int, default=128, help="onboard camera size in pixels")
-    p.add_argument("--seed", type=int, default=0, help="seed of the jittered start and the sensor noise (one mission)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the jittered start and the sensor noise (one mission)")
     p.add_argument("--jitter", type=nonnegative_float, default=None,
                    help="true start displaced up to this many metres per axis, unknown to the drone "
                         "(default 0, or 0.5 with --suite)")
@@ -50,7 +50,7 @@ def _run_suite(args) -> int:
     from dataclasses import asdict
     from pathlib import Path
 
-    from simvo.fly import fly_suite, suite_table_md
+    from simvo.jobs.fly import fly_suite, suite_table_md
     from simvo.io.atomic import atomic_write_text
 
     jitter = 0.5 if args.jitter is None else args.jitter
@@ -79,7 +79,7 @@ def run(args) -> int:
 
     if args.suite:
         return _run_suite(args)
-    from simvo.fly import fly_mission, plot_flight
+    from simvo.jobs.fly import fly_mission, plot_flight
     from simvo.io.atomic import atomic_write_text
 
     report = fly_mission(args.mission, nav_source=args.nav_source, checkpoint=args.checkpoint, seed=args.seed,

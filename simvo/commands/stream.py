@@ -9,20 +9,24 @@ import argparse
 import sys
 from pathlib import Path
 
-from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_float, positive_int
+from simvo.commands.argtypes import deprecated_alias, nonnegative_float, nonnegative_int, positive_float, positive_int
+from simvo.rates import MIDAIR_CAMERA_RATE_HZ
 
 NAME = "stream"
 HELP = "real-time VO on a video file, image folder, Mid-Air trajectory, camera or network stream -> JSON lines"
 DESCRIPTION = (
     "Read SOURCE frame by frame (a video file; an image folder; a Mid-Air climate folder with --trajectory, or "
     "<climate>/trajectory_XXXX; a camera index; or a udp:// rtsp:// http(s):// HLS stream), run the checkpoint's "
-    "model with the paper's overlapping sliding window - the same windows and poses as 'simvo evaluate', each "
-    "frame pair encoded once - and write one JSON line per frame (index, timestamp_s, position_xyz, quat_wxyz in "
+    "model with the paper's overlapping sliding window - the same windows as 'simvo evaluate' (and the same poses "
+    "with --precision fp32), each frame pair encoded once - and write one JSON line per frame (index, timestamp_s, position_xyz, quat_wxyz in "
     "the first camera's KITTI frame, the motion pose6 [theta_y, theta_x, theta_z, t_x, t_y, t_z]) to --out. Final "
     "poses come when the window owning them completes: in batches of window-overlap frames (15 with 30/15, up to "
     "14 frames = 0.56 s late at 25 fps); --emit provisional adds an immediate per-frame estimate. Live fps and "
     "latency go to stderr. A stalled network stream is reopened up to --retries times, then the run ends cleanly "
-    "with every pose so far written (exit 0); a source that cannot be opened at all is an error."
+    "with every pose so far written (exit 0); a source that cannot be opened at all is an error (exit 2), and so is "
+    "one that ends in error - an unreadable, missing or truncated image or video, or no frame at all - after "
+    "every pose so far is written (exit 2). An existing --out or --rerun file is replaced only when simvo wrote it "
+    "(or with --overwrite), never when it is an input."
 )
 
 
@@ -40,6 +44,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default="-", metavar="FILE|udp://HOST:PORT|-",
                         help="where the JSON lines go: a file, a UDP address or - for stdout")
     parser.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd", help="also write a rerun recording")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --out / --rerun file that simvo did not write (never an input)")
     parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")
     parser.add_argument("--overlap", type=positive_int, default=15, metavar="FRAMES",
                         help="frames shared by consecutive windows (1 .. window-1)")
@@ -47,10 +53,14 @@ def add_arguments(parser) -> None:
                         help="final: only final poses (identical to simvo evaluate); provisional: also an immediate "
                              "estimate of every new frame from its partial window (final=false), one extra head pass "
                              "per frame")
-    parser.add_argument("--precision", choices=PRECISIONS, default="fp32",
-                        help="fp32 (exact); bf16 autocast (fast only on CPUs with native bf16); int8 dynamic "
-                             "quantisation of the Linear/LSTM layers")
-    parser.add_argument("--channels-last", action="store_true", help="NHWC encoder weights and inputs")
+    parser.add_argument("--precision", choices=PRECISIONS, default="auto",
+                        help="auto (default): bf16 on CPUs with native bfloat16 (avx512_bf16/amx_bf16) and GPUs "
+                             "that support it, else int8 on CPUs with VNNI/AMX int8, else fp32 (the pick is logged); "
+                             "fp32: exact, the poses of simvo evaluate; bf16: encoder, "
+                             "projections and head in bfloat16, recurrences fp32 (fast only with native bf16); "
+                             "int8: dynamic quantisation of the Linear layers")
+    parser.add_argument("--channels-last", action="store_true",
+                        help="NHWC encoder weights and inputs (GPU / --compile; the CPU kernels are always NHWC)")
     parser.add_argument("--compile", action="store_true", help="torch.compile the encoder (slow first frame)")
     parser.add_argument("--pair-batch", type=positive_int, default=8, metavar="N",
                         help="most frame pairs per encoder call when frames are already waiting (inference is "
@@ -66,47 +76,43 @@ def add_arguments(parser) -> None:
                         help="network/camera: seconds without a frame before the stream counts as stalled")
     parser.add_argument("--retries", type=nonnegative_int, default=3, metavar="N",
                         help="network/camera: reconnect attempts after a stall before the run ends")
-    parser.add_argument("--fps", type=positive_float, default=25.0, metavar="HZ",
+    parser.add_argument("--rate", type=positive_float, default=MIDAIR_CAMERA_RATE_HZ, metavar="HZ",
                         help="frame rate of an image folder (timestamps); videos and streams carry their own")
+    deprecated_alias(parser, "--fps", "--rate", dest="rate", type=positive_float, metavar="HZ")
     parser.add_argument("--stats-interval", type=nonnegative_float, default=2.0, metavar="S",
                         help="seconds between live fps/latency lines on stderr (0: none)")
-    parser.add_argument("--threads", type=positive_int, default=None, metavar="N", help="torch CPU threads")
+    parser.add_argument("--threads", type=positive_int, default=None, metavar="N",
+                        help="torch CPU threads (default: one fewer than the CPUs this process may use, at least "
+                             "1: the reader thread decodes on the remaining one; on a 2-core machine one torch "
+                             "thread measured faster than two, see BENCHMARKS.md)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, auto")
 
 
-def passive_openmp() -> None:
-    """Let idle OpenMP workers sleep instead of spinning (before torch is imported; an explicit
-    ``OMP_WAIT_POLICY`` wins). The reader thread and other processes then get the cores: on a
-    shared 2-core machine spinning workers made tiny models ~70x slower."""
-    import os
-
-    if "torch" not in sys.modules:
-        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-
 def run(args) -> int:
-    passive_openmp()
+    from simvo.stream.threads import bounded_openmp_spin, default_threads
+
+    bounded_openmp_spin()
     import torch
 
     from simvo.data.transforms import resize_rgb
-    from simvo.evaluate import resolve_device
+    from simvo.jobs.evaluate import resolve_device
     from simvo.stream.engine import StreamingEngine, emission_note
     from simvo.stream.precision import PrecisionConfig, precision_warnings
     from simvo.stream.runner import run_stream
-    from simvo.stream.sinks import RerunSink, open_pose_sink
+    from simvo.io.output_policy import check_output
+    from simvo.stream.sinks import RECORDING_KIND, RerunSink, open_pose_sink
     from simvo.stream.sources import open_source
     from simvo.training.checkpoints import load_model
 
     def log(msg: str) -> None:
         print(f"simvo stream: {msg}", file=sys.stderr, flush=True)
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    torch.set_num_threads(args.threads or default_threads())
     from simvo.inference import check_window
 
     check_window(args.window, args.overlap)
     cfg = PrecisionConfig(args.precision, channels_last=args.channels_last, compile=args.compile)
-    source = open_source(args.source, trajectory=args.trajectory, rate_hz=args.fps, timeout_s=args.timeout,
+    source = open_source(args.source, trajectory=args.trajectory, rate_hz=args.rate, timeout_s=args.timeout,
                          retries=args.retries, log=log)
     device = resolve_device(args.device)
     model, meta = load_model(args.checkpoint, device=device)
@@ -118,12 +124,27 @@ def run(args) -> int:
 
     engine = StreamingEngine(model, window=args.window, overlap=args.overlap, emit=args.emit, precision=cfg,
                              pair_batch=args.pair_batch)
-    sinks = [open_pose_sink(args.out)]
+    inputs = (*source.inputs, args.checkpoint)
     if args.rerun is not None:
-        sinks.append(RerunSink(args.rerun, recording_name=source.description))
+        inputs_rerun = inputs + ((args.out,) if str(args.out) != "-" and "://" not in str(args.out) else ())
+        check_output(args.rerun, kind=RECORDING_KIND, folder=False, inputs=inputs_rerun, overwrite=args.overwrite,
+                     what="--rerun")  # both outputs are checked before either is opened
+    sinks = [open_pose_sink(args.out, inputs=inputs, overwrite=args.overwrite, log=log)]
+    if args.rerun is not None:
+        try:
+            sinks.append(RerunSink(args.rerun, recording_name=source.description, inputs=inputs_rerun,
+                                   overwrite=args.overwrite, log=log))
+        except BaseException:
+            sinks[0].close()
+            raise
     log(f"{source.description} -> {sinks[0].description}; {type(model).__name__} ({meta.preset.name}, {w}x{h}), "
         f"window {args.window} / overlap {args.overlap}, {cfg.describe()}, emit {args.emit}")
     log(emission_note(args.window, args.overlap, source.rate_hz or 25.0))
+    if cfg.precision == "auto":
+        from simvo.stream.precision import auto_precision
+
+        log(f"precision auto -> {engine.precision.describe()} ({auto_precision(device)[1]})")
+        cfg = engine.precision
     for note in precision_warnings(cfg):
         log(f"note: {note}")
     try:
@@ -134,4 +155,11 @@ def run(args) -> int:
         for sink in sinks:
             sink.close()
     log(summary.line())
-    return 130 if summary.interrupted else 0
+    if summary.interrupted:
+        return 130
+    if summary.failed:
+        print(f"simvo: error: {source.description}: the stream ended in error ({summary.end_reason}); "
+              f"the {summary.poses_written} final poses read before it are written to {sinks[0].description}",
+              file=sys.stderr)
+        return 2
+    return 0

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from simvo import geometry as geo
 from simvo.errors import FormatError
 from simvo.io.atomic import atomic_write_text
 from simvo.trajectory import Trajectory
@@ -93,6 +92,21 @@ def write_kitti_poses(path, traj_or_matrices) -> Path:
     return atomic_write_text(Path(path), format_kitti_poses(T))
 
 
+#: KITTI's per-sequence timestamp file (one time in seconds per frame), beside the poses here too.
+KITTI_TIMES_FILE = "times.txt"
+
+
+def write_kitti_times(path, timestamps_s) -> Path:
+    """Write KITTI ``times.txt`` (one ``%.6e`` second value per line, as the odometry devkit's), atomically."""
+    t = np.asarray(timestamps_s, dtype=np.float64).reshape(-1)
+    return atomic_write_text(Path(path), "".join(f"{v:.6e}\n" for v in t))
+
+
+def read_kitti_times(path) -> np.ndarray:
+    """(F,) seconds from a KITTI ``times.txt``."""
+    return _read_numeric_rows(Path(path), 1, "KITTI times")[:, 0]
+
+
 # ----------------------------------------------------------------------------- TUM
 
 
@@ -152,12 +166,15 @@ def read_kitti_sequence(sequence_dir, poses_file=None) -> KittiSequence:
     img_dir = seq / "image_2"
     if not img_dir.is_dir():
         raise FormatError(f"{seq}: not a KITTI sequence folder (no image_2/)")
-    images = tuple(sorted(p for p in img_dir.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg")))
+    from simvo.io.output_policy import require_inside
+
+    images = tuple(require_inside(p, seq, str(seq)) for p in
+                   sorted(p for p in img_dir.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg")))
     if not images:
         raise FormatError(f"{img_dir}: no images")
-    times_file = seq / "times.txt"
+    times_file = seq / KITTI_TIMES_FILE
     if times_file.is_file():
-        ts = _read_numeric_rows(times_file, 1, "KITTI times")[:, 0]
+        ts = read_kitti_times(times_file)
     else:
         ts = np.arange(len(images)) / 10.0
     if len(ts) != len(images):
@@ -174,12 +191,6 @@ def read_kitti_sequence(sequence_dir, poses_file=None) -> KittiSequence:
             raise FormatError(f"{poses_file}: {len(T)} poses but {len(images)} images in {img_dir}")
         poses = Trajectory.from_matrices(T, ts if np.all(np.diff(ts) > 0) else None, rate_hz=10.0)
     return KittiSequence(seq.name, images, poses, ts)
-
-
-def kitti_poses_from_midair(traj_ned_body: Trajectory, T_body_cam=None) -> Trajectory:
-    """Mid-Air ground truth (NED, FRD body) -> the KITTI convention (first colour camera frame)."""
-    T = geo.midair_to_kitti_poses(traj_ned_body.as_matrices(), T_body_cam)
-    return Trajectory.from_matrices(T, traj_ned_body.timestamps_s)
 
 
 def read_kitti_calib_K(sequence_dir, camera: int = 2) -> np.ndarray | None:

@@ -60,12 +60,14 @@ import numpy as np
 from simvo import __version__
 from simvo.baselines.classical_vo import SCALE_POLICIES, ClassicalVOConfig, ScalePolicy
 from simvo.baselines.runner import BASELINES, baseline_entries, run_baselines
-from simvo.errors import ConfigError, TrajectoryError
+from simvo.errors import ConfigError, SimvoError, TrajectoryError
 from simvo.metrics import KITTI_LENGTHS_M, AlignmentError, ate, default_step_frames, kitti_drift, rpe
 from simvo.trajectory import Trajectory
-from simvo.training.checkpoints import LoadedModel, load_models  # noqa: F401  (re-exported: simvo.evaluate.load_models)
+from simvo.training.checkpoints import LoadedModel, load_models  # noqa: F401  (re-exported: simvo.jobs.evaluate.load_models)
 
 DOC_FORMAT = "simvo-evaluation"
+#: The output-policy kind of an evaluation folder (:mod:`simvo.io.output_policy`).
+OUTPUT_KIND = "evaluation"
 
 
 @dataclass
@@ -281,6 +283,7 @@ def load_sequences(data, intrinsics_px=None) -> list[EvalSequence]:
             if kitti_ts.shape == (n,) and np.all(np.diff(kitti_ts) > 0):
                 ts = kitti_ts
         gt = Trajectory.from_matrices(seq.T_w_cam, ts)
+        check_groundtruth_positions(seq.name, gt.positions_xyz)
         if intrinsics_px is not None:
             fx, fy, cx, cy = intrinsics_px
             K, src = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), "given (--intrinsics)"
@@ -292,6 +295,19 @@ def load_sequences(data, intrinsics_px=None) -> list[EvalSequence]:
             src = "KITTI calib.txt (P2)" if K is not None else "unknown (no calib.txt; give --intrinsics)"
         out.append(EvalSequence(seq.name, paths, gt, seq.rate_hz, K, src))
     return out
+
+
+def check_groundtruth_positions(name: str, positions_xyz: np.ndarray) -> None:
+    """Refuse a trajectory whose ground-truth positions (N, 3), m, are non-finite or absurd
+    (|x| > :data:`simvo.io.midair.MAX_ABS_POSITION_M`), naming the first such frame: truncating at a
+    path length would otherwise score a few frames and say nothing."""
+    from simvo.io.midair import MAX_ABS_POSITION_M
+
+    bad = np.flatnonzero(~np.all(np.isfinite(positions_xyz) & (np.abs(positions_xyz) <= MAX_ABS_POSITION_M), axis=1))
+    if bad.size:
+        j = int(bad[0])
+        raise TrajectoryError(f"{name}: ground truth of frame {j} is non-finite or absurd "
+                              f"({', '.join(f'{x:.6g}' for x in positions_xyz[j])} m; limit |x| <= {MAX_ABS_POSITION_M:g} m)")
 
 
 def truncate_sequence(seq: EvalSequence, max_length_m: float | None) -> EvalSequence:
@@ -347,6 +363,18 @@ def _estimate_models(models: list[LoadedModel], seq: EvalSequence, corruptions, 
     return out
 
 
+def dataset_inputs(data) -> list[Path]:
+    """What an evaluation of ``data`` reads, for the output policy: its Mid-Air climate folders, or
+    the folder itself (KITTI)."""
+    from simvo.io import midair
+
+    data = Path(data)
+    try:
+        return midair.find_climates(data) or [data]
+    except SimvoError:
+        return [data]
+
+
 def _motion_diagnostics(models: list[LoadedModel], sequences: list[EvalSequence], opts: EvaluateOptions, device,
                         log) -> dict:
     """The motion-diagnostics section of the evaluation document (module docstring, step 4)."""
@@ -359,35 +387,35 @@ def _motion_diagnostics(models: list[LoadedModel], sequences: list[EvalSequence]
     return motion_diagnostics(models, sources, dopts, device=device, log=log)
 
 
-def _check_out_dir(out: Path) -> None:
-    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "metrics.json").is_file())):
-        raise ConfigError(f"{out} exists and is not an earlier evaluation output (no metrics.json); "
-                          "refusing to replace it - choose a new --out folder")
 
 
 def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None = None,
-             log: Callable[[str], None] = print) -> dict:
+             log: Callable[[str], None] = print, overwrite: bool = False) -> dict:
     """Run the whole evaluation and write its output folder (see the module docstring).
 
     Args:
         checkpoints: simvo checkpoint files (may be empty: baselines only).
         data: Mid-Air-format root or KITTI sequence folder.
-        out: output folder; replaced atomically when the run completes (an existing folder must
-            be an earlier evaluation output).
+        out: output folder; replaced atomically when the run completes. An existing folder must
+            be an earlier evaluation that nothing was added to, or ``overwrite`` be given
+            (:mod:`simvo.io.output_policy`); it may not hold or be inside the data or a checkpoint.
         options: :class:`EvaluateOptions`.
         log: progress printer.
+        overwrite: replace an existing ``out`` that simvo did not write.
 
     Returns:
         The evaluation document (also written as ``metrics.json``).
     """
     from simvo.inference.corruption import parse_corruption
     from simvo.io.atomic import atomic_dir
+    from simvo.io.output_policy import check_output, os_errors, write_folder_marker
     from simvo.report.outputs import write_overall_outputs, write_trajectory_outputs
 
     opts = options or EvaluateOptions()
     opts.check()
-    out = Path(out)
-    _check_out_dir(out)
+    check = check_output(out, kind=OUTPUT_KIND, folder=True, inputs=[*dataset_inputs(data), *checkpoints],
+                         overwrite=overwrite)
+    out = check.path
     if not checkpoints and not opts.baselines:
         raise ConfigError("nothing to evaluate: no --checkpoint and --baselines none")
     corruptions = [parse_corruption(s) for s in opts.corruptions]
@@ -430,7 +458,9 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
     figures: dict[str, dict[str, str]] = {}
     traj_slugs: set[str] = set()
     evaluated: list[EvalSequence] = []
-    with atomic_dir(out) as tmp:
+    if check.note:
+        log(check.note)
+    with os_errors(f"--out {out}"), atomic_dir(out) as tmp:
         for k, full in enumerate(sequences):
             seq = truncate_sequence(full, opts.max_length_m)
             slug = slugify(seq.name)
@@ -480,5 +510,6 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
         if opts.motion_clip_frames is not None:
             doc["motion_diagnostics"] = _motion_diagnostics(models, evaluated, opts, device, log)
         write_overall_outputs(tmp, doc, figures, plots=opts.plots)
+        write_folder_marker(tmp, OUTPUT_KIND)
     log(f"wrote {out}/report.md and {out}/metrics.json")
     return doc
