@@ -1,4 +1,5 @@
-"""The Mid-Air reader against the real file in ../shared/fixtures (FACTS section 1)."""
+"""The Mid-Air reader against the real file in ../shared/fixtures (FACTS section 1), and the tests
+that need only *a* Mid-Air file also against one simvo's writer makes (they run without ../shared)."""
 
 import h5py
 import numpy as np
@@ -8,6 +9,31 @@ from simvo import geometry as geo
 from simvo.errors import FormatError
 from simvo.io import midair
 from simvo.io.images import read_color
+
+
+def _written_climate(folder):
+    """A climate folder written the way simvo generate writes one: a smooth climbing turn sampled at
+    100 Hz in MuJoCo frames, through the sensor models and the record builder (trajectory_3000)."""
+    from simvo.sensors.records import build_trajectory_record, sensors_for_flight
+
+    t = np.arange(0, 6.0 + 1e-9, 0.01)
+    pos = np.column_stack([8 * np.sin(0.4 * t), 8 * (1 - np.cos(0.4 * t)), 3 + 0.2 * t])
+    yaw, roll = 0.4 * t, 0.1 * np.sin(1.3 * t)
+    quats = np.array([geo.rotmat_to_quat(geo.rot_z(a) @ geo.rot_x(r)) for a, r in zip(yaw, roll)])
+    gt, imu_r, gps_r = sensors_for_flight(pos, quats, seed=3)
+    n_frames = (len(t) - 1) // 4 + 1
+    rec = build_trajectory_record(gt, imu_r, gps_r, name="trajectory_3000", views=("color_left",), n_frames=n_frames,
+                                  local_positions={})
+    midair.write_trajectory(folder, "trajectory_3000", rec)
+    return folder
+
+
+@pytest.fixture(params=["real", "written"])
+def any_climate(request, tmp_path):
+    """The real Mid-Air climate (skipped without ../shared), then one simvo's writer makes."""
+    if request.param == "real":
+        return request.getfixturevalue("midair_fixture")
+    return _written_climate(tmp_path / "written")
 
 
 def test_real_file_lists_five_trajectories_with_expected_shapes(midair_fixture):
@@ -28,9 +54,10 @@ def test_real_file_lists_five_trajectories_with_expected_shapes(midair_fixture):
             np.testing.assert_allclose(cam.trajectory.timestamps_s[1], 0.04)
 
 
-def test_real_file_conventions(midair_fixture):
-    """Angular velocity in world axes, accelerometer in body axes, velocity = d(position)/dt."""
-    with midair.open_climate(midair_fixture) as climate:
+def test_file_conventions(any_climate):
+    """Angular velocity in world axes, accelerometer in body axes, velocity = d(position)/dt: on the real
+    file, and on ours (written through the same sensor models as simvo generate)."""
+    with midair.open_climate(any_climate) as climate:
         for traj in climate.trajectories():
             gt = traj.groundtruth("imu")
             R = gt.trajectory.rotmats
@@ -64,11 +91,11 @@ def test_kitti_poses_start_at_identity_and_fly_forward(midair_fixture):
     assert P[-1, 2, 3] > 50 and abs(P[-1, 0, 3]) < 0.3 * P[-1, 2, 3]
 
 
-def _copy_with(tmp_path, midair_fixture, edit):
+def _copy_with(tmp_path, source_climate, edit):
     dst = tmp_path / "climate"
     dst.mkdir()
-    with h5py.File(midair_fixture / "sensor_records.hdf5", "r") as src, h5py.File(dst / "sensor_records.hdf5", "w") as out:
-        src.copy("trajectory_3000", out)
+    with h5py.File(source_climate / "sensor_records.hdf5", "r") as src, h5py.File(dst / "sensor_records.hdf5", "w") as out:
+        src.copy("trajectory_3000", out, expand_external=True)
         edit(out["trajectory_3000"])
     return dst
 
@@ -81,18 +108,18 @@ def _copy_with(tmp_path, midair_fixture, edit):
     (lambda g: g["groundtruth/position"].__setitem__((7, 2), 1e300), "'groundtruth/position' row 7 is absurd"),
     (lambda g: g.__delitem__("imu"), "missing group 'imu'"),
 ])
-def test_malformed_files_raise_format_error(tmp_path, midair_fixture, edit, message):
-    climate = midair.open_climate(_copy_with(tmp_path, midair_fixture, edit))
+def test_malformed_files_raise_format_error(tmp_path, any_climate, edit, message):
+    climate = midair.open_climate(_copy_with(tmp_path, any_climate, edit))
     with pytest.raises(FormatError, match=message):
         climate.trajectory("trajectory_3000").read_record()
 
 
-def test_unsafe_image_paths_are_rejected(tmp_path, midair_fixture):
+def test_unsafe_image_paths_are_rejected(tmp_path, any_climate):
     def edit(g):
         del g["camera_data/color_left"]
         g["camera_data"].create_dataset("color_left", data=np.array([b"../../etc/passwd", b"/abs.JPEG"], dtype=object),
                                         dtype=h5py.string_dtype("utf-8"))
-    climate = midair.open_climate(_copy_with(tmp_path, midair_fixture, edit))
+    climate = midair.open_climate(_copy_with(tmp_path, any_climate, edit))
     with pytest.raises(FormatError, match="unsafe image path"):
         climate.trajectory(3000).image_paths("color_left")
 
