@@ -14,6 +14,9 @@ import pytest
 
 from simvo.jobs import regression
 
+#: renders the CI test flights and evaluates both checkpoints (about 20 s): the full suite only
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory):

@@ -58,6 +58,7 @@ def _rollout(seed, steps=40):
     return np.array(out), np.array(rewards)
 
 
+@pytest.mark.slow
 def test_same_seed_identical_rollouts_different_seed_differs():
     a_obs, a_r = _rollout(3)
     b_obs, b_r = _rollout(3)
@@ -92,6 +93,7 @@ def test_the_suite_has_low_and_high_missions_of_every_kind():
     assert any(np.all(c >= 0) and c.sum() >= 3 for c in climbs) and any(c.sum() <= -3 for c in climbs)
 
 
+@pytest.mark.slow
 def test_ground_truth_succeeds_on_every_suite_mission_from_jittered_starts():
     """"Always succeeds": every mission, from take-off points up to 0.5 m off per axis."""
     from simvo.jobs.fly import fly_suite
@@ -150,6 +152,7 @@ VO_MISSION_FINAL_ERROR_BOUND_M = 24.8
 VO_MISSION_DRIFT_BOUND = 0.98
 
 
+@pytest.mark.slow
 def test_gps_free_mission_on_vo_ends_within_the_measured_radius():
     """The CI mission on the small CI checkpoint ends within the radius measured for it (above),
     and the closed loop depends on the estimate: the VO flight is not the ground-truth flight."""
@@ -237,6 +240,7 @@ def _dead_reckoning_flight(nav_source: str, seed: int = 0, **kw):
     return p_self, info
 
 
+@pytest.mark.slow
 def test_blind_dead_reckoning_drifts_like_the_navigation_estimate():
     """Velocity commands are carried out on the *estimated* velocity and heading: a policy that
     ignores its observation ends as far from where it thinks it is as the nav estimate is from
@@ -372,6 +376,7 @@ def test_readme_gym_lines_work_in_a_fresh_process():
     assert "ok ['attitude', 'goal', 'position', 'velocity'] (3,)" in out.stdout
 
 
+@pytest.mark.slow
 def test_onboard_estimate_tracks_the_truth_through_a_hover_mission():
     """The attitude and velocity the loops close on stay close to the truth while the drone
     accelerates, hovers and goes on (low_hover on noisy nav): a tilt estimate that trusted the

@@ -43,6 +43,7 @@ def run_cli(*args):
     return main(["evaluate", *map(str, args)])
 
 
+@pytest.mark.slow
 def test_evaluate_writes_every_promised_file(tmp_path, tiny):
     data, ckpts = tiny
     out = tmp_path / "out"

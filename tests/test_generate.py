@@ -157,6 +157,7 @@ def test_marker_appears_where_K_and_the_ground_truth_pose_predict(rng):
 # ----------------------------------------------------------------------------- the dataset
 
 
+@pytest.mark.slow
 def test_dataset_reads_back_with_every_view(dataset):
     for climate in ("sunny", "foggy"):
         with midair.open_climate(dataset / "ci_small" / climate) as c:
@@ -284,6 +285,7 @@ def test_velocities_and_imu_agree_with_physics(dataset, flight_yaml):
     np.testing.assert_allclose(resid.std(), np.std(flight.imu.accelerometer[:g] - f_body - flight.imu.acc_bias[:g]))
 
 
+@pytest.mark.slow
 def test_same_seed_same_files_different_seed_different_flight(tmp_path, flight_yaml):
     spec = str(flight_yaml / "random.yaml")
     outs = []

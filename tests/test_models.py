@@ -130,6 +130,7 @@ def test_loss_matches_hand_computation():
         pose_loss(pred, target[:, :1])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["deepvo", "selfattention"])
 def test_small_model_overfits_a_few_segments(kind):
     """Loss falls by 10x on 3 fixed segments of random frames (DeepVO measured: 600x to 12,000x).

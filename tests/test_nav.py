@@ -26,6 +26,7 @@ def test_tilt_from_specific_force_inverts_the_accelerometer_at_rest():
     assert roll == pytest.approx(-0.3, abs=1e-12) and pitch == pytest.approx(0.2, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_mahony_corrects_a_tilt_error_and_learns_the_gyro_bias():
     """At rest tilted 10 deg with a biased gyroscope (2 mrad/s, twice the largest initial bias the
     Mid-Air model draws), the estimate starts level and converges within 2 minutes."""

@@ -453,6 +453,7 @@ def test_generate_output_paths_are_one_line(tmp_path, capsys):
     assert not (tmp_path / "o").exists() and not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_generate_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path):
     """A full disk, simulated with a 600-byte file-size limit (writes fail with EFBIG, as they would with ENOSPC)."""
     import resource

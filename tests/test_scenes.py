@@ -43,6 +43,7 @@ def warnings_of(data) -> dict[str, int]:
 # ----------------------------------------------------------------------------- scenes
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("condition", CONDITIONS)
 @pytest.mark.parametrize("name", SCENE_NAMES)
 def test_every_scene_and_condition_simulates_one_second_without_warnings(name, condition):
@@ -53,6 +54,7 @@ def test_every_scene_and_condition_simulates_one_second_without_warnings(name, c
     assert np.linalg.norm(data.qpos[:3] - b.spawn_pose.position_xyz) < 0.01
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("season", SEASONS)
 @pytest.mark.parametrize("name", SCENE_NAMES)
 def test_every_scene_and_season_simulates_one_second_without_warnings(name, season):
@@ -118,6 +120,7 @@ def test_class_image_maps_background_to_sky():
     assert img.tolist() == [[0, CLASS_IDS["obstacle"]], [CLASS_IDS["ground"], 0]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["outdoor", "urban"])
 def test_procedural_scenes_are_reproducible_from_the_seed(name):
     a = build_scene(name, seed=3, render_size=(32, 32))
@@ -335,6 +338,7 @@ def test_batching_keeps_every_collision_geom_and_hides_it_from_cameras(name):
     assert _drawn_geoms(b) < _drawn_geoms(a) / {"outdoor": 15, "urban": 3, "ci_small": 2.5}[name]
 
 
+@pytest.mark.slow
 def test_batched_scene_recompiles_from_its_mjcf_and_assets():
     b = scene("outdoor")
     m = mujoco.MjModel.from_xml_string(b.mjcf_xml, b.assets)
@@ -381,6 +385,7 @@ def _render_views(bundle, views, lod_tolerance_px=None) -> list:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ci_small", "outdoor", "urban"])
 def test_batched_renders_match_the_geom_by_geom_renders(name):
     views = _views(name)
@@ -396,6 +401,7 @@ def test_batched_renders_match_the_geom_by_geom_renders(name):
     assert seen >= expected
 
 
+@pytest.mark.slow
 def test_flying_into_a_batched_tree_is_a_collision():
     from simvo.sim.drone import DroneState
     from simvo.sim.physics import DroneSim
@@ -475,6 +481,7 @@ def test_static_scene_geoms_are_read_with_the_poses_mujoco_compiles():
     assert b'group="4"' in hidden and hidden.count(b"group") == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("condition", ["sunny", "sunset"])
 def test_frustum_culling_changes_no_pixel_and_skips_batches(condition):
     """Culled renders equal full renders (shadows of unseen batches included); some batches are skipped."""
@@ -572,6 +579,7 @@ def test_terrain_levels_report_their_largest_gap_and_carry_skirts():
     assert world[west, 2].min() == pytest.approx(h[::2, 0].min() - level1[5] - 0.05, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_levels_of_detail_change_few_pixels_and_draw_fewer_triangles():
     """Outdoor at 64 px, default tolerance vs full detail: far batches drawn coarser, pixels barely differ."""
     from simvo.sim.render import DEFAULT_LOD_TOLERANCE_PX, OffscreenRenderer

@@ -286,6 +286,7 @@ def start_receiver(ckpt, port: int, out: Path, *extra) -> subprocess.Popen:
     return proc
 
 
+@pytest.mark.slow
 @needs_ffmpeg
 def test_udp_mpegts_stream_matches_offline_on_the_same_decoded_frames(tmp_path, tiny):
     climate, ckpt = tiny
@@ -310,6 +311,7 @@ def test_udp_mpegts_stream_matches_offline_on_the_same_decoded_frames(tmp_path, 
     assert "stream lost after frame 40" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 @needs_ffmpeg
 def test_udp_stream_killed_mid_way_ends_with_a_message_and_all_poses(tmp_path, tiny):
     climate, ckpt = tiny

@@ -30,6 +30,7 @@ def _args(base, out, *extra):
             "--patience", "15", "--lengths", "0.2,0.4", *extra]
 
 
+@pytest.mark.slow
 def test_study_trains_every_run_then_tables_them(dirs):
     assert cli_main(_args(dirs, "s")) == 0
     doc = json.loads((dirs / "s" / "study.json").read_text())

@@ -70,6 +70,7 @@ def test_train_writes_checkpoints_log_and_plot(setup):
         train(_cfg(setup, "cli"))
 
 
+@pytest.mark.slow
 def test_resume_after_a_kill_gives_the_unbroken_result(setup):
     unbroken = train(_cfg(setup, "unbroken", epochs=2))
     first = train(_cfg(setup, "broken", epochs=1))
@@ -147,6 +148,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_ddp_two_cpu_processes(setup):
     data, preset, base = setup
     out = base / "ddp"
