@@ -185,6 +185,21 @@ def rot_z(angle_rad) -> np.ndarray:
     return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
 
 
+def yaw_of(R) -> np.ndarray | float:
+    """Heading of body->world rotations (..., 3, 3) in Z-Y-X (yaw-pitch-roll) order, radians:
+    ``atan2(R[1, 0], R[0, 0])``. The same formula serves z-up/FLU and NED/FRD frames (about each
+    world's own z axis: counter-clockwise from x in z-up, clockwise from north in NED)."""
+    R = _as_float(R)
+    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    return float(yaw) if yaw.ndim == 0 else yaw
+
+
+def roll_pitch_yaw(R) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) radians of one body->world rotation (3, 3), ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    R = _as_float(R)
+    return (float(np.arctan2(R[2, 1], R[2, 2])), float(-np.arcsin(np.clip(R[2, 0], -1.0, 1.0))), yaw_of(R))
+
+
 def euler_yxz_to_rotmat(angles_yxz_rad) -> np.ndarray:
     """The paper's intrinsic y-x'-z'' angles [theta_y, theta_x, theta_z] (..., 3) -> R (..., 3, 3).
 

@@ -11,12 +11,8 @@ TINY = ModelPreset(name="tiny", image_width_px=64, image_height_px=64, channel_m
                    rnn_num_layers=2, attention_layers=1, attention_heads=2, head_hidden_size=8)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+#: tiny models: one torch thread (conftest's one_torch_thread) for every test here
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_bare_encoder_sees_every_pair_once_in_batches():

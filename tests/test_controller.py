@@ -30,8 +30,7 @@ def short_record(ci):
 
 
 def yaw_of(quat_wxyz) -> np.ndarray:
-    R = geo.quat_to_rotmat(quat_wxyz)
-    return np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    return geo.yaw_of(geo.quat_to_rotmat(quat_wxyz))
 
 
 def test_controller_tracks_ci_small_short(short_record):

@@ -135,3 +135,13 @@ def test_intrinsics_from_fov_and_projection():
     assert z[0] == 2.0
     with pytest.raises(ValueError):
         geo.intrinsics_from_fov(0, 10, 90)
+
+
+def test_roll_pitch_yaw_inverts_the_zyx_composition_and_yaw_is_vectorised():
+    rng = np.random.default_rng(11)
+    angles = np.column_stack([rng.uniform(-1.2, 1.2, 20), rng.uniform(-1.2, 1.2, 20), rng.uniform(-3.0, 3.0, 20)])
+    Rs = np.array([geo.rot_z(y) @ geo.rot_y(p) @ geo.rot_x(r) for r, p, y in angles])
+    for R, (r, p, y) in zip(Rs, angles):
+        np.testing.assert_allclose(geo.roll_pitch_yaw(R), (r, p, y), atol=1e-12)
+    np.testing.assert_allclose(geo.yaw_of(Rs), angles[:, 2], atol=1e-12)
+    assert isinstance(geo.yaw_of(Rs[0]), float)

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from simvo import geometry as geo
-from simvo.nav.attitude import MahonyAhrs, tilt_from_specific_force, yaw_of
+from simvo.nav.attitude import MahonyAhrs, tilt_from_specific_force
+
+yaw_of = geo.yaw_of
 from simvo.nav.onboard import OnboardNavigator
 from simvo.nav.position_filter import PositionVelocityFilter
 from simvo.sensors.imu import ImuNoiseModel, OnboardImu

@@ -20,7 +20,7 @@ def test_groundtruth_starts_at_origin_with_zero_yaw_and_matches_derivatives():
     gt = groundtruth.midair_groundtruth(pos, quat, 100.0)
     np.testing.assert_allclose(gt.position_ned[0], 0.0, atol=1e-12)
     R = gt.rotmats
-    assert abs(groundtruth.yaw_of(R[0])) < 1e-12
+    assert abs(geo.yaw_of(R[0])) < 1e-12
     # velocity is the central difference, acceleration the second central difference
     p, dt = gt.position_ned, 0.01
     np.testing.assert_allclose(gt.velocity_ned[1:-1], (p[2:] - p[:-2]) / (2 * dt), atol=1e-9)

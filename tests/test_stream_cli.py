@@ -37,12 +37,8 @@ needs_ffmpeg = pytest.mark.skipif(FFMPEG is None, reason="ffmpeg is not installe
                                                          "CI has it): the network-stream tests need a real sender")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)  # tiny models; two spinning OpenMP threads crawl on a shared 2-core machine
-    yield
-    torch.set_num_threads(n)
+#: tiny models: one torch thread (conftest's one_torch_thread) for every test here
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

@@ -19,14 +19,8 @@ TINY = ModelPreset(name="tiny", image_width_px=64, image_height_px=64, channel_m
                    rnn_num_layers=2, attention_layers=2, attention_heads=2, head_hidden_size=8)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny models run fastest on one thread; with two, OpenMP's spin-waiting on a shared 2-core
-    machine made these tests ~70x slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+#: tiny models: one torch thread (conftest's one_torch_thread) for every test here
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def tiny_model(kind: str, seed: int = 0, motion_scale: float = 0.1):

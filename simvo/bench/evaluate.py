@@ -127,7 +127,9 @@ def bench_evaluate(quick: bool = False, presets=("small", "paper"), kinds=("self
 
     from simvo.inference import plan_windows
 
-    dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+    from simvo.models.devices import resolve_device
+
+    dev = resolve_device(device)
     windows_for = {"small": 6 if quick else 19, "paper": 2 if quick else 5}
     if dev.type == "cuda":
         windows_for = {"small": 19 if quick else 66, "paper": 8 if quick else 66}

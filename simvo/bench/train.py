@@ -39,7 +39,9 @@ def _measure(kind: str, preset_name: str, batch_size: int, train_iters: int, for
     from simvo.models import build_model, load_preset
     from simvo.models.loss import pose_loss
 
-    device = torch.device(device_name or ("cuda" if torch.cuda.is_available() else "cpu"))
+    from simvo.models.devices import resolve_device
+
+    device = resolve_device(device_name)
     torch.manual_seed(0)
     preset = load_preset(preset_name)
     model = build_model(kind, preset).to(device)

@@ -94,15 +94,14 @@ def run(args) -> int:
     bounded_openmp_spin()
     import torch
 
-    from simvo.data.transforms import resize_rgb
-    from simvo.jobs.evaluate import resolve_device
+    from simvo.models.devices import resolve_device
     from simvo.stream.engine import StreamingEngine, emission_note
     from simvo.stream.precision import PrecisionConfig, precision_warnings
     from simvo.stream.runner import run_stream
     from simvo.io.output_policy import check_output
     from simvo.stream.sinks import RECORDING_KIND, RerunSink, open_pose_sink
     from simvo.stream.sources import open_source
-    from simvo.training.checkpoints import load_model
+    from simvo.training.checkpoints import frame_preprocessor, load_model
 
     def log(msg: str) -> None:
         print(f"simvo stream: {msg}", file=sys.stderr, flush=True)
@@ -116,11 +115,7 @@ def run(args) -> int:
                          retries=args.retries, log=log)
     device = resolve_device(args.device)
     model, meta = load_model(args.checkpoint, device=device)
-    w, h = meta.preset.input_size_wh
-    norm = meta.normalization
-
-    def preprocess(rgb):
-        return norm.apply_uint8(resize_rgb(rgb, w, h))
+    preprocess = frame_preprocessor(meta)
 
     engine = StreamingEngine(model, window=args.window, overlap=args.overlap, emit=args.emit, precision=cfg,
                              pair_batch=args.pair_batch)
@@ -137,7 +132,7 @@ def run(args) -> int:
         except BaseException:
             sinks[0].close()
             raise
-    log(f"{source.description} -> {sinks[0].description}; {type(model).__name__} ({meta.preset.name}, {w}x{h}), "
+    log(f"{source.description} -> {sinks[0].description}; {type(model).__name__} ({meta.preset.name}, {meta.preset.input_size_wh[0]}x{meta.preset.input_size_wh[1]}), "
         f"window {args.window} / overlap {args.overlap}, {cfg.describe()}, emit {args.emit}")
     log(emission_note(args.window, args.overlap, source.rate_hz or 25.0))
     if cfg.precision == "auto":

@@ -190,13 +190,6 @@ class VOSource:
         return self._T_world_cam0 @ P
 
 
-def _tilt_of(R_world_flu: np.ndarray) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) in radians of a body (FLU) -> z-up world rotation, ``R = Rz Ry Rx``."""
-    R = np.asarray(R_world_flu, dtype=np.float64)
-    return (float(np.arctan2(R[2, 1], R[2, 2])), float(-np.arcsin(np.clip(R[2, 0], -1.0, 1.0))),
-            float(np.arctan2(R[1, 0], R[0, 0])))
-
-
 class VOTiltAidedSource:
     """VO aided by the onboard attitude estimator's roll and pitch (still GPS-free).
 
@@ -231,8 +224,8 @@ class VOTiltAidedSource:
         self._P_prev = P
         self._R_vo = self._R_vo @ rel[:3, :3]
         position = self._T[:3, 3] + self._T[:3, :3] @ rel[:3, 3]
-        roll, pitch, _ = _tilt_of(inputs.R_world_body_est)
-        yaw = _tilt_of(self._R_vo @ R_FLU_CAM.T)[2]
+        roll, pitch, _ = geo.roll_pitch_yaw(inputs.R_world_body_est)
+        yaw = geo.yaw_of(self._R_vo @ R_FLU_CAM.T)
         R_body = geo.rot_z(yaw) @ geo.rot_y(pitch) @ geo.rot_x(roll)
         self._T = geo.se3_from_rt(R_body @ R_FLU_CAM, position)
         return self._T.copy()

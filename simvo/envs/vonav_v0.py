@@ -12,7 +12,6 @@ from simvo import geometry as geo
 from simvo.envs.navigation import (GroundTruthSource, NavState, NoisySource, SourceInputs, VOSource,
                                    VOTiltAidedSource, body_pose_from_camera, camera_pose_from_body)
 from simvo.errors import ConfigError
-from simvo.nav.attitude import yaw_of
 from simvo.nav.onboard import OnboardNavigator
 from simvo.rates import MIDAIR_GT_RATE_HZ
 from simvo.sensors.imu import ACCEL_RANGE_MPS2, GYRO_RANGE_RAD_S, OnboardImu
@@ -265,7 +264,7 @@ class VONavEnv(gym.Env):
     def _observation(self) -> dict:
         """The observation: a function of the onboard estimate and the mission alone."""
         nav = self._nav_state()
-        yaw = yaw_of(geo.quat_to_rotmat(nav.quat_wxyz))
+        yaw = geo.yaw_of(geo.quat_to_rotmat(nav.quat_wxyz))
         rel_world = self.mission.waypoints_xyz[self._wp] - nav.position_xyz
         obs = {
             "position": nav.position_xyz.astype(np.float64),
@@ -326,7 +325,7 @@ class VONavEnv(gym.Env):
     def _setpoint(self, a: np.ndarray, state):
         from simvo.sim.planner import Setpoint
 
-        yaw = yaw_of(state.rotation)
+        yaw = geo.yaw_of(state.rotation)
         v_world = geo.rot_z(yaw) @ (self.limits[:3] * a[:3])
         yaw_rate = float(self.limits[3] * a[3])
         self._yaw_sp += yaw_rate / self.control_rate_hz

@@ -63,6 +63,7 @@ from simvo.baselines.runner import BASELINES, baseline_entries, run_baselines
 from simvo.errors import ConfigError, SimvoError, TrajectoryError
 from simvo.metrics import KITTI_LENGTHS_M, AlignmentError, ate, default_step_frames, kitti_drift, rpe
 from simvo.trajectory import Trajectory
+from simvo.models.devices import resolve_device  # noqa: F401  (re-exported)
 from simvo.training.checkpoints import LoadedModel, load_models  # noqa: F401  (re-exported: simvo.jobs.evaluate.load_models)
 
 DOC_FORMAT = "simvo-evaluation"
@@ -324,20 +325,6 @@ def truncate_sequence(seq: EvalSequence, max_length_m: float | None) -> EvalSequ
 
 
 # LoadedModel and load_models live with the checkpoints (simvo.training.checkpoints).
-
-
-def resolve_device(device: str):
-    import torch
-
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        dev = torch.device(device)
-    except RuntimeError:
-        raise ConfigError(f"unknown device {device!r}") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ConfigError("--device cuda given but CUDA is not available")
-    return dev
 
 
 # ----------------------------------------------------------------------------- driver

@@ -33,11 +33,6 @@ def _wrap(angle_rad: float) -> float:
     return float((angle_rad + np.pi) % (2.0 * np.pi) - np.pi)
 
 
-def yaw_of(R_world_body: np.ndarray) -> float:
-    """Heading (rad, CCW from x) of a body->world rotation, ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
-    return float(np.arctan2(R_world_body[1, 0], R_world_body[0, 0]))
-
-
 def tilt_from_specific_force(f_body: np.ndarray) -> tuple[float, float]:
     """(roll, pitch) rad of a body at rest from its accelerometer reading (FLU, +g along body z level)."""
     f = np.asarray(f_body, float)
@@ -114,7 +109,7 @@ class MahonyAhrs:
     def correct_heading(self, yaw_measured_rad: float) -> None:
         """Turn the estimate about world z towards a measured heading (one measurement)."""
         g = self.gains
-        err = _wrap(float(yaw_measured_rad) - yaw_of(self.R_world_body))
+        err = _wrap(float(yaw_measured_rad) - geo.yaw_of(self.R_world_body))
         self.R_world_body = geo.rot_z(g.heading_gain * err) @ self.R_world_body
         e_body = self.R_world_body.T @ (E_Z * err)
         self.gyro_bias_rad_s = self.gyro_bias_rad_s - g.heading_k_i_per_s * e_body

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simvo import geometry as geo
-from simvo.nav.attitude import MahonyAhrs, MahonyGains, yaw_of
+from simvo.nav.attitude import MahonyAhrs, MahonyGains
 from simvo.nav.position_filter import PositionFilterNoise, PositionVelocityFilter
 
 E_Z = np.array([0.0, 0.0, 1.0])
@@ -42,7 +42,7 @@ class NavEstimate:
 
     @property
     def yaw_rad(self) -> float:
-        return yaw_of(geo.quat_to_rotmat(self.quat_wxyz))
+        return geo.yaw_of(geo.quat_to_rotmat(self.quat_wxyz))
 
 
 class OnboardNavigator:
@@ -85,7 +85,7 @@ class OnboardNavigator:
         T = np.asarray(T_world_body_measured, float)
         self.filter.update_position(T[:3, 3])
         if self.use_pose_heading:
-            self.ahrs.correct_heading(yaw_of(T[:3, :3]))
+            self.ahrs.correct_heading(geo.yaw_of(T[:3, :3]))
 
     def estimate(self) -> NavEstimate:
         """The current estimate (copies)."""

@@ -44,11 +44,6 @@ class MidAirGroundTruth:
         return geo.quat_to_rotmat(self.attitude_wxyz)
 
 
-def yaw_of(R_ned_frd: np.ndarray) -> float:
-    """Heading (rad) of a body->NED rotation in Z-Y-X (yaw-pitch-roll) order."""
-    return float(np.arctan2(R_ned_frd[1, 0], R_ned_frd[0, 0]))
-
-
 def central_velocity(position: np.ndarray, dt_s: float) -> np.ndarray:
     """(G, 3) central differences of (G, 3) positions; second-order one-sided at the ends."""
     return np.gradient(position, dt_s, axis=0, edge_order=2)
@@ -90,7 +85,7 @@ def midair_groundtruth(positions_zup: np.ndarray, quats_zup_flu_wxyz: np.ndarray
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 3:
         raise ValueError(f"need (G>=3, 3) positions, got {p.shape}")
     R_ned, p_ned = geo.zup_flu_to_ned_frd(geo.quat_to_rotmat(quats_zup_flu_wxyz), p)
-    R_start = geo.rot_z(yaw_of(R_ned[0]))
+    R_start = geo.rot_z(geo.yaw_of(R_ned[0]))
     # Mid-Air world W: NED rotated by the start yaw, at the start position.
     R_W = R_start.T @ R_ned
     p_W = (p_ned - p_ned[0]) @ R_start  # row-wise R_start^T (p - p0)

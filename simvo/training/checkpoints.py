@@ -123,19 +123,30 @@ class LoadedModel:
     info: dict
 
 
+def frame_preprocessor(meta: CheckpointMeta) -> Callable:
+    """``rgb (H, W, 3) uint8 -> (3, h, w) float32`` tensor as the checkpoint was trained: resized to the
+    preset's input size (area filter), then normalised with the checkpoint's statistics."""
+    from simvo.data.transforms import resize_rgb
+
+    w, h = meta.preset.input_size_wh
+    norm = meta.normalization
+
+    def preprocess(rgb):
+        return norm.apply_uint8(resize_rgb(rgb, w, h))
+
+    return preprocess
+
+
 def load_models(checkpoints: Sequence, device) -> list[LoadedModel]:
     """Load every checkpoint (:func:`simvo.training.checkpoints.load_model`); names from the model class
     (SelfAttentionVO, DeepVO), made unique with the checkpoint name when two share one."""
-    from simvo.data.transforms import resize_rgb
 
     loaded = []
     for path in checkpoints:
         model, meta = load_model(path, device=device)
         w, h = meta.preset.input_size_wh
         norm = meta.normalization
-
-        def preprocess(rgb, _w=w, _h=h, _norm=norm):
-            return _norm.apply_uint8(resize_rgb(rgb, _w, _h))
+        preprocess = frame_preprocessor(meta)
 
         info = {"checkpoint": str(path), "model_kind": meta.model_kind, "preset": meta.preset.name,
                 "input_size": f"{w}x{h}", "epoch": meta.epoch, "num_parameters": int(model.num_parameters()),
