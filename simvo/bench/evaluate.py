@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from simvo.rates import MIDAIR_CAMERA_RATE_HZ
+
 PER = 1000.0
 WINDOW, OVERLAP = 30, 15
 
@@ -77,7 +79,7 @@ def _metrics_s_per_1000() -> float:
     T_gt = geo.compose_relative_motions(geo.pose6_yxz_to_se3(rel6))
     T_est = geo.compose_relative_motions(geo.pose6_yxz_to_se3(rel6 + rng.normal(0, 0.01, rel6.shape)))
     t0 = time.perf_counter()
-    trajectory_metrics(T_gt, T_est, rate_hz=25.0)
+    trajectory_metrics(T_gt, T_est, rate_hz=MIDAIR_CAMERA_RATE_HZ)
     return time.perf_counter() - t0
 
 
@@ -96,7 +98,7 @@ def _inference_s_per_window(kind: str, preset_name: str, num_windows: int, devic
     h, w = preset.image_height_px, preset.image_width_px
     gen = torch.Generator().manual_seed(1)
     frames = TensorFrames(torch.randn(num_frames, 3, h, w, generator=gen).to(device))
-    ts = np.arange(num_frames) / 25.0
+    ts = np.arange(num_frames) / MIDAIR_CAMERA_RATE_HZ
     warm = TensorFrames(frames.frames[:30])
     infer_trajectory(model, warm, ts[:30], batch_windows=8)  # warm-up: allocations, kernel selection
     _sync(device)

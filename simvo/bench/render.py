@@ -27,6 +27,8 @@ import numpy as np
 
 from simvo.io import images
 
+from simvo.rates import MIDAIR_CAMERA_RATE_HZ
+
 
 def _camera_path(bundle, n_frames: int):
     """(n, 4, 4) camera poses (MuJoCo world, OpenGL camera axes) along a short default flight."""
@@ -177,7 +179,7 @@ def bench_render(scenes=(("ci_small", "full"), ("outdoor", "full"), ("outdoor", 
                                     quality=quality)
                 with tempfile.TemporaryDirectory() as tmp:
                     fps = bench_simvo(sized, qpos, size, Path(tmp))
-                row = {"scene": scene, "quality": quality, "size_px": size, "simvo_fps": fps, "simvo_rtf": fps / 25.0}
+                row = {"scene": scene, "quality": quality, "size_px": size, "simvo_fps": fps, "simvo_rtf": fps / MIDAIR_CAMERA_RATE_HZ}
                 if cid is not None:
                     if (scene, size) not in pybullet_fps:
                         with tempfile.TemporaryDirectory() as tmp:

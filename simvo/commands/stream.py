@@ -134,7 +134,7 @@ def run(args) -> int:
             raise
     log(f"{source.description} -> {sinks[0].description}; {type(model).__name__} ({meta.preset.name}, {meta.preset.input_size_wh[0]}x{meta.preset.input_size_wh[1]}), "
         f"window {args.window} / overlap {args.overlap}, {cfg.describe()}, emit {args.emit}")
-    log(emission_note(args.window, args.overlap, source.rate_hz or 25.0))
+    log(emission_note(args.window, args.overlap, source.rate_hz or MIDAIR_CAMERA_RATE_HZ))
     if cfg.precision == "auto":
         from simvo.stream.precision import auto_precision
 

@@ -34,13 +34,14 @@ from typing import Callable, Iterator, Literal, Sequence
 import numpy as np
 
 from simvo.errors import StreamError
+from simvo.rates import MIDAIR_CAMERA_RATE_HZ
 
 SourceKind = Literal["folder", "midair", "file", "camera", "network"]
 #: URL schemes handed to FFmpeg as network streams.
 NETWORK_SCHEMES = ("udp", "rtp", "rtsp", "rtmp", "srt", "tcp", "http", "https")
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
-MIDAIR_RATE_HZ = 25.0
-DEFAULT_RATE_HZ = 25.0
+MIDAIR_RATE_HZ = MIDAIR_CAMERA_RATE_HZ
+DEFAULT_RATE_HZ = MIDAIR_CAMERA_RATE_HZ
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ import h5py
 import numpy as np
 
 from simvo.errors import FormatError
+from simvo.rates import MIDAIR_CAMERA_RATE_HZ, MIDAIR_GPS_RATE_HZ, MIDAIR_GT_RATE_HZ
 from simvo.trajectory import Trajectory
 
 
@@ -21,9 +22,9 @@ TRAJECTORY_STORE = ".sensor_records"
 CLIMATE_DIGIT: dict[str, int] = {
     "sunny": 0, "sunset": 1, "foggy": 2, "cloudy": 3, "spring": 4, "fall": 5, "winter": 6,
 }
-GT_RATE_HZ = 100.0
-CAMERA_RATE_HZ = 25.0
-GPS_RATE_HZ = 1.0
+GT_RATE_HZ = MIDAIR_GT_RATE_HZ
+CAMERA_RATE_HZ = MIDAIR_CAMERA_RATE_HZ
+GPS_RATE_HZ = MIDAIR_GPS_RATE_HZ
 GT_ROWS_PER_FRAME = int(GT_RATE_HZ / CAMERA_RATE_HZ)
 #: Stereo disparity files are in pixels of Mid-Air's 1024 px images: f = 512 px (90 degrees).
 DISPARITY_REFERENCE_WIDTH_PX = 1024
