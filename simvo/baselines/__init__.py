@@ -1,4 +1,8 @@
-"""Baselines every evaluation report carries: zero motion and a classical OpenCV monocular VO."""
+"""Baselines every evaluation report carries: zero motion and a classical OpenCV monocular VO.
+
+Layer 2 of the package (README "Layout"): imports only its own layer and layers 0-1;
+`tests/test_layers.py` checks it.
+"""
 
 from simvo.baselines.classical_vo import (
     SCALE_POLICIES,

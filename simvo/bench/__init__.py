@@ -3,6 +3,9 @@
 A section holds the machine, the exact command and a table of figures measured side by side in
 one run. Sections are delimited by HTML comments so that re-running one benchmark replaces its
 own section and keeps the others.
+
+Layer 5 of the package (README "Layout"): imports only its own layer and layers 0-4;
+`tests/test_layers.py` checks it.
 """
 
 from __future__ import annotations

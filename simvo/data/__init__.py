@@ -6,6 +6,9 @@ Typical use::
     cache = FrameCache("runs/x/cache", 128, 128); [cache.ensure(s) for s in seqs]
     ds = SegmentDataset(seqs, cache, load_stats("data"), seed=0, augment=AugmentConfig())
     loader = DataLoader(ds, batch_sampler=LengthGroupedBatchSampler(ds.lengths, 15, seed=0))
+
+Layer 2 of the package (README "Layout"): imports only its own layer and layers 0-1 (io, sim,
+sensors, models, metrics, nav) and the foundation; `tests/test_layers.py` checks it.
 """
 
 from simvo.data.augment import AugmentConfig, augment_segment

@@ -2,6 +2,9 @@
 
 ``import simvo`` (or any simvo module) registers them, so ``gymnasium.make("simvo/VONav-v0")``
 works after it; Gymnasium 1.x reads no entry points, hence the registration at import.
+
+Layer 3 of the package (README "Layout"): imports only its own layer and layers 0-2 (and stream);
+`tests/test_layers.py` checks it.
 """
 
 from __future__ import annotations

@@ -1,4 +1,8 @@
-"""Inference over whole trajectories: the paper's overlapping sliding window (:mod:`.sliding_window`)."""
+"""Inference over whole trajectories: the paper's overlapping sliding window (:mod:`.sliding_window`).
+
+Layer 2 of the package (README "Layout"): imports only its own layer and layers 0-1;
+`tests/test_layers.py` checks it.
+"""
 
 from simvo.inference.sliding_window import (
     DEFAULT_OVERLAP_FRAMES,

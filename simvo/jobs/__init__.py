@@ -8,4 +8,7 @@
 * :mod:`~simvo.jobs.study`: several seeds per model trained to early stopping, then evaluated.
 
 The command line (``simvo.commands``) and the benchmarks (``simvo.bench``) call these.
+
+Layer 4 of the package (README "Layout"): imports only its own layer and layers 0-3;
+`tests/test_layers.py` checks it.
 """

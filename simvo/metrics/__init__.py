@@ -7,6 +7,9 @@ no file formats here (those live in :mod:`simvo.io`) and no dependency beyond nu
 * :func:`umeyama_alignment`, :func:`align_poses` - SE(3) / Sim(3) / none alignment.
 * :func:`ate`, :func:`rpe` - absolute and relative errors with evo's definitions.
 * :func:`associate_timestamps` - nearest-timestamp pairing of two trajectories (evo's rule).
+
+Layer 1 of the package (README "Layout"): imports only its own layer and the foundation (geometry,
+trajectory, errors, config, resources, rates); `tests/test_layers.py` checks it.
 """
 
 from simvo.metrics._poses import as_pose_stack, path_distances_m, rotation_angles_rad, truncate_at_path_length

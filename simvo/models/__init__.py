@@ -3,6 +3,9 @@
 ``build_model("selfattention", "paper")`` gives the paper's network; every model maps
 (B, N, 3, H, W) normalised frames to (B, N-1, 6) relative motions and exposes
 ``encode_pairs`` / ``head`` for feature caching.
+
+Layer 1 of the package (README "Layout"): imports only its own layer and the foundation (geometry,
+trajectory, errors, config, resources, rates); `tests/test_layers.py` checks it.
 """
 
 from __future__ import annotations

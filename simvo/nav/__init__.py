@@ -8,4 +8,7 @@ Layer: beside ``sensors`` (it reads sensor readings, never the simulator's true 
 * :mod:`simvo.nav.onboard`: the two wired together as the flight stack's navigation state.
 
 Frames: MuJoCo z-up world (x north, y west, z up), FLU body; quaternions w, x, y, z body->world.
+
+Layer 1 of the package (README "Layout"): imports only its own layer and the foundation (geometry,
+trajectory, errors, config, resources, rates); `tests/test_layers.py` checks it.
 """

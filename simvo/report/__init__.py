@@ -2,6 +2,9 @@
 
 Everything here renders an evaluation document (the ``metrics.json`` dict of
 :mod:`simvo.jobs.evaluate`) and trajectories; nothing computes metrics.
+
+Layer 2 of the package (README "Layout"): imports only its own layer and layers 0-1;
+`tests/test_layers.py` checks it.
 """
 
 from simvo.report.plots import estimator_styles, plot_drift_per_length, plot_positions_error, plot_trajectory_views

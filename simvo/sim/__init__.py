@@ -5,6 +5,9 @@ This is the only package that imports mujoco. Public names are loaded lazily so 
 
 Frames everywhere here: MuJoCo z-up world (x north, y west, z up), FLU body; metres, seconds,
 radians. Conversion to Mid-Air's NED/FRD happens in the writer (``simvo.geometry.zup_flu_to_ned_frd``).
+
+Layer 1 of the package (README "Layout"): imports only its own layer and the foundation (geometry,
+trajectory, errors, config, resources, rates); `tests/test_layers.py` checks it.
 """
 
 from __future__ import annotations

@@ -8,6 +8,9 @@ loop between them, with its reader thread and drop policy, is :mod:`.runner`.
 
 The names below are imported on first use, so that ``import simvo.stream.sources`` (and building
 the CLI parser) does not import torch.
+
+Layer 3 of the package (README "Layout"): imports only its own layer and layers 0-2;
+`tests/test_layers.py` checks it.
 """
 
 from __future__ import annotations
