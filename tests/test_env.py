@@ -353,27 +353,28 @@ def test_recordings_at_other_camera_rates_map_each_frame_to_its_own_row(tmp_path
     np.testing.assert_allclose(poses.as_matrices(), np.array(expected), atol=1e-6)
 
 
-README_LINES = """
-import gymnasium as gym
-import simvo
-env = gym.make("simvo/VONav-v0")
-obs, info = env.reset(seed=0)
-obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-assert env.spec.max_episode_steps == 500 and env.metadata["render_fps"] == 25
-print("ok", sorted(obs), info["est_position"].shape)
-env.close()
-"""
+def _readme_gym_block() -> str:
+    """The ```python block of README.md right after "The closed-loop env is a Gymnasium env"."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    start = text.index("```python\n", text.index("The closed-loop env is a Gymnasium env")) + len("```python\n")
+    return text[start:text.index("```", start)]
 
 
 @pytest.mark.slow
 def test_readme_gym_lines_work_in_a_fresh_process():
-    """``import simvo`` registers the env; no arguments fly VO on the shipped checkpoint."""
+    """The README's lines exactly, in a fresh interpreter: ``import simvo`` registers the env and no
+    arguments fly VO on the shipped checkpoint; then the spec and the step's results are checked."""
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-c", README_LINES], capture_output=True, text=True, timeout=300)
+    check = ("\nassert env.spec.max_episode_steps == 500 and env.metadata['render_fps'] == 25\n"
+             "print('ok', sorted(obs), info['est_position'].shape, info['outcome'])\nenv.close()\n")
+    out = subprocess.run([sys.executable, "-c", _readme_gym_block() + check], capture_output=True, text=True,
+                         timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "ok ['attitude', 'goal', 'position', 'velocity'] (3,)" in out.stdout
+    assert "ok ['attitude', 'goal', 'position', 'velocity'] (3,) None" in out.stdout
 
 
 @pytest.mark.slow
