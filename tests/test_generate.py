@@ -4,6 +4,7 @@ determinism, sensor agreement, resumability and clear failures."""
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -468,3 +469,23 @@ def test_evaluation_ground_truth_check_names_the_frame():
     pos[12, 0] = 2e6
     with pytest.raises(TrajectoryError, match="kitti/07: ground truth of frame 12"):
         check_groundtruth_positions("kitti/07", pos)
+
+
+def test_a_killed_commit_is_finished_by_a_rerun_spelling_the_folder_otherwise(tmp_path, monkeypatch):
+    """The commit journal names its folders relative to the climate folder: a run killed between renaming
+    the image folders and writing the HDF5 group is taken over by a rerun given ``--out`` as another
+    spelling of the same folder (absolute, or with ``./``)."""
+    from simvo.io.staging import ImageFolders
+
+    climate = tmp_path / "out" / "Synth" / "sunny"
+    first = ImageFolders(climate, "trajectory_0000", ("color_left",))
+    with first as tmp:
+        (tmp["color_left"] / "000000.JPEG").write_bytes(b"x")
+        first.commit()  # ... and killed here: no done(), no HDF5 group
+    monkeypatch.chdir(tmp_path)
+    again = ImageFolders(Path("./out/Synth/sunny"), "trajectory_0000", ("color_left",))
+    with again as tmp:
+        (tmp["color_left"] / "000000.JPEG").write_bytes(b"y")
+        again.commit()
+        again.done()
+    assert (climate / "color_left" / "trajectory_0000" / "000000.JPEG").read_bytes() == b"y"

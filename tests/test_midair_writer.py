@@ -173,3 +173,30 @@ def test_missing_trajectory_file_is_one_clear_error_and_consolidate_makes_one_fi
     with midair.open_climate(tmp_path) as c:
         with pytest.raises(FormatError, match="data file .*trajectory_0001.hdf5 is missing"):
             c.trajectory(1).read_record()
+
+
+def test_a_missing_store_file_is_never_read_from_another_folder(tmp_path, rng, monkeypatch):
+    """HDF5 resolves a relative external link from HDF5_EXT_PREFIX or the current folder too: simvo
+    resolves its links itself, inside the climate folder only (another folder's trajectory of the same
+    name must not be read in its place)."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    ra, rb = random_record(rng), random_record(rng)
+    midair.write_trajectory(a, "trajectory_0000", ra)
+    midair.write_trajectory(b, "trajectory_0000", rb)
+    monkeypatch.setenv("HDF5_EXT_PREFIX", str(b))
+    with midair.open_climate(a) as c:  # a's own file wins over the prefix
+        assert_records_equal(c.trajectory(0).read_record(), ra)
+    (midair.trajectory_store(a) / "trajectory_0000.hdf5").unlink()
+    monkeypatch.chdir(b)
+    with midair.open_climate(a) as c:
+        with pytest.raises(FormatError, match="is missing"):
+            c.trajectory(0).read_record()
+    with pytest.raises(FormatError, match="is missing"):
+        midair.read_settings(a)
+    # a link that points outside the store is refused
+    with h5py.File(b / midair.SENSOR_RECORDS, "a") as f:
+        del f["trajectory_0000"]
+        f["trajectory_0000"] = h5py.ExternalLink("../a/x.hdf5", "/trajectory_0000")
+    with midair.open_climate(b) as c:
+        with pytest.raises(FormatError, match="links to"):
+            c.trajectory(0).read_record()

@@ -60,7 +60,7 @@ def test_heading_aid_pulls_yaw_to_the_measurement():
     ahrs = MahonyAhrs()
     ahrs.reset(0.0)
     for _ in range(40):
-        ahrs.correct_heading(0.5)
+        ahrs.correct_heading(0.5, 0.04)
     assert yaw_of(ahrs.R_world_body) == pytest.approx(0.5, abs=1e-3)
 
 
@@ -94,7 +94,7 @@ def test_onboard_navigator_at_rest_holds_its_take_off_estimate():
     for k in range(250 * 5):
         nav.on_imu(*imu.sample(R, np.zeros(3), np.zeros(3)), 1 / 250)
         if k % 10 == 9:
-            nav.on_pose(T)
+            nav.on_pose(T, 0.04)
     est = nav.estimate()
     np.testing.assert_allclose(est.position_xyz, [1, 2, 3], atol=0.01)
     # at rest the velocity error stays within the filter's own 3-sigma
@@ -112,3 +112,26 @@ def test_onboard_imu_noise_keeps_the_midair_density_at_another_rate():
     f = np.array([imu.sample(np.eye(3), np.zeros(3), np.zeros(3))[0] for _ in range(20000)])
     assert np.std(f[:, 0]) == pytest.approx(0.02 * 2.0, rel=0.05)  # sqrt(400 / 100)
     assert np.mean(f[:, 2]) == pytest.approx(G, abs=1e-3)
+
+
+def test_the_filter_and_the_heading_aid_do_not_depend_on_the_rates():
+    """Continuous noise models: the same flight stack at another control or camera rate keeps its
+    steady-state uncertainty and its heading time constant."""
+    stds = []
+    for rate in (100, 250, 1000):
+        kf = PositionVelocityFilter()
+        kf.reset(np.zeros(3))
+        for k in range(rate * 20):
+            kf.predict(np.zeros(3), 1.0 / rate)
+            if k % (rate // 25) == 0:
+                kf.update_position(np.zeros(3))
+        stds.append(np.sqrt(kf.P[0, 1, 1]))
+    assert max(stds) / min(stds) < 1.05
+    yaws = []
+    for camera_hz in (20, 50):
+        ahrs = MahonyAhrs()
+        ahrs.reset(0.0)
+        for _ in range(camera_hz):  # one second of heading measurements
+            ahrs.correct_heading(1.0, 1.0 / camera_hz)
+        yaws.append(yaw_of(ahrs.R_world_body))
+    assert yaws[0] == pytest.approx(yaws[1], abs=1e-9) and yaws[0] == pytest.approx(1 - np.exp(-5.6), abs=1e-9)

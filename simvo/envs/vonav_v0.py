@@ -11,7 +11,7 @@ from gymnasium import spaces
 from simvo import geometry as geo
 from simvo.envs.navigation import (GroundTruthSource, NavState, NoisySource, SourceInputs, VOSource,
                                    VOTiltAidedSource, body_pose_from_camera, camera_pose_from_body)
-from simvo.errors import ConfigError
+from simvo.errors import ConfigError, FormatError
 from simvo.nav.onboard import OnboardNavigator
 from simvo.rates import MIDAIR_GT_RATE_HZ
 from simvo.sensors.imu import ACCEL_RANGE_MPS2, GYRO_RANGE_RAD_S, OnboardImu
@@ -368,7 +368,7 @@ class VONavEnv(gym.Env):
         self._log["frames"].append(self._frame)
         T_meas_cam = self.source.update(self._source_inputs())
         if not self.privileged:
-            self.onboard.on_pose(body_pose_from_camera(T_meas_cam))
+            self.onboard.on_pose(body_pose_from_camera(T_meas_cam), self.dt)
 
         w = self.weights
         terms = {"progress": 0.0, "time": -w["time"], "effort": -w["effort"] * float(a @ a),
@@ -460,6 +460,10 @@ class VONavEnv(gym.Env):
             number = midair.CLIMATE_DIGIT[climate] * 1000 + 900
             while midair.has_trajectory(climate_dir, midair.trajectory_name(number)):
                 number += 1
+            if number // 1000 != midair.CLIMATE_DIGIT[climate]:  # x900-x999 are the climate's recording numbers
+                raise FormatError(f"{climate_dir}: all 100 closed-loop recording numbers of climate {climate!r} "
+                                  f"({number // 1000 * 1000 - 100}-{number // 1000 * 1000 - 1}) are used; "
+                                  "record into another folder")
             name = midair.trajectory_name(number)
             rec = build_trajectory_record(gt, imu_r, gps_r, name=name, views=("color_left",), n_frames=n_frames,
                                           local_positions=local, camera_rate_hz=self.camera_rate_hz)
@@ -475,7 +479,8 @@ class VONavEnv(gym.Env):
                                                                  "nav_source": self.nav_source,
                                                                  "checkpoint": self.checkpoint, "episode_seed": seed})
                 except BaseException:
-                    folders.roll_back()
+                    if not midair.has_trajectory(climate_dir, name):  # the index does not list it yet
+                        folders.roll_back()
                     raise
                 folders.done()
         return climate_dir / name

@@ -40,10 +40,13 @@ class ImageFolders:
         return self.tmp
 
     def _journal_folders(self) -> set[Path]:
+        """The final folders a killed commit named, as paths under this climate folder (the journal
+        stores them relative to it, so a rerun that spells ``--out`` differently still finds them)."""
         import json
 
         try:
-            return {Path(p) for p in json.loads(self.journal.read_text(encoding="utf-8"))["folders"]}
+            rels = json.loads(self.journal.read_text(encoding="utf-8"))["folders"]
+            return {self.climate_dir / Path(p) for p in rels if not Path(p).is_absolute() and ".." not in Path(p).parts}
         except (OSError, ValueError, KeyError, TypeError):
             return set()
 
@@ -63,7 +66,8 @@ class ImageFolders:
             if d.exists() and not (d in left or (d.is_dir() and not any(d.iterdir()))):
                 raise FormatError(f"{d} exists but no HDF5 group lists it and simvo did not leave it; refusing to "
                                   "replace it - move it away or choose another --out")
-        atomic_write_text(self.journal, json.dumps({"folders": [str(d) for d in self.final.values()]}) + "\n")
+        rel = [d.relative_to(self.climate_dir).as_posix() for d in self.final.values()]
+        atomic_write_text(self.journal, json.dumps({"folders": rel}) + "\n")
         for v, d in self.final.items():
             if d.exists():
                 shutil.rmtree(d)  # empty, or left by a commit killed before its HDF5 group was written

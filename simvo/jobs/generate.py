@@ -446,7 +446,8 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
         # Image folders, HDF5 group and sidecar are committed together under the lock that guards the
         # HDF5 file: a second run into the same folder waits here, then finds the group and stops.
         with midair.climate_lock(climate_dir):
-            if midair.has_trajectory(climate_dir, job.trajectory):
+            # another run may have written meanwhile: the same flight is skipped, anything else refused
+            if check_existing(job):
                 folders.done()
                 return JobResult(job, "skipped", message="written meanwhile by another run")
             folders.commit()
@@ -455,7 +456,8 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
                                         dataset_settings=dataset_settings(job),
                                         trajectory_settings=trajectory_settings(job))
             except BaseException:
-                folders.roll_back()
+                if not midair.has_trajectory(climate_dir, job.trajectory):  # the index does not list it yet
+                    folders.roll_back()
                 raise
             _write_scene_sidecar(climate_dir, job, bundle, baseline_m)
             folders.done()

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -142,8 +143,10 @@ def compare(measured: dict, goldens: dict) -> list[str]:
             continue
         for m in METRICS:
             g, v = gold[m], measured[est][m]
-            if v is None or g is None:
-                if v != g:
+            if v is None or g is None or not (math.isfinite(v) and math.isfinite(g)):
+                same = v is None and g is None or (v is not None and g is not None and
+                                                   (v == g or (math.isnan(v) and math.isnan(g))))
+                if not same:
                     problems.append(f"{est} {m}: {v} vs golden {g}")
                 continue
             if est in EXACT_ROWS:

@@ -103,7 +103,7 @@ def umeyama_alignment(source_xyz, target_xyz, *, with_scale: bool = False) -> Si
     yc = y - mean_y
     sigma2_x = float(np.sum(xc * xc)) / n  # eq. 36
     cov_yx = yc.T @ xc / n  # eq. 38, (3, 3)
-    if sigma2_x <= DEGENERACY_RTOL * max(1.0, float(np.sum(y * y)) / n) and not with_scale:
+    if sigma2_x <= DEGENERACY_RTOL * max(float(np.sum(yc * yc)) / n, 1e-300) and not with_scale:
         # constant source (a zero-motion estimate): every rotation gives the same cost, so the rigid
         # optimum is the identity rotation with the centroids matched (one SE(3) rule for every estimate)
         return Sim3(np.eye(3), mean_y - mean_x, 1.0)

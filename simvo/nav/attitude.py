@@ -54,15 +54,16 @@ class MahonyGains:
             m/s mean velocity error, and every flight arrives.
         k_i_per_s2: integral gain (gyroscope bias estimation; bias time constant ``k_p / k_i``, 20 s).
         accel_gate_frac: the accelerometer correction fades out as ``| |f| - g | / g`` reaches this.
-        heading_gain: fraction of the heading error corrected per heading measurement.
-        heading_k_i_per_s: z-gyro bias integral gain per radian of heading error per measurement.
+        heading_rate_per_s: the heading error decays at this rate under heading measurements
+            (a fraction ``1 - exp(-rate dt)`` per measurement dt apart: 0.2 per 25 Hz frame).
+        heading_k_i_per_s2: z-gyro bias integral gain per radian of heading error (per second).
     """
 
     k_p_per_s: float = 0.1
     k_i_per_s2: float = 0.005
     accel_gate_frac: float = 0.2
-    heading_gain: float = 0.2
-    heading_k_i_per_s: float = 0.02
+    heading_rate_per_s: float = 5.6
+    heading_k_i_per_s2: float = 0.5
 
 
 class MahonyAhrs:
@@ -106,13 +107,14 @@ class MahonyAhrs:
         self.rate_body_rad_s = w - self.gyro_bias_rad_s
         self.R_world_body = self.R_world_body @ geo.so3_exp((self.rate_body_rad_s + correction) * dt_s)
 
-    def correct_heading(self, yaw_measured_rad: float) -> None:
-        """Turn the estimate about world z towards a measured heading (one measurement)."""
+    def correct_heading(self, yaw_measured_rad: float, dt_s: float) -> None:
+        """Turn the estimate about world z towards a measured heading (one measurement, ``dt_s``
+        after the previous one)."""
         g = self.gains
         err = _wrap(float(yaw_measured_rad) - geo.yaw_of(self.R_world_body))
-        self.R_world_body = geo.rot_z(g.heading_gain * err) @ self.R_world_body
+        self.R_world_body = geo.rot_z((1.0 - np.exp(-g.heading_rate_per_s * dt_s)) * err) @ self.R_world_body
         e_body = self.R_world_body.T @ (E_Z * err)
-        self.gyro_bias_rad_s = self.gyro_bias_rad_s - g.heading_k_i_per_s * e_body
+        self.gyro_bias_rad_s = self.gyro_bias_rad_s - g.heading_k_i_per_s2 * e_body * dt_s
 
     @property
     def quat_wxyz(self) -> np.ndarray:

@@ -10,7 +10,7 @@
   attitude estimator's yaw (roll and pitch come from the accelerometer alone).
 
 It starts at the mission's *nominal* take-off pose (it cannot know a displaced start).
-:meth:`~OnboardNavigator.control_state` is what the controller's loops close on.
+:meth:`~OnboardNavigator.estimate` is what the controller's loops close on.
 """
 
 from __future__ import annotations
@@ -80,12 +80,13 @@ class OnboardNavigator:
         acc_world = self.ahrs.R_world_body @ f - self.gravity_mps2 * E_Z
         self.filter.predict(acc_world, dt_s)
 
-    def on_pose(self, T_world_body_measured: np.ndarray) -> None:
-        """One pose measurement (4, 4) body(FLU)->world: position to the filter, heading to the AHRS."""
+    def on_pose(self, T_world_body_measured: np.ndarray, dt_s: float) -> None:
+        """One pose measurement (4, 4) body(FLU)->world, ``dt_s`` after the previous one: position to
+        the filter, heading to the attitude estimator."""
         T = np.asarray(T_world_body_measured, float)
         self.filter.update_position(T[:3, 3])
         if self.use_pose_heading:
-            self.ahrs.correct_heading(geo.yaw_of(T[:3, :3]))
+            self.ahrs.correct_heading(geo.yaw_of(T[:3, :3]), dt_s)
 
     def estimate(self) -> NavEstimate:
         """The current estimate (copies)."""

@@ -6,8 +6,9 @@ rate with the world acceleration ``u = R_est f - g e_z``:
 
     p <- p + v dt + (u - b) dt^2 / 2,   v <- v + (u - b) dt,   b <- b
 
-with process noise from the acceleration error ``sigma_accel`` (white) and the bias random
-walk ``sigma_bias_walk``. A pose measurement (the navigation source's position, e.g. VO at the
+with process noise from a continuous white acceleration error of density ``accel_noise_density``
+and a bias random walk ``sigma_bias_walk`` (both per square-root second, so the filter behaves the
+same at any control rate). A pose measurement (the navigation source's position, e.g. VO at the
 camera rate) corrects it with measurement noise ``sigma_position``. The axes are independent
 (the same 3-state filter three times, vectorised); a flight stack's EKF (PX4's, for instance)
 adds attitude to the state, which the Mahony estimator covers here.
@@ -25,15 +26,16 @@ class PositionFilterNoise:
     """Noise model of :class:`PositionVelocityFilter` (standard deviations).
 
     Attributes:
-        sigma_accel_mps2: white acceleration error of the prediction (accelerometer noise, tilt
-            error times g, thrust transients); 0.5 m/s^2 is a 3 degree tilt error.
+        accel_noise_density_mps2_sqrt_s: density of the white acceleration error of the prediction
+            (accelerometer noise, tilt error times g, thrust transients), m/s^2 per sqrt(Hz):
+            0.0316 is 0.5 m/s^2 (a 3 degree tilt error) per 250 Hz sample.
         sigma_bias_walk_mps2_sqrt_s: random walk of the world-axes bias, per sqrt(s).
         sigma_position_m: noise of one position measurement.
         initial_position_m, initial_velocity_mps, initial_bias_mps2: prior std at reset (the
             take-off point is known to this accuracy).
     """
 
-    sigma_accel_mps2: float = 0.5
+    accel_noise_density_mps2_sqrt_s: float = 0.5 / np.sqrt(250.0)
     sigma_bias_walk_mps2_sqrt_s: float = 0.05
     sigma_position_m: float = 0.1
     initial_position_m: float = 0.5
@@ -64,9 +66,9 @@ class PositionVelocityFilter:
             n = self.noise
             F = np.array([[1.0, dt_s, -0.5 * dt_s * dt_s], [0.0, 1.0, -dt_s], [0.0, 0.0, 1.0]])
             B = np.array([0.5 * dt_s * dt_s, dt_s, 0.0])
-            qa, qb = n.sigma_accel_mps2 ** 2, n.sigma_bias_walk_mps2_sqrt_s ** 2
-            Q = np.array([[qa * dt_s ** 4 / 4, qa * dt_s ** 3 / 2, 0.0],
-                          [qa * dt_s ** 3 / 2, qa * dt_s ** 2, 0.0],
+            qa, qb = n.accel_noise_density_mps2_sqrt_s ** 2, n.sigma_bias_walk_mps2_sqrt_s ** 2
+            Q = np.array([[qa * dt_s ** 3 / 3, qa * dt_s ** 2 / 2, 0.0],  # white acceleration, integrated
+                          [qa * dt_s ** 2 / 2, qa * dt_s, 0.0],
                           [0.0, 0.0, qb * dt_s]])
             self._F_dt = (dt_s, F, B, Q)
         return self._F_dt[1:]

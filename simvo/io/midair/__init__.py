@@ -28,8 +28,10 @@ it holds, both as JSON text; :func:`write_trajectory` refuses a group written wi
 
 Storage (simvo's writer): ``sensor_records.hdf5`` is the *index*: the file's attributes and one
 entry per trajectory, an HDF5 external link to ``.sensor_records/trajectory_XXXX.hdf5`` beside it,
-which holds that trajectory's group. h5py and every HDF5 client follow the links transparently
-(``f["trajectory_0000/groundtruth/position"]``), so Mid-Air readers read it as the real file;
+which holds that trajectory's group. h5py clients follow the links when they open a path
+(``f["trajectory_0000/groundtruth/position"]``), so Mid-Air readers read it as the real file (tools
+that walk a file without following links, ``h5ls -r`` or ``visititems``, see only the links); simvo's
+own reader resolves them itself, inside the climate folder only (:func:`~simvo.io.midair.reader.linked_group});
 adding a trajectory writes its own file and a new index of a few KiB (no O(N) copy of the data),
 and a killed write leaves the old index intact (:func:`~simvo.io.midair.writer.write_trajectory`).
 :func:`~simvo.io.midair.writer.consolidate` writes one self-contained file where a tool is given
@@ -82,6 +84,7 @@ from simvo.io.midair.reader import (  # noqa: F401
     _row_text,
     find_climates,
     has_trajectory,
+    linked_group,
     open_climate,
     read_settings,
 )

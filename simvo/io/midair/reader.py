@@ -44,6 +44,39 @@ def _check_positions(pos: np.ndarray, where: str) -> None:
                           f"|x| > {MAX_ABS_POSITION_M:g} m); {bad.size} such row(s)")
 
 
+def linked_group(f: h5py.File, root: Path, name: str, files: dict | None = None) -> h5py.Group:
+    """The group ``name`` of a climate's index ``f`` (``root``: its folder), resolved by simvo, not by HDF5.
+
+    Inline groups (real Mid-Air files) are returned as they are. An external link (simvo's
+    per-trajectory store) is followed only to ``root/<its relative path>`` (the text checked like
+    an image path, the real location required inside ``root``, the object ``/<name>``), opened by
+    absolute path: HDF5's own search (``HDF5_EXT_PREFIX``, then the current folder) could otherwise
+    read another folder's trajectory of the same name when this one's file is missing. ``files``
+    caches opened store files (the caller closes them).
+
+    Raises:
+        FormatError: no such trajectory, an unsafe link, or a missing or unreadable store file.
+    """
+    where = f"{root / SENSOR_RECORDS}:{name}"
+    link = f.get(name, getlink=True)
+    if link is None:
+        raise FormatError(f"{where}: no such trajectory")
+    if not isinstance(link, h5py.ExternalLink):
+        return f[name]
+    rel = decode_path(link.filename, where)
+    if link.path.strip("/") != name or not rel.startswith(f"{TRAJECTORY_STORE}/"):
+        raise FormatError(f"{where}: links to {rel}:{link.path}, not to {TRAJECTORY_STORE}/{name}.hdf5:/{name}")
+    path = safe_relpath(root, rel, where)
+    cache = files if files is not None else {}
+    try:
+        if path not in cache:
+            cache[path] = h5py.File(path, "r")
+        return cache[path][name]
+    except (OSError, KeyError):
+        raise FormatError(f"{where}: its data file {path} is missing or unreadable (simvo keeps each trajectory "
+                          f"in {TRAJECTORY_STORE}/ beside {SENSOR_RECORDS}: copy the whole folder)") from None
+
+
 class MidAirTrajectory:
     """One trajectory group of a climate file. Arrays are read on demand."""
 
@@ -53,16 +86,7 @@ class MidAirTrajectory:
         self._where = f"{climate.hdf5_path}:{name}"
 
     def _group(self) -> h5py.Group:
-        f = self.climate._file()
-        try:
-            return f[self.name]
-        except KeyError:
-            link = f.get(self.name, getlink=True)
-            if isinstance(link, h5py.ExternalLink):
-                raise FormatError(f"{self._where}: its data file {self.climate.root / link.filename} is missing or "
-                                  f"unreadable (simvo keeps each trajectory in {TRAJECTORY_STORE}/ beside "
-                                  f"{SENSOR_RECORDS}: copy the whole folder)") from None
-            raise FormatError(f"{self._where}: no such trajectory") from None
+        return linked_group(self.climate._file(), self.climate.root, self.name, self.climate._store_files)
 
     @property
     def views(self) -> list[str]:
@@ -202,6 +226,7 @@ class MidAirClimate:
         if not self.hdf5_path.is_file():
             raise FormatError(f"{self.root}: not a Mid-Air climate folder (no {SENSOR_RECORDS})")
         self._h5: h5py.File | None = None
+        self._store_files: dict = {}  # opened per-trajectory store files (linked_group)
         names = list(self._file().keys())
         bad = [n for n in names if not n.startswith("trajectory_")]
         if bad:
@@ -227,6 +252,9 @@ class MidAirClimate:
         return [MidAirTrajectory(self, n) for n in self.trajectory_names]
 
     def close(self) -> None:
+        for h in self._store_files.values():
+            h.close()
+        self._store_files = {}
         if self._h5 is not None:
             self._h5.close()
             self._h5 = None
@@ -240,6 +268,7 @@ class MidAirClimate:
     def __getstate__(self):  # picklable for DataLoader workers: reopen lazily
         state = self.__dict__.copy()
         state["_h5"] = None
+        state["_store_files"] = {}
         return state
 
 
@@ -289,7 +318,13 @@ def read_settings(climate_dir) -> tuple[dict | None, dict[str, dict | None]]:
             if foreign:
                 raise FormatError(f"{path}: not a Mid-Air sensor_records file (it holds {foreign[:3]}); "
                                   "refusing to add to it")
-            return (_settings_of(f.attrs, path),
-                    {n: _settings_of(g.attrs, f"{path}:{n}", TRAJECTORY_SETTINGS_ATTR) for n, g in f.items()})
+            files: dict = {}
+            try:
+                return (_settings_of(f.attrs, path),
+                        {n: _settings_of(linked_group(f, path.parent, n, files).attrs, f"{path}:{n}",
+                                         TRAJECTORY_SETTINGS_ATTR) for n in f})
+            finally:
+                for h in files.values():
+                    h.close()
     except OSError:
         raise FormatError(f"{path}: not a readable HDF5 file") from None

@@ -202,12 +202,20 @@ def consolidate(climate_dir, out_path) -> Path:
     src = Path(climate_dir) / SENSOR_RECORDS
     if not src.is_file():
         raise FormatError(f"{src}: no such file")
+    from simvo.io.midair.reader import linked_group
+
+    files: dict = {}
     with atomic_path(Path(out_path)) as tmp:
         with h5py.File(src, "r") as f, h5py.File(tmp, "w") as out:
-            for k, v in f.attrs.items():
-                out.attrs[k] = v
-            for name in f:
-                f.copy(f[name], out, name=name, expand_external=True)
+            try:
+                for k, v in f.attrs.items():
+                    out.attrs[k] = v
+                for name in f:
+                    g = linked_group(f, src.parent, name, files)
+                    g.file.copy(g, out, name=name)
+            finally:
+                for h in files.values():
+                    h.close()
     return Path(out_path)
 
 
