@@ -79,6 +79,10 @@ def test_compare_is_two_sided_and_exact_for_ground_truth_rows(goldens):
     nudged["zero motion"]["ate_trans_m"] = g["zero motion"]["ate_trans_m"] * (1 + 1e-4)
     problems = regression.compare(nudged, goldens)
     assert len(problems) == 1 and problems[0].startswith("zero motion ate_trans_m") and "differs" in problems[0]
+    nan = json.loads(json.dumps(g))
+    nan["DeepVO"]["t_rel_percent"] = float("nan")
+    nan["zero motion"]["r_rel_deg_per_100m"] = float("nan")
+    assert len(regression.compare(nan, goldens)) == 2  # NaN passes no comparison, so it is reported
 
 
 def test_motion_diagnostics_are_reported_beside_the_reference_predictors(evaluation):
