@@ -589,9 +589,13 @@ def test_two_generate_runs_into_one_folder_never_mix(tmp_path):
     procs = [subprocess.Popen(_generate_cmd(flight, out, r), cwd=ROOT, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for r in (32, 48)]
     results = [p.communicate(timeout=300) for p in procs]
-    assert [p.returncode for p in procs] == [0, 0], results
+    # one writes; the other, with other settings (another resolution), finds the trajectory there when it
+    # takes the lock and is refused with one line (it used to report "skipped" for a flight it never wrote)
+    assert sorted(p.returncode for p in procs) == [0, 2], results
     said = " ".join(o for o, _ in results)
-    assert said.count("wrote ") == 1 and said.count("skipped ") == 1, said
+    errors = [e for _, e in results if e.strip()]
+    assert said.count("wrote ") == 1 and len(errors) == 1, results
+    assert errors[0].count("\n") == 1 and "other settings" in errors[0] and "resolution_px" in errors[0], errors
     _assert_consistent_dataset(out)
 
 
