@@ -134,12 +134,20 @@ def test_packed_encoder_and_projection_match_the_modules(kind):
             assert (got - ref[:batch]).abs().max() < 1e-5 * scale
             assert (kernels.folded_flownet(model.encoder)(pairs[:batch]).reshape(batch, -1)
                     - ref[:batch]).abs().max() < 1e-5 * scale
+        graph = kernels.PackedFlowNet(model.encoder, single_pair_hw=(64, 64))  # one pair per call: oneDNN Graph
+        assert (graph.graph is not None) == kernels.onednn_graph_available()
+        for i in range(3):
+            got = graph(pairs[i:i + 1])
+            assert got.shape == (1, model.feature_size) and (got - ref[i:i + 1]).abs().max() < 1e-5 * scale
+        assert (graph(pairs) - ref).abs().max() < 1e-5 * scale  # batches: the packed kernels
         lin = list(ProjectedLSTM(model.rnn).input_projection)
         want = torch.cat([m(x) for m in lin], dim=-1)
         assert (kernels.PackedLinear(lin)(x) - want).abs().max() < 1e-5 * want.abs().max()
         if kernels.onednn_kernels(torch.bfloat16):
             bf = kernels.PackedFlowNet(model.encoder, torch.bfloat16)(pairs)
             assert bf.dtype == torch.float32 and 0 < (bf - ref).abs().max() < 0.05 * scale
+            bf1 = kernels.PackedFlowNet(model.encoder, torch.bfloat16, single_pair_hw=(64, 64))(pairs[:1])
+            assert 0 < (bf1 - ref[:1]).abs().max() < 0.05 * scale
             pb = kernels.PackedLinear(lin, torch.bfloat16)(x)
             assert 0 < (pb - want).abs().max() < 0.05 * want.abs().max()
     model.encoder.train()

@@ -312,11 +312,10 @@ class StreamingEngine(WindowedStream):
             raise ConfigError(f"pair_batch must be at least 1, got {pair_batch}")
         # a compiled encoder is specialised to one batch size: keep it at one pair per call
         self.pair_batch = 1 if self.precision.compile else int(pair_batch)
-        example = None
-        if self.precision.compile:
-            if self.frame_hw is None:
-                raise ConfigError("compile needs a model with a preset (its input size)")
-            example = torch.zeros(1, 6, *self.frame_hw, device=self.device)
+        if self.precision.compile and self.frame_hw is None:
+            raise ConfigError("compile needs a model with a preset (its input size)")
+        # the stream's pair size: compile compiles for it, the CPU kernels fuse single pairs of it
+        example = None if self.frame_hw is None else torch.zeros(1, 6, *self.frame_hw, device=self.device)
         self._encode = prepare_encoder(model.encoder, self.precision, example)
         self.head_model = self._head(model)
         self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision)

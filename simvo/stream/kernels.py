@@ -12,6 +12,17 @@ autocast head ran slower than fp32. Here the weights are converted and reordered
   convolution's weight and bias (``w' = w g / sqrt(v + eps)``, ``b' = beta - m g / sqrt(v + eps)``),
   LeakyReLU fused as oneDNN's post-op, activations channels-last (NHWC) throughout, weights
   prepacked in float32 or bfloat16.
+  With ``single_pair_hw`` a second path serves one pair per call (a live source): the same
+  folded network traced, frozen and run through oneDNN Graph (TorchScript's LLGA fuser,
+  ``torch.jit.enable_onednn_fusion``), which compiles each conv + LeakyReLU partition once for
+  that shape. ``_convolution_pointwise`` builds a new oneDNN primitive descriptor on every call:
+  for the small preset at 128x128, one pair, bf16, one thread, oneDNN's own execution time
+  (``ONEDNN_VERBOSE``) summed to ~0.34 ms over the nine convolutions while a pass took ~1.0-1.3
+  ms, ~40-60 us per call outside the kernels. Measured interleaved in one process (2-core Xeon
+  with AMX, shared; medians per pair): small 1.04 ms through oneDNN Graph against 1.56 ms packed
+  (bf16, one thread), 0.80 against 1.32 (two threads), fp32 1.81 against 2.18; paper bf16 21.2
+  against 23.8 ms. At 8 pairs per call the packed kernels were faster (small 0.52 against 0.56
+  ms per pair, paper 19.4 against 29.3), so batches keep them.
 * :class:`PackedLinear`: one or more ``nn.Linear`` of the same input concatenated into one
   prepacked ``mkldnn._linear_pointwise`` product.
 
@@ -21,6 +32,7 @@ for devices without oneDNN (CUDA) and for ``torch.compile``.
 
 from __future__ import annotations
 
+import warnings
 from typing import Sequence
 
 import torch
@@ -37,6 +49,32 @@ def onednn_kernels(dtype: torch.dtype = torch.float32) -> bool:
     if dtype == torch.bfloat16:
         return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
     return dtype == torch.float32
+
+
+def onednn_graph_available() -> bool:
+    """True when TorchScript's oneDNN Graph (LLGA) fuser is in this torch build."""
+    return bool(torch.backends.mkldnn.is_available() and hasattr(torch._C, "_jit_llga_enabled"))
+
+
+def _graph_single_pair(encoder: nn.Module, dtype: torch.dtype, hw: tuple[int, int]):
+    """The folded encoder as a frozen TorchScript function fused by oneDNN Graph for inputs of
+    exactly (1, 6, H, W), contiguous NCHW, ``dtype`` (module docstring); None where the fuser did
+    not fuse it. The global fuser flag is restored: the fused plan stays with the function."""
+    folded = folded_flownet(encoder).to(dtype)
+    example = torch.zeros(1, 6, *hw, dtype=dtype)
+    before = torch._C._jit_llga_enabled()
+    torch.jit.enable_onednn_fusion(True)
+    try:
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # TorchScript is deprecated in torch 2.13
+            fn = torch.jit.freeze(torch.jit.trace(folded, example, check_trace=False).eval())
+        with torch.inference_mode():
+            for _ in range(3):  # the profiling executor fuses on the second or third run
+                fn(example)
+            fused = "oneDNNFusionGroup" in fn.graph_for(example).str()
+    finally:
+        torch.jit.enable_onednn_fusion(before)
+    return fn if fused else None
 
 
 def flownet_layers(encoder: nn.Module) -> list[tuple[torch.Tensor, torch.Tensor, list[int], list[int], float]]:
@@ -93,12 +131,20 @@ class PackedFlowNet:
     Args:
         encoder: an eval-mode :class:`~simvo.models.flownet.FlowNetEncoder` on the CPU (not modified).
         dtype: torch.float32 (exact up to round-off) or torch.bfloat16 (needs :func:`onednn_kernels`).
+        single_pair_hw: (H, W) of the stream's frames: single pairs of that size then run through
+            oneDNN Graph (module docstring; where the build has it, :attr:`graph` is not None).
     """
 
-    def __init__(self, encoder: nn.Module, dtype: torch.dtype = torch.float32):
+    def __init__(self, encoder: nn.Module, dtype: torch.dtype = torch.float32,
+                 single_pair_hw: tuple[int, int] | None = None):
         if not onednn_kernels(dtype):
             raise ConfigError(f"oneDNN {dtype} convolution kernels are not available in this torch build / CPU")
         self.dtype = dtype
+        self.graph = None
+        self._graph_shape = None
+        if single_pair_hw is not None and onednn_graph_available():
+            self.graph = _graph_single_pair(encoder, dtype, tuple(single_pair_hw))
+            self._graph_shape = (1, 6, *single_pair_hw)
         self._layers = []
         reorder = torch.ops.mkldnn._reorder_convolution_weight
         with torch.no_grad():
@@ -109,6 +155,8 @@ class PackedFlowNet:
                 self._layers.append((packed, b.to(dtype), pad, stride, [slope]))
 
     def __call__(self, pairs: torch.Tensor) -> torch.Tensor:
+        if self.graph is not None and tuple(pairs.shape) == self._graph_shape:
+            return self.graph(pairs.to(self.dtype).contiguous()).reshape(1, -1).float()
         conv = torch.ops.mkldnn._convolution_pointwise
         x = pairs.to(self.dtype).contiguous(memory_format=torch.channels_last)
         for packed, bias, pad, stride, slope in self._layers:

@@ -192,7 +192,8 @@ def prepare_encoder(encoder, cfg: PrecisionConfig, example_pairs=None) -> Callab
     """A function ``pairs (B, 6, H, W) float32 -> (B, D) float32 features`` for a resolved ``cfg``.
 
     The encoder module is not modified. On the CPU a FlowNetS encoder runs as prepacked oneDNN
-    kernels (:class:`~simvo.stream.kernels.PackedFlowNet`) in :meth:`PrecisionConfig.compute_dtype`;
+    kernels (:class:`~simvo.stream.kernels.PackedFlowNet`) in :meth:`PrecisionConfig.compute_dtype`,
+    single pairs of ``example_pairs``' size through oneDNN Graph (faster at one pair per call);
     elsewhere (CUDA, other encoders, ``compile``) as a BatchNorm-folded copy converted to that
     dtype (and to channels-last with ``cfg.channels_last``). With ``cfg.compile`` that copy is
     compiled by inductor with weight freezing on ``example_pairs`` (a (1, 6, H, W) tensor) right
@@ -207,7 +208,8 @@ def prepare_encoder(encoder, cfg: PrecisionConfig, example_pairs=None) -> Callab
     encoder.eval()
     if not cfg.compile and device.type == "cpu" and onednn_kernels(dtype):
         try:
-            return PackedFlowNet(encoder, dtype)
+            hw = None if example_pairs is None else tuple(example_pairs.shape[-2:])
+            return PackedFlowNet(encoder, dtype, single_pair_hw=hw)
         except ConfigError:
             pass  # not a FlowNetS layout: the module path below
     try:
