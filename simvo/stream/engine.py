@@ -317,6 +317,7 @@ class StreamingEngine(WindowedStream):
         # the stream's pair size: compile compiles for it, the CPU kernels fuse single pairs of it
         example = None if self.frame_hw is None else torch.zeros(1, 6, *self.frame_hw, device=self.device)
         self._encode = prepare_encoder(model.encoder, self.precision, example)
+        self._frame_dtype = self.precision.compute_dtype()
         self.head_model = self._head(model)
         self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision)
         self._frames: dict[int, torch.Tensor] = {}   # frames still needed to form a pair
@@ -349,7 +350,9 @@ class StreamingEngine(WindowedStream):
         return head.eval()
 
     def _add_frame(self, t, frame):
-        self._frames[t] = frame
+        # in the encoder's dtype once per frame (each frame is in two pairs); the encoder casts to the
+        # same dtype, so the features are the same
+        self._frames[t] = frame.to(self._frame_dtype)
         if t >= 1:
             self._pending.append(t - 1)
             if not self._more_queued or len(self._pending) >= self.pair_batch:
