@@ -318,6 +318,7 @@ class StreamingEngine(WindowedStream):
         example = None if self.frame_hw is None else torch.zeros(1, 6, *self.frame_hw, device=self.device)
         self._encode = prepare_encoder(model.encoder, self.precision, example)
         self._frame_dtype = self.precision.compute_dtype()
+        self._pair_buffer: torch.Tensor | None = None  # (1, 6, H, W): the single pair, reused
         self.head_model = self._head(model)
         self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision)
         self._frames: dict[int, torch.Tensor] = {}   # frames still needed to form a pair
@@ -352,7 +353,9 @@ class StreamingEngine(WindowedStream):
     def _add_frame(self, t, frame):
         # in the encoder's dtype once per frame (each frame is in two pairs); the encoder casts to the
         # same dtype, so the features are the same
+        t0 = time.perf_counter()
         self._frames[t] = frame.to(self._frame_dtype)
+        self.timings_s["encode"] += time.perf_counter() - t0
         if t >= 1:
             self._pending.append(t - 1)
             if not self._more_queued or len(self._pending) >= self.pair_batch:
@@ -362,18 +365,26 @@ class StreamingEngine(WindowedStream):
         if not self._pending:
             return
         t0 = time.perf_counter()
-        if len(self._pending) == 1:
+        if len(self._pending) == 1:  # a live source: one pair per frame, no per-call allocations
             i = self._pending[0]
-            pairs = torch.cat((self._frames[i], self._frames[i + 1])).unsqueeze(0)
+            a, b = self._frames[i], self._frames[i + 1]
+            if self._pair_buffer is None or self._pair_buffer.shape[2:] != a.shape[1:]:
+                self._pair_buffer = a.new_empty(1, 2 * a.shape[0], *a.shape[1:])
+            pairs = self._pair_buffer
+            pairs[0, :a.shape[0]].copy_(a)
+            pairs[0, a.shape[0]:].copy_(b)
+            self._features[i] = self._encode(pairs)[0]
+            self.pairs_encoded += 1
+            del self._frames[i]  # the newest frame starts the next pair
         else:
             pairs = torch.stack([torch.cat((self._frames[i], self._frames[i + 1])) for i in self._pending])
-        feats = self._encode(pairs)
-        for i, f in zip(self._pending, feats):
-            self._features[i] = f
-        self.pairs_encoded += len(self._pending)
-        last = self._pending[-1] + 1
-        for i in [i for i in self._frames if i < last]:  # the newest frame starts the next pair
-            del self._frames[i]
+            feats = self._encode(pairs)
+            for i, f in zip(self._pending, feats):
+                self._features[i] = f
+            self.pairs_encoded += len(self._pending)
+            last = self._pending[-1] + 1
+            for i in [i for i in self._frames if i < last]:  # the newest frame starts the next pair
+                del self._frames[i]
         self._pending = []
         self.timings_s["encode"] += time.perf_counter() - t0
 
