@@ -41,7 +41,11 @@ weights are now converted once. ``nn.LSTM``'s second layer took ~530 ms per wind
 layer now runs as one projection over the window plus a float32 recurrence. The recurrences are
 ~460 small operations per window, each a fork-join of OpenMP workers: they run on one thread
 (``head_threads``), and ``simvo stream`` lets idle workers spin briefly instead of sleeping
-(``OMP_WAIT_POLICY=PASSIVE`` made two-thread inference ~2.8x slower).
+(``OMP_WAIT_POLICY=PASSIVE`` made two-thread inference ~2.8x slower). From a live source (one
+pair per frame) the small preset's encoder was bound by per-call cost, not arithmetic: single
+pairs now run through oneDNN Graph (:class:`~simvo.stream.kernels.PackedFlowNet`), frames are
+converted to the encoder's dtype once and copied into a reused pair buffer (small, bf16, 2-core
+Xeon, ``simvo bench stream``: 1.51 -> 0.78 ms per pair at two threads, 1.66 -> 1.06 at one).
 """
 
 from __future__ import annotations
