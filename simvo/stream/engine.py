@@ -41,7 +41,11 @@ weights are now converted once. ``nn.LSTM``'s second layer took ~530 ms per wind
 layer now runs as one projection over the window plus a float32 recurrence. The recurrences are
 ~460 small operations per window, each a fork-join of OpenMP workers: they run on one thread
 (``head_threads``), and ``simvo stream`` lets idle workers spin briefly instead of sleeping
-(``OMP_WAIT_POLICY=PASSIVE`` made two-thread inference ~2.8x slower).
+(``OMP_WAIT_POLICY=PASSIVE`` made two-thread inference ~2.8x slower). From a live source (one
+pair per frame) the small preset's encoder was bound by per-call cost, not arithmetic: single
+pairs now run through oneDNN Graph (:class:`~simvo.stream.kernels.PackedFlowNet`), frames are
+converted to the encoder's dtype once and copied into a reused pair buffer (small, bf16, 2-core
+Xeon, ``simvo bench stream``: 1.51 -> 0.78 ms per pair at two threads, 1.66 -> 1.06 at one).
 """
 
 from __future__ import annotations
@@ -312,12 +316,13 @@ class StreamingEngine(WindowedStream):
             raise ConfigError(f"pair_batch must be at least 1, got {pair_batch}")
         # a compiled encoder is specialised to one batch size: keep it at one pair per call
         self.pair_batch = 1 if self.precision.compile else int(pair_batch)
-        example = None
-        if self.precision.compile:
-            if self.frame_hw is None:
-                raise ConfigError("compile needs a model with a preset (its input size)")
-            example = torch.zeros(1, 6, *self.frame_hw, device=self.device)
+        if self.precision.compile and self.frame_hw is None:
+            raise ConfigError("compile needs a model with a preset (its input size)")
+        # the stream's pair size: compile compiles for it, the CPU kernels fuse single pairs of it
+        example = None if self.frame_hw is None else torch.zeros(1, 6, *self.frame_hw, device=self.device)
         self._encode = prepare_encoder(model.encoder, self.precision, example)
+        self._frame_dtype = self.precision.compute_dtype()
+        self._pair_buffer: torch.Tensor | None = None  # (1, 6, H, W): the single pair, reused
         self.head_model = self._head(model)
         self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision)
         self._frames: dict[int, torch.Tensor] = {}   # frames still needed to form a pair
@@ -350,7 +355,11 @@ class StreamingEngine(WindowedStream):
         return head.eval()
 
     def _add_frame(self, t, frame):
-        self._frames[t] = frame
+        # in the encoder's dtype once per frame (each frame is in two pairs); the encoder casts to the
+        # same dtype, so the features are the same
+        t0 = time.perf_counter()
+        self._frames[t] = frame.to(self._frame_dtype)
+        self.timings_s["encode"] += time.perf_counter() - t0
         if t >= 1:
             self._pending.append(t - 1)
             if not self._more_queued or len(self._pending) >= self.pair_batch:
@@ -360,18 +369,26 @@ class StreamingEngine(WindowedStream):
         if not self._pending:
             return
         t0 = time.perf_counter()
-        if len(self._pending) == 1:
+        if len(self._pending) == 1:  # a live source: one pair per frame, no per-call allocations
             i = self._pending[0]
-            pairs = torch.cat((self._frames[i], self._frames[i + 1])).unsqueeze(0)
+            a, b = self._frames[i], self._frames[i + 1]
+            if self._pair_buffer is None or self._pair_buffer.shape[2:] != a.shape[1:]:
+                self._pair_buffer = a.new_empty(1, 2 * a.shape[0], *a.shape[1:])
+            pairs = self._pair_buffer
+            pairs[0, :a.shape[0]].copy_(a)
+            pairs[0, a.shape[0]:].copy_(b)
+            self._features[i] = self._encode(pairs)[0]
+            self.pairs_encoded += 1
+            del self._frames[i]  # the newest frame starts the next pair
         else:
             pairs = torch.stack([torch.cat((self._frames[i], self._frames[i + 1])) for i in self._pending])
-        feats = self._encode(pairs)
-        for i, f in zip(self._pending, feats):
-            self._features[i] = f
-        self.pairs_encoded += len(self._pending)
-        last = self._pending[-1] + 1
-        for i in [i for i in self._frames if i < last]:  # the newest frame starts the next pair
-            del self._frames[i]
+            feats = self._encode(pairs)
+            for i, f in zip(self._pending, feats):
+                self._features[i] = f
+            self.pairs_encoded += len(self._pending)
+            last = self._pending[-1] + 1
+            for i in [i for i in self._frames if i < last]:  # the newest frame starts the next pair
+                del self._frames[i]
         self._pending = []
         self.timings_s["encode"] += time.perf_counter() - t0
 
