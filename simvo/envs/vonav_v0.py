@@ -471,18 +471,11 @@ class VONavEnv(gym.Env):
             with folders as tmp:
                 for i, frame in enumerate(self._log["frames"][:n_frames]):
                     images.write_color_jpeg(tmp["color_left"] / f"{i:06d}.JPEG", frame)
-                folders.commit()
-                try:
-                    midair.write_trajectory(climate_dir, name, rec, lock=False,
-                                            dataset_settings=self.recording_settings(climate),
-                                            trajectory_settings={"mission": self.mission.name,
-                                                                 "nav_source": self.nav_source,
-                                                                 "checkpoint": self.checkpoint, "episode_seed": seed})
-                except BaseException:
-                    if not midair.has_trajectory(climate_dir, name):  # the index does not list it yet
-                        folders.roll_back()
-                    raise
-                folders.done()
+                settings = {"mission": self.mission.name, "nav_source": self.nav_source,
+                            "checkpoint": self.checkpoint, "episode_seed": seed}
+                folders.commit_and_write(lambda: midair.write_trajectory(
+                    climate_dir, name, rec, lock=False, dataset_settings=self.recording_settings(climate),
+                    trajectory_settings=settings))
         return climate_dir / name
 
     def recording_settings(self, climate: str) -> dict:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 import shutil
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 
 class ImageFolders:
@@ -25,6 +25,7 @@ class ImageFolders:
 
     def __init__(self, climate_dir: Path, traj_name: str, views: Sequence[str]):
         self.climate_dir = Path(climate_dir)
+        self.traj_name = traj_name
         self.final = {v: Path(climate_dir) / v / traj_name for v in views}
         self.tmp = {v: d.with_name(f".{d.name}.tmp-{os.getpid()}") for v, d in self.final.items()}
         self.journal = Path(climate_dir) / f".simvo-commit-{traj_name}.json"
@@ -72,6 +73,22 @@ class ImageFolders:
             if d.exists():
                 shutil.rmtree(d)  # empty, or left by a commit killed before its HDF5 group was written
             os.replace(self.tmp[v], d)
+
+    def commit_and_write(self, write: Callable[[], object]) -> None:
+        """The whole commit, under the climate lock the caller holds: rename the folders into place,
+        ``write()`` the HDF5 group that lists them, then drop the journal. When ``write`` fails the
+        folders are removed again, unless the index lists the trajectory already (a failure after
+        its rename, e.g. an interrupt): then they are the trajectory's."""
+        from simvo.io.midair import has_trajectory
+
+        self.commit()
+        try:
+            write()
+        except BaseException:
+            if not has_trajectory(self.climate_dir, self.traj_name):
+                self.roll_back()
+            raise
+        self.done()
 
     def roll_back(self) -> None:
         """Remove the folders :meth:`commit` renamed into place (the HDF5 group could not be written)."""

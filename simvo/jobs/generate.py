@@ -450,17 +450,14 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
             if check_existing(job):
                 folders.done()
                 return JobResult(job, "skipped", message="written meanwhile by another run")
-            folders.commit()
-            try:
+
+            def write() -> None:
                 midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False, lock=False,
                                         dataset_settings=dataset_settings(job),
                                         trajectory_settings=trajectory_settings(job))
-            except BaseException:
-                if not midair.has_trajectory(climate_dir, job.trajectory):  # the index does not list it yet
-                    folders.roll_back()
-                raise
-            _write_scene_sidecar(climate_dir, job, bundle, baseline_m)
-            folders.done()
+                _write_scene_sidecar(climate_dir, job, bundle, baseline_m)
+
+            folders.commit_and_write(write)
     return JobResult(job, "written", n_frames, time.perf_counter() - t0)
 
 
