@@ -72,6 +72,7 @@ from simvo.io.midair.format import (  # noqa: F401
     decode_path,
     gt_rows_per_frame,
     image_relpath,
+    refuse_foreign_index,
     safe_relpath,
     settings_differences,
     trajectory_name,

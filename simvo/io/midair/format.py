@@ -135,6 +135,14 @@ class TrajectoryRecord:
         return gt_rows_per_frame(self.camera_rate_hz)
 
 
+def refuse_foreign_index(f: h5py.File, path) -> None:
+    """FormatError unless the file's top level holds only ``trajectory_XXXX`` entries: never add to
+    an HDF5 file that is not a Mid-Air one (someone else's results)."""
+    foreign = [k for k in f if not k.startswith("trajectory_")]
+    if foreign:
+        raise FormatError(f"{path}: not a Mid-Air sensor_records file (it holds {foreign[:3]}); refusing to add to it")
+
+
 def gt_rows_per_frame(camera_rate_hz: float) -> int:
     """Ground-truth rows (100 Hz) per camera frame; the camera rate must divide 100 Hz."""
     rows = GT_RATE_HZ / float(camera_rate_hz)

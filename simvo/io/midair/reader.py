@@ -11,8 +11,8 @@ from simvo import geometry as geo
 from simvo.errors import FormatError
 from simvo.io.midair.format import (CAMERA_RATE_HZ, GPS_SCALARS, GT_RATE_HZ, MAX_ABS_POSITION_M, SENSOR_RECORDS,
                                     TRAJECTORY_SETTINGS_ATTR, TRAJECTORY_STORE, GpsRecord, GroundTruth, ImuRecord,
-                                    TrajectoryRecord, _settings_of, decode_path, gt_rows_per_frame, safe_relpath,
-                                    trajectory_name)
+                                    TrajectoryRecord, _settings_of, decode_path, gt_rows_per_frame,
+                                    refuse_foreign_index, safe_relpath, trajectory_name)
 from simvo.trajectory import Trajectory
 
 
@@ -314,10 +314,7 @@ def read_settings(climate_dir) -> tuple[dict | None, dict[str, dict | None]]:
         return None, {}
     try:
         with h5py.File(path, "r") as f:
-            foreign = [k for k in f if not k.startswith("trajectory_")]
-            if foreign:
-                raise FormatError(f"{path}: not a Mid-Air sensor_records file (it holds {foreign[:3]}); "
-                                  "refusing to add to it")
+            refuse_foreign_index(f, path)
             files: dict = {}
             try:
                 return (_settings_of(f.attrs, path),

@@ -15,7 +15,8 @@ from simvo.errors import FormatError
 from simvo.io.midair.format import (CAMERA_RATE_HZ, DATASET_SETTINGS_ATTR, GPS_RATE_HZ, GPS_SCALARS, GPS_VECTOR_ATTRS,
                                     GROUNDTRUTH_ATTRS, IMU_ATTRS, SENSOR_RECORDS, TRAJECTORY_SETTINGS_ATTR,
                                     TRAJECTORY_STORE, TrajectoryRecord, _check_relpath_text, _set_settings,
-                                    _settings_of, gt_rows_per_frame, settings_differences)
+                                    _settings_of, gt_rows_per_frame, refuse_foreign_index,
+                                    settings_differences)
 
 
 def _check_rows(name: str, arr, tail: tuple, n: int | None, dtype=np.float64, allow_nan: bool = False) -> np.ndarray:
@@ -147,10 +148,7 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
             if path.exists():
                 try:
                     with h5py.File(path, "r") as f:
-                        foreign = [k for k in f if not k.startswith("trajectory_")]
-                        if foreign:  # not a Mid-Air file: never add to someone else's HDF5
-                            raise FormatError(f"{path}: not a Mid-Air sensor_records file (it holds {foreign[:3]}); "
-                                              "refusing to add to it")
+                        refuse_foreign_index(f, path)
                         if name in f and not overwrite:
                             raise FormatError(f"{path}: trajectory '{name}' exists already")
                         if dataset_settings is not None:
