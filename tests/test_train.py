@@ -185,3 +185,49 @@ def test_train_with_motion_augmentation_records_it_and_changes_the_training(setu
     assert any(not torch.equal(ckpt["model_state"][k], other["model_state"][k]) for k in ckpt["model_state"])
     with pytest.raises(ConfigError, match="max_stride"):
         train(_cfg(setup, "motion_bad", max_stride=0))
+
+
+def test_several_data_roots_are_pooled_with_their_stats_in_the_run_folder(setup, tmp_path):
+    """`--data A B`: both roots' trajectories train (names carry the root), the pooled stats go to the run
+    folder (neither root's own file is written or read), and the same root twice is refused."""
+    data, preset, base = setup
+    other = tmp_path / "recordings"
+    write_textured_plane_climate(other / "Kite_training" / "cloudy", num_trajectories=2, num_frames=20, size_px=48,
+                                 seed=11)
+    val = tmp_path / "val"
+    write_textured_plane_climate(val / "Kite_training" / "sunny", num_trajectories=1, num_frames=20, size_px=48, seed=3)
+    rc = cli_main(["train", "--data", str(data), str(other), "--val", str(val), "--preset", str(preset), "--epochs", "1",
+                   "--out", str(tmp_path / "run"), "--loader-workers", "0", "--batch-size", "3", "--quiet",
+                   "--cache-dir", str(tmp_path / "cache")])
+    assert rc == 0
+    ckpt = read_checkpoint(tmp_path / "run" / "last.pt")
+    names = ckpt["data"]["train_sequences"]
+    assert len(names) == 5 and sum(n.startswith("data/") for n in names) == 3
+    assert sum(n.startswith("recordings/") for n in names) == 2
+    assert ckpt["train_config"]["data"] == [str(data), str(other)]
+    assert (tmp_path / "run" / "simvo_stats.json").is_file() and not (other / "simvo_stats.json").exists()
+    from simvo.data import compute_stats, discover_sequences
+
+    frames = [p for root in (data, other) for s in discover_sequences(root) for p in s.image_paths]
+    pooled, _, _ = compute_stats(frames, workers=1)
+    assert ckpt["normalization"]["mean_rgb"] == pytest.approx(list(pooled.mean_rgb), abs=1e-9)
+    with pytest.raises(ConfigError, match="twice"):
+        TrainConfig(data=[data, Path(str(data) + "/")], out=tmp_path / "x")
+
+
+def test_fine_tuning_keeps_the_init_checkpoints_normalisation(setup, tmp_path):
+    """--init from a simvo checkpoint: the weights were trained on its statistics, so the fine-tuning run
+    normalises with them, not with the new data's (whose stats differ)."""
+    data, preset, base = setup
+    first = train(_cfg(setup, "norm_first", epochs=1))
+    src = read_checkpoint(first.run_dir / "last.pt")["normalization"]
+    other = tmp_path / "other"
+    write_textured_plane_climate(other / "Kite_training" / "foggy", num_trajectories=3, num_frames=20, size_px=48,
+                                 seed=23)
+    from simvo.data import compute_stats, discover_sequences
+
+    own, _, _ = compute_stats([p for s in discover_sequences(other) for p in s.image_paths], workers=1)
+    assert max(abs(a - b) for a, b in zip(own.mean_rgb, src["mean_rgb"])) > 1e-4  # the data's own would differ
+    tuned = train(TrainConfig(data=other, out=tmp_path / "tuned", preset=str(preset), epochs=1, batch_size=3, workers=0,
+                              progress=False, cache_dir=tmp_path / "cache", init=first.run_dir / "best.pt"))
+    assert read_checkpoint(tuned.run_dir / "last.pt")["normalization"] == src

@@ -16,7 +16,9 @@ DESCRIPTION = (
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--data", default="data", help="training data root")
+    parser.add_argument("--data", nargs="+", default=["data"], metavar="ROOT",
+                        help="training data root(s); several are pooled (e.g. a recipe's train split and closed-loop "
+                             "recordings from `simvo fly --record`)")
     parser.add_argument("--val", default=None, help="validation data root; unset: split off --data")
     parser.add_argument("--model", choices=("selfattention", "deepvo"), default="selfattention")
     parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")

@@ -28,9 +28,9 @@ import torch
 
 from simvo import __version__
 from simvo.data import (AugmentConfig, FrameCache, LengthGroupedBatchSampler, Normalization, SegmentDataset,
-                        compute_stats, discover_sequences, load_stats, save_stats, split_validation)
+                        compute_stats, discover_sequences, load_stats, save_stats, split_validation, stats_path)
 from simvo.data.motion_augment import MotionAugmentConfig
-from simvo.errors import ConfigError
+from simvo.errors import ConfigError, FormatError
 from simvo.io.atomic import remove_stale_temps
 from simvo.io.output_policy import os_errors
 from simvo.models import MODEL_KINDS, VOModel, build_model, load_preset
@@ -51,9 +51,13 @@ _STATS_MAX_FRAMES = 2000
 
 @dataclass
 class TrainConfig:
-    """Options of ``simvo train`` (see its ``--help``); paths may be str or Path."""
+    """Options of ``simvo train`` (see its ``--help``); paths may be str or Path.
 
-    data: Path = Path("data")
+    ``data`` is one training data root or several (a list: their trajectories are pooled; e.g. a
+    recipe's training split plus closed-loop recordings); it is stored as a tuple of Paths.
+    """
+
+    data: tuple[Path, ...] = (Path("data"),)
     out: Path = Path("runs/train")
     val: Path | None = None
     model: str = "selfattention"
@@ -81,7 +85,17 @@ class TrainConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        for key in ("data", "out", "val", "init", "cache_dir"):
+        roots = (self.data,) if isinstance(self.data, (str, Path)) else tuple(self.data)
+        if not roots:
+            raise ConfigError("--data needs at least one training data root")
+        self.data = tuple(Path(r) for r in roots)
+        seen: dict[Path, Path] = {}
+        for r in self.data:
+            key = r.resolve()
+            if key in seen:
+                raise ConfigError(f"--data lists {seen[key]} twice (as {r}); give each training root once")
+            seen[key] = r
+        for key in ("out", "val", "init", "cache_dir"):
             v = getattr(self, key)
             if v is not None:
                 setattr(self, key, Path(v))
@@ -106,7 +120,9 @@ class TrainConfig:
         return MotionAugmentConfig(self.reverse_probability, self.static_probability, self.max_stride)
 
     def to_dict(self) -> dict:
-        return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(self).items()}
+        d = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(self).items()}
+        d["data"] = [str(r) for r in self.data]
+        return d
 
 
 @dataclass
@@ -130,34 +146,63 @@ def _log(ctx: dd.DistContext, msg: str) -> None:
         print(msg, flush=True)
 
 
-def _normalization(cfg: TrainConfig, ctx: dd.DistContext, train_seqs) -> Normalization:
-    """Stats stored with the data, else computed here from the training frames and stored."""
+def _normalization(cfg: TrainConfig, ctx: dd.DistContext, train_seqs, fixed: tuple | None) -> Normalization:
+    """The input normalisation of this run, decided on rank 0 and broadcast.
+
+    In order: ``fixed`` = (normalisation, where from), the one the weights already depend on (the
+    ``--init`` checkpoint's when it is a simvo checkpoint: fine-tuning keeps the statistics the
+    weights were trained with; a resumed run's own); with one data root, the stats stored with
+    it, else computed from its training frames and stored there (or in the run folder when the
+    data is read-only); with several roots, the stats of their pooled training frames, stored in
+    the run folder (they describe no single root).
+    """
     norm, msg = None, ""
     if ctx.is_main:
-        norm = load_stats(cfg.data)
-        if norm is not None:
-            msg = f"normalisation: {cfg.data}/simvo_stats.json"
+        if fixed is not None:
+            norm, msg = fixed[0], f"normalisation: {fixed[1]}"
         else:
-            paths = [p for s in train_seqs for p in s.image_paths]
-            stride = max(1, math.ceil(len(paths) / _STATS_MAX_FRAMES))
-            norm, frames, pixels = compute_stats(paths[::stride], workers=max(1, cfg.workers))
-            try:
-                where = save_stats(cfg.data, norm, frames, pixels, frame_stride=stride, sequences=len(train_seqs))
-            except OSError:
-                where = save_stats(cfg.out, norm, frames, pixels, frame_stride=stride, sequences=len(train_seqs))
-            msg = f"normalisation: no stats stored with the data; computed from {frames} training frames -> {where}"
+            home = cfg.data[0] if len(cfg.data) == 1 else cfg.out
+            norm = load_stats(home)
+            if norm is not None:
+                msg = f"normalisation: {stats_path(home)}"
+            else:
+                paths = [p for s in train_seqs for p in s.image_paths]
+                stride = max(1, math.ceil(len(paths) / _STATS_MAX_FRAMES))
+                norm, frames, pixels = compute_stats(paths[::stride], workers=max(1, cfg.workers))
+                try:
+                    where = save_stats(home, norm, frames, pixels, frame_stride=stride, sequences=len(train_seqs))
+                except OSError:
+                    where = save_stats(cfg.out, norm, frames, pixels, frame_stride=stride, sequences=len(train_seqs))
+                msg = (f"normalisation: no stats stored with the data; computed from {frames} training frames"
+                       f"{f' of {len(cfg.data)} roots' if len(cfg.data) > 1 else ''} -> {where}")
         _log(ctx, msg)
     return dd.broadcast_object(ctx, norm)
 
 
-def _build_data(cfg: TrainConfig, ctx: dd.DistContext, preset):
-    train_seqs = discover_sequences(cfg.data)
+def _training_sequences(roots: tuple[Path, ...]) -> list:
+    """The trajectories of every training root; with several roots each name gets its root's
+    folder name in front (``train/ci_small/sunny/trajectory_0000``), made unique by position
+    when two roots share a folder name."""
+    if len(roots) == 1:
+        return discover_sequences(roots[0])
+    seqs, used = [], set()
+    for i, root in enumerate(roots):
+        label = root.name or str(i)
+        if label in used:
+            label = f"{label}#{i + 1}"
+        used.add(label)
+        seqs += [dataclasses.replace(s, name=f"{label}/{s.name}") for s in discover_sequences(root)]
+    return seqs
+
+
+def _build_data(cfg: TrainConfig, ctx: dd.DistContext, preset, fixed_norm: tuple | None = None):
+    train_seqs = _training_sequences(cfg.data)
     if cfg.val is not None:
         val_seqs, split_note = discover_sequences(cfg.val), f"validation data: {cfg.val}"
     else:
         train_seqs, val_seqs, split_note = split_validation(train_seqs, cfg.val_fraction)
     _log(ctx, split_note)
-    norm = _normalization(cfg, ctx, train_seqs)
+    norm = _normalization(cfg, ctx, train_seqs, fixed_norm)
     cache = FrameCache(cfg.cache_dir or cfg.out / "cache", preset.image_width_px, preset.image_height_px,
                        workers=max(1, cfg.workers))
     if ctx.is_main:
@@ -177,6 +222,16 @@ def _build_data(cfg: TrainConfig, ctx: dd.DistContext, preset):
                  "motion_augment": {"reverse_probability": motion.reverse_probability,
                                     "static_probability": motion.static_probability, "max_stride": motion.max_stride}}
     return train_ds, val_ds, norm, data_info
+
+
+def _checkpoint_normalization(path: Path) -> Normalization | None:
+    """The normalisation a simvo checkpoint was trained with; None for public weights (FlowNetS,
+    DeepVO-pytorch), which carry none."""
+    try:
+        doc = read_checkpoint(path)
+    except FormatError:  # public weights: load_pretrained has read them already
+        return None
+    return Normalization.from_dict(doc["normalization"])
 
 
 def _loader(ds, sampler, cfg: TrainConfig, ctx: dd.DistContext):
@@ -259,16 +314,21 @@ def _train(cfg: TrainConfig, ctx: dd.DistContext) -> TrainResult:
     preset = load_preset(cfg.preset)
     torch.manual_seed(cfg.seed)
     model: VOModel = build_model(cfg.model, preset)
+    fixed_norm = None  # (normalisation, where from) that the weights already depend on
     if cfg.init is not None and ckpt is None:
         report = load_pretrained(model, cfg.init)
         _log(ctx, "--init " + report.summary())
+        init_norm = _checkpoint_normalization(cfg.init)
+        fixed_norm = None if init_norm is None else (init_norm, f"the --init checkpoint's ({cfg.init})")
+    elif ckpt is not None:
+        fixed_norm = (Normalization.from_dict(ckpt["normalization"]), f"the resumed run's ({last_path})")
     if cfg.freeze_encoder:
         model.freeze_encoder()
     model.to(ctx.device)
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = OPTIMIZERS[cfg.optimizer](params, lr=cfg.lr)
 
-    train_ds, val_ds, norm, data_info = _build_data(cfg, ctx, preset)
+    train_ds, val_ds, norm, data_info = _build_data(cfg, ctx, preset, fixed_norm)
     history: list[dict] = []
     start_epoch, best_val, best_epoch, stale = 0, math.inf, 0, 0
     if ckpt is not None:
