@@ -43,9 +43,9 @@ def refs(ci, spec):
 def test_the_preset_parses_with_the_mission_limits(spec):
     assert isinstance(spec, MotionFlight) and spec.scene == "ci_small" and spec.duration_s == 20.0
     assert spec.altitude_agl_range_m == (2.0, 6.0)
-    assert spec.speed_range_mps == (0.5, 5.0) and spec.climb_rate_range_mps == (0.5, 2.0)
+    assert spec.speed_range_mps == (1.0, 5.0) and spec.climb_rate_range_mps == (0.5, 2.0)
     assert spec.yaw_rate_range_rad_s[1] == pytest.approx(math.radians(57.2)) and spec.yaw_rate_range_rad_s[1] < 1.0
-    assert dict(spec.primitive_weights)["forward"] == 2.0 and [p for p, _ in spec.primitive_weights] == list(
+    assert dict(spec.primitive_weights)["forward"] == 2.5 and [p for p, _ in spec.primitive_weights] == list(
         MOTION_PRIMITIVES)
     assert spec.clearance_m == 1.5
 
@@ -159,8 +159,9 @@ def test_clearance_is_the_gap_between_the_drone_and_the_nearest_geom(ci, clearan
 
 
 def test_recipe_v2_mixes_motion_and_explore_flights_that_keep_their_clearance(tmp_path, ci, clearance):
-    """model/ci/recipe_v2.yaml: 8/2/2 motion and 8/2/2 explore flights per climate, no seed shared between
-    splits, and every motion flight of it plans clear of the scene."""
+    """model/ci/recipe_v2.yaml: 12 low motion and 4 high explore training flights per climate (two
+    splits), 2+2 in validation and test, no seed shared between splits, and every motion flight of it
+    plans clear of the scene."""
     from simvo.jobs.generate import plan_recipe
     from simvo.resources import data_dir
 
@@ -170,12 +171,14 @@ def test_recipe_v2_mixes_motion_and_explore_flights_that_keep_their_clearance(tm
         by_split.setdefault(Path(j.out_root).name, []).append(j)
     counts = {s: {f: sum(1 for j in js if j.flight == f and j.climate == "sunny") for f in ("ci_motion", "ci_explore")}
               for s, js in by_split.items()}
-    assert counts == {"train": {"ci_motion": 8, "ci_explore": 8}, "val": {"ci_motion": 2, "ci_explore": 2},
-                      "test": {"ci_motion": 2, "ci_explore": 2}}
+    assert counts == {"train": {"ci_motion": 12, "ci_explore": 0}, "train_high": {"ci_motion": 0, "ci_explore": 4},
+                      "val": {"ci_motion": 2, "ci_explore": 2}, "test": {"ci_motion": 2, "ci_explore": 2}}
     assert all(j.resolution_px == 128 and "depth" in j.views for j in jobs)
     seeds = {s: {(j.flight, j.seed) for j in js} for s, js in by_split.items()}
-    assert not (seeds["train"] & seeds["val"]) and not (seeds["train"] & seeds["test"]) and not (
-        seeds["val"] & seeds["test"])
+    splits = list(seeds)
+    for i, a in enumerate(splits):
+        for b in splits[i + 1:]:
+            assert not seeds[a] & seeds[b], (a, b)
     spec = load_flight_spec("ci_motion")
     for _, seed in sorted(s for split in seeds.values() for s in split if s[0] == "ci_motion"):
         ref = plan_reference(spec, scene=ci, seed=seed)

@@ -1,19 +1,25 @@
-# The proposed retrained CI dataset (issue 14, item 5; not yet used by the committed checkpoints):
-#   simvo generate --recipe model/ci/recipe_v2.yaml --out data/ci_v2
-# Half the flights are low stop-and-go motion flights among the obstacles (flights/ci_motion.yaml:
-# 2-6 m up, hovers, yaw in place, climbs, descents, forward/backward/sideways and turning legs, 0-5 m/s),
-# half the CI explorations above them (flights/ci_explore.yaml, 13-17 m, 2-4.5 m/s forward), so the
-# training data holds the motions closed-loop missions produce where the image shows them. 128 px, with
-# depth so that `simvo stats --data data/ci_v2 --flow-only` measures the optical flow the network must read.
-# Seeds: ci_motion 1100.., ci_explore 100.. (the v1 recipe's explorations plus two); no split shares a seed.
+# The retrained CI dataset (issue 14): the data of the committed CI checkpoints from 2026-12-15.
+#   simvo generate --recipe model/ci/recipe_v2.yaml --out data/ci_v2 --jobs 2
+# Three quarters of the training flights are low stop-and-go motion flights among the obstacles
+# (flights/ci_motion.yaml: 2-6 m up, hovers, yaw in place, climbs, descents, forward/backward/
+# sideways and turning legs, 0-5 m/s), where the closed-loop missions fly and the motion is readable
+# (about 1-2 px of flow per frame pair at 128 px); a quarter are the CI explorations above them
+# (flights/ci_explore.yaml, 13-17 m, 2-4.5 m/s forward, sub-pixel translational flow), so the
+# high missions are not out of the training distribution. 128 px, with depth so that
+# `simvo stats --data data/ci_v2 --flow-only` measures the optical flow the network must read.
+# Seeds: ci_motion 1100.., ci_explore 100.. (the v1 recipe's explorations); no split shares a seed.
 name: ci_small_v2
 scene: ci_small
 resolution_px: 128
 views: [color_left, depth]
 splits:
   train:
-    flights: [ci_motion, ci_explore]
-    seeds: [1100, 1101, 1102, 1103, 1104, 1105, 1106, 1107, 100, 101, 102, 103, 104, 105, 106, 107]
+    flights: [ci_motion]
+    seeds: [1100, 1101, 1102, 1103, 1104, 1105, 1106, 1107, 1108, 1109, 1110, 1111]
+    climates: [sunny, cloudy]
+  train_high:
+    flights: [ci_explore]
+    seeds: [100, 101, 102, 103]
     climates: [sunny, cloudy]
   val:
     flights: [ci_motion, ci_explore]
