@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "metrics",
     "stream",
     "fly",
+    "dagger",
     "bench",
     "info",
 )

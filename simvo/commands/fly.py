@@ -46,28 +46,18 @@ def add_arguments(p) -> None:
 
 
 def _run_suite(args) -> int:
-    import json
-    from dataclasses import asdict
     from pathlib import Path
 
-    from simvo.jobs.fly import fly_suite, suite_table_md
-    from simvo.io.atomic import atomic_write_text
+    from simvo.jobs.fly import fly_suite, write_suite
 
     jitter = 0.5 if args.jitter is None else args.jitter
     missions = [m for m in args.missions.split(",") if m] if args.missions else None
     rows, reports = fly_suite(missions, seeds=args.seeds, start_jitter_m=jitter, nav_source=args.nav_source,
                               checkpoint=args.checkpoint, show_progress=not args.quiet,
                               resolution_px=args.resolution, record_dir=args.record)
-    table = suite_table_md(rows, nav_source=args.nav_source, seeds=args.seeds, start_jitter_m=jitter)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    doc = {"nav_source": args.nav_source, "checkpoint": args.checkpoint, "seeds": list(args.seeds),
-           "start_jitter_m": jitter, "resolution_px": args.resolution,
-           "missions": [{**asdict(r), "success_rate": r.success_rate} for r in rows],
-           "flights": [{**r.summary(), "seed": seed} for r, seed in
-                       zip(reports, [s for _ in rows for s in args.seeds])]}
-    atomic_write_text(out / "suite.json", json.dumps(doc, indent=2) + "\n")
-    atomic_write_text(out / "suite.md", table)
+    table = write_suite(out, rows, reports, nav_source=args.nav_source, checkpoint=args.checkpoint, seeds=args.seeds,
+                        start_jitter_m=jitter, resolution_px=args.resolution)
     print(table, end="")
     print(f"wrote {out / 'suite.json'} and {out / 'suite.md'}")
     return 0 if all(r.successes == r.runs for r in rows) else 1

@@ -248,3 +248,34 @@ def suite_table_md(rows: Sequence[SuiteRow], *, nav_source: str, seeds: Sequence
                  f"{np.mean([r.final_true_error_m for r in rows]):.2f} | "
                  f"{100 * np.mean([r.nav_drift_frac for r in rows]):.1f} | |")
     return "\n".join(lines) + "\n"
+
+
+def suite_document(rows: Sequence[SuiteRow], reports: Sequence[FlightReport], *, nav_source: str,
+                   checkpoint: str | None, seeds: Sequence[int], start_jitter_m: float, resolution_px: int) -> dict:
+    """What ``suite.json`` holds: the settings, one entry per mission (with its success rate) and
+    one per flight (its report and seed). ``reports`` are in :func:`fly_suite`'s order."""
+    from dataclasses import asdict
+
+    return {"nav_source": nav_source, "checkpoint": checkpoint, "seeds": [int(s) for s in seeds],
+            "start_jitter_m": start_jitter_m, "resolution_px": resolution_px,
+            "missions": [{**asdict(r), "success_rate": r.success_rate} for r in rows],
+            "flights": [{**r.summary(), "seed": int(seed)} for r, seed in
+                        zip(reports, [s for _ in rows for s in seeds])]}
+
+
+def write_suite(out, rows: Sequence[SuiteRow], reports: Sequence[FlightReport], *, nav_source: str,
+                checkpoint: str | None, seeds: Sequence[int], start_jitter_m: float, resolution_px: int) -> str:
+    """Write ``out/suite.json`` (:func:`suite_document`) and ``out/suite.md`` (:func:`suite_table_md`),
+    each atomically; returns the Markdown table."""
+    import json
+
+    from simvo.io.atomic import atomic_write_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = suite_document(rows, reports, nav_source=nav_source, checkpoint=checkpoint, seeds=seeds,
+                         start_jitter_m=start_jitter_m, resolution_px=resolution_px)
+    table = suite_table_md(rows, nav_source=nav_source, seeds=seeds, start_jitter_m=start_jitter_m)
+    atomic_write_text(out / "suite.json", json.dumps(doc, indent=2) + "\n")
+    atomic_write_text(out / "suite.md", table)
+    return table

@@ -1,0 +1,62 @@
+"""``simvo dagger``: closed-loop fine-tuning, DAgger-style (fly the suite on the model, record,
+fine-tune on the recordings plus the recipe's data, repeat; keep the best round)."""
+
+from __future__ import annotations
+
+from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_float, positive_int, probability
+from simvo.commands.fly import _seeds
+
+NAME = "dagger"
+HELP = ("closed-loop fine-tuning (DAgger-style): fly the mission suite on the model, record the flights, "
+        "fine-tune on them plus the training data, repeat; prints the suite's success per round, keeps the best")
+DESCRIPTION = (
+    "Round k flies the mission suite (flights/missions/, or --missions) from the same seeded jittered starts with "
+    "model k as the only navigation source (round 0: --checkpoint), records every flight as a Mid-Air trajectory "
+    "(true poses: the targets), then fine-tunes model k on --data plus every recording so far into model k+1 "
+    "(best validation epoch on --val). After --rounds rounds the last model is flown too, and the round with the "
+    "highest suite success (ties: lower nav drift) is exported to OUT/best.pt. OUT/summary.md has the table. "
+    "Rerunning the command with the same --out resumes it."
+)
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--checkpoint", default=None,
+                   help="model of round 0 (default: the shipped model/ci/selfattention_small.pt)")
+    p.add_argument("--data", nargs="+", required=True, metavar="ROOT",
+                   help="training data root(s) mixed into every round (e.g. the recipe's train splits)")
+    p.add_argument("--val", required=True, help="validation data root of the fine-tuning runs")
+    p.add_argument("--out", default="runs/dagger", help="run folder (rounds, recordings, summary, best.pt)")
+    p.add_argument("--rounds", type=positive_int, default=3, help="fine-tuning rounds")
+    p.add_argument("--missions", default=None, help="comma-separated suite missions (default: all)")
+    p.add_argument("--seeds", type=_seeds, default=(0, 1, 2), help="seeds of the jittered starts (every round)")
+    p.add_argument("--jitter", type=nonnegative_float, default=0.5,
+                   help="true start displaced up to this many metres per axis, unknown to the drone")
+    p.add_argument("--resolution", type=positive_int, default=128, help="onboard camera size in pixels")
+    p.add_argument("--epochs", type=positive_int, default=3, help="fine-tuning epochs per round")
+    p.add_argument("--lr", type=positive_float, default=1e-4, help="fine-tuning learning rate")
+    p.add_argument("--optimizer", choices=("adam", "adagrad"), default="adam")
+    p.add_argument("--batch-size", type=positive_int, default=15)
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the fine-tuning runs (round k: seed + k)")
+    p.add_argument("--loader-workers", type=nonnegative_int, default=0, help="DataLoader worker processes")
+    p.add_argument("--reverse-prob", type=probability, default=0.25, metavar="P",
+                   help="motion augmentation: chance a segment is played backwards")
+    p.add_argument("--static-prob", type=probability, default=0.1, metavar="P",
+                   help="motion augmentation: chance a segment is one frame repeated")
+    p.add_argument("--max-stride", type=positive_int, default=3, metavar="N", help="frame skipping: strides 1..N")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args) -> int:
+    from simvo.jobs.dagger import DaggerConfig, run_dagger
+    from simvo.resources import data_dir
+
+    checkpoint = args.checkpoint or data_dir("model") / "ci" / "selfattention_small.pt"
+    missions = tuple(m for m in args.missions.split(",") if m) if args.missions else None
+    cfg = DaggerConfig(checkpoint=checkpoint, data=tuple(args.data), val=args.val, out=args.out, rounds=args.rounds,
+                       missions=missions, seeds=args.seeds, start_jitter_m=args.jitter, resolution_px=args.resolution,
+                       epochs=args.epochs, lr=args.lr, optimizer=args.optimizer, batch_size=args.batch_size,
+                       seed=args.seed, workers=args.loader_workers, reverse_probability=args.reverse_prob,
+                       static_probability=args.static_prob, max_stride=args.max_stride, progress=not args.quiet)
+    result = run_dagger(cfg)
+    print(f"wrote {cfg.out / 'summary.md'} and {cfg.out / 'summary.json'}")
+    return 0 if result.rounds else 1

@@ -1,0 +1,268 @@
+"""Closed-loop fine-tuning, DAgger-style (the ``simvo dagger`` job).
+
+An open-loop VO model is trained on flights a planner flew; in closed loop the drone flies where
+its own estimate takes it (starts from rest, corrections, hovers at the wrong place), states the
+training data may not hold. DAgger's remedy, with ground truth as the expert's labels: fly the
+mission suite with the current model, record those flights (their true poses are the targets),
+fine-tune on every recording so far plus the recipe's data, and repeat.
+
+Round k (0 .. rounds) flies the suite on model k (round 0: ``checkpoint``), records the flights
+and writes the success table; for k < rounds it then fine-tunes model k on the recipe data and
+the recordings of rounds 0..k (dataset aggregation) into model k + 1. The best round by suite
+success (ties: lower nav drift) is exported to ``OUT/best.pt``. Layout:
+
+    OUT/round_K/suite/           suite.md, suite.json of model K (``simvo fly --suite``'s files)
+    OUT/recordings/round_K/      Mid-Air trajectories of those flights (<scene>/<climate>/...)
+    OUT/round_K/train/           the ``simvo train`` run that made model K (K >= 1; best.pt = model K)
+    OUT/summary.md, summary.json one row per round; OUT/best.pt the kept model
+
+Resumable: a round whose ``suite.json`` exists is not flown again; a round's recordings are
+written under ``OUT/recordings/.round_K.partial`` and renamed when its suite is complete (an
+interrupted suite is flown again from scratch, its partial recordings removed: simvo wrote them);
+fine-tuning resumes from its ``last.pt``. Success is judged on the true state (the env's rule);
+nothing of the truth reaches the drone's stack while it flies.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from simvo.errors import ConfigError
+
+
+@dataclass
+class DaggerConfig:
+    """Options of ``simvo dagger`` (see its ``--help``).
+
+    Attributes:
+        checkpoint: model of round 0 (a simvo checkpoint).
+        data: the recipe's training roots, mixed into every fine-tuning round.
+        val: validation root of the fine-tuning runs (each round keeps its lowest-loss epoch).
+        out: run folder (layout in the module docstring).
+        rounds: fine-tuning rounds K (K + 1 suite flights: the last checks model K).
+        missions: suite missions (None: every mission in flights/missions/).
+        seeds: seeded jittered starts per mission, the same every round (rounds compare).
+        start_jitter_m: true start displaced up to this per axis, unknown to the drone.
+        resolution_px: onboard camera size of the flights and recordings.
+        epochs, lr, optimizer, batch_size, seed, workers: of each fine-tuning run.
+        reverse_probability, static_probability, max_stride: motion augmentation of the fine-tuning.
+    """
+
+    checkpoint: Path
+    data: tuple[Path, ...]
+    val: Path
+    out: Path = Path("runs/dagger")
+    rounds: int = 3
+    missions: tuple[str, ...] | None = None
+    seeds: tuple[int, ...] = (0, 1, 2)
+    start_jitter_m: float = 0.5
+    resolution_px: int = 128
+    epochs: int = 3
+    lr: float = 1e-4
+    optimizer: str = "adam"
+    batch_size: int = 15
+    seed: int = 0
+    workers: int = 0
+    reverse_probability: float = 0.25
+    static_probability: float = 0.1
+    max_stride: int = 3
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        self.checkpoint, self.val, self.out = Path(self.checkpoint), Path(self.val), Path(self.out)
+        self.data = tuple(Path(d) for d in ((self.data,) if isinstance(self.data, (str, Path)) else self.data))
+        if not self.data:
+            raise ConfigError("--data needs at least one training root (the recipe's training split)")
+        if self.rounds < 1 or self.epochs < 1:
+            raise ConfigError(f"--rounds and --epochs must be >= 1, got {self.rounds} and {self.epochs}")
+        if not self.seeds:
+            raise ConfigError("--seeds needs at least one seed")
+        if not self.checkpoint.is_file():
+            raise ConfigError(f"--checkpoint {self.checkpoint}: no such file")
+        if not (self.start_jitter_m >= 0 and math.isfinite(self.start_jitter_m)):
+            raise ConfigError(f"--jitter must be a finite number >= 0, got {self.start_jitter_m}")
+
+
+@dataclass
+class RoundResult:
+    """One round: model k's suite flights and, for k >= 1, the fine-tuning that made it.
+
+    Attributes:
+        round: k. checkpoint: model k. successes / runs: suite flights that reached the goal.
+        nav_drift_frac: mean over flights of final nav error / distance flown.
+        final_true_error_m: mean true distance to the goal at the end.
+        recordings: the round's recordings root. val_loss: model k's validation loss (None at round 0).
+        improved: success rate above every earlier round's.
+    """
+
+    round: int
+    checkpoint: str
+    successes: int
+    runs: int
+    nav_drift_frac: float
+    final_true_error_m: float
+    recordings: str
+    val_loss: float | None = None
+    improved: bool = False
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / max(self.runs, 1)
+
+
+@dataclass
+class DaggerResult:
+    rounds: list[RoundResult] = field(default_factory=list)
+    best_round: int = 0
+    best_checkpoint: Path | None = None
+
+
+def _round_model(cfg: DaggerConfig, k: int) -> Path:
+    return cfg.checkpoint if k == 0 else cfg.out / f"round_{k}" / "train" / "best.pt"
+
+
+def _fly_round(cfg: DaggerConfig, k: int, model: Path) -> dict:
+    """Suite flights of model k (recorded), or the stored ``suite.json`` of a finished round."""
+    from simvo.jobs.fly import fly_suite, suite_document, write_suite
+
+    suite_dir = cfg.out / f"round_{k}" / "suite"
+    done = cfg.out / "recordings" / f"round_{k}"
+    if (suite_dir / "suite.json").is_file() and done.is_dir():
+        return json.loads((suite_dir / "suite.json").read_text(encoding="utf-8"))
+    partial = cfg.out / "recordings" / f".round_{k}.partial"
+    if partial.exists():  # an interrupted suite of ours: fly it again from scratch
+        shutil.rmtree(partial)
+    partial.mkdir(parents=True)
+    rows, reports = fly_suite(cfg.missions, seeds=cfg.seeds, start_jitter_m=cfg.start_jitter_m, nav_source="vo",
+                              checkpoint=str(model), show_progress=cfg.progress, resolution_px=cfg.resolution_px,
+                              record_dir=str(partial))
+    if done.exists():  # a suite.json lost after the rename: the flights are flown again, the old ones replaced
+        shutil.rmtree(done)
+    partial.rename(done)
+    for r in reports:  # the reports name where each flight now lies
+        if r.recorded:
+            r.recorded = str(done / Path(r.recorded).relative_to(partial))
+    write_suite(suite_dir, rows, reports, nav_source="vo", checkpoint=str(model), seeds=cfg.seeds,
+                start_jitter_m=cfg.start_jitter_m, resolution_px=cfg.resolution_px)
+    return suite_document(rows, reports, nav_source="vo", checkpoint=str(model), seeds=cfg.seeds,
+                          start_jitter_m=cfg.start_jitter_m, resolution_px=cfg.resolution_px)
+
+
+def _recorded_roots(cfg: DaggerConfig, upto: int) -> list[Path]:
+    """Recording roots of rounds 0..upto that hold at least one trajectory (a suite whose every
+    flight ended before its first frame pair records nothing usable)."""
+    from simvo.io import midair
+
+    return [r for r in (cfg.out / "recordings" / f"round_{j}" for j in range(upto + 1))
+            if r.is_dir() and midair.find_climates(r)]
+
+
+def _fine_tune(cfg: DaggerConfig, k: int, init: Path) -> float:
+    """Fine-tune model k on the recipe data and the recordings of rounds 0..k into model k + 1;
+    returns its best validation loss. Resumes an interrupted run; a finished one is not redone."""
+    from simvo.training.trainer import TrainConfig, train
+
+    roots = [*cfg.data, *_recorded_roots(cfg, k)]
+    run = cfg.out / f"round_{k + 1}" / "train"
+    kind, preset = _model_of(cfg, k, init)
+    result = train(TrainConfig(
+        data=tuple(roots), val=cfg.val, out=run, resume=True, init=init, preset=preset,
+        model=kind, epochs=cfg.epochs, lr=cfg.lr, optimizer=cfg.optimizer, batch_size=cfg.batch_size,
+        seed=cfg.seed + k + 1, workers=cfg.workers, patience=max(cfg.epochs, 1),
+        reverse_probability=cfg.reverse_probability, static_probability=cfg.static_probability,
+        max_stride=cfg.max_stride, cache_dir=cfg.out / "cache", progress=cfg.progress))
+    return float(result.best_val_loss)
+
+
+def _model_of(cfg: DaggerConfig, k: int, init: Path) -> tuple[str, str]:
+    """(model kind, preset YAML path) of the checkpoint round k starts from: fine-tuning keeps its
+    architecture and input size. The preset is written into round k + 1's folder."""
+    import yaml
+
+    from simvo.io.atomic import atomic_write_text
+    from simvo.models import load_preset
+    from simvo.training.checkpoints import read_checkpoint
+
+    doc = read_checkpoint(init)
+    target = cfg.out / f"round_{k + 1}" / "preset.yaml"
+    text = yaml.safe_dump(load_preset_dict(doc["preset"]), sort_keys=False)
+    if not target.is_file() or target.read_text(encoding="utf-8") != text:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(target, text)
+    load_preset(target)  # the checkpoint's preset must be one this simvo builds
+    return str(doc["model_kind"]), str(target)
+
+
+def load_preset_dict(entry: dict) -> dict:
+    """A checkpoint's preset entry as plain YAML-safe values."""
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dict(entry).items()}
+
+
+def _round_result(k: int, model: Path, doc: dict, recordings: Path, val_loss: float | None) -> RoundResult:
+    flights = doc["flights"]
+    return RoundResult(
+        round=k, checkpoint=str(model), successes=sum(bool(f["success"]) for f in flights), runs=len(flights),
+        nav_drift_frac=float(sum(f["nav_error_per_distance"] for f in flights) / max(len(flights), 1)),
+        final_true_error_m=float(sum(f["final_true_error_m"] for f in flights) / max(len(flights), 1)),
+        recordings=str(recordings), val_loss=val_loss)
+
+
+def _best(rounds: Sequence[RoundResult]) -> RoundResult:
+    return max(rounds, key=lambda r: (r.success_rate, -r.nav_drift_frac, -r.round))
+
+
+def summary_md(result: DaggerResult, cfg: DaggerConfig) -> str:
+    """The per-round table as Markdown."""
+    lines = [f"Closed-loop fine-tuning (DAgger-style) from `{cfg.checkpoint}`: {len(result.rounds) - 1} round(s), "
+             f"suite seeds {', '.join(str(s) for s in cfg.seeds)}, start jitter +-{cfg.start_jitter_m:g} m, "
+             f"{cfg.epochs} epoch(s) per round at lr {cfg.lr:g} ({cfg.optimizer}). Success is judged on the true state.",
+             "", "| round | model | suite success | nav drift (% of distance) | final true error (m) | val loss | "
+             "improved |", "|---|---|---|---|---|---|---|"]
+    for r in result.rounds:
+        val = "-" if r.val_loss is None else f"{r.val_loss:.4g}"
+        mark = " **(kept)**" if r.round == result.best_round else ""
+        lines.append(f"| {r.round}{mark} | `{r.checkpoint}` | {r.successes}/{r.runs} ({100 * r.success_rate:.0f}%) | "
+                     f"{100 * r.nav_drift_frac:.1f} | {r.final_true_error_m:.2f} | {val} | "
+                     f"{'yes' if r.improved else ('-' if r.round == 0 else 'no')} |")
+    return "\n".join(lines) + "\n"
+
+
+def run_dagger(cfg: DaggerConfig, echo=print) -> DaggerResult:
+    """Run (or resume) the rounds; see the module docstring. ``echo`` prints each round's line."""
+    from simvo.io.atomic import atomic_write_text
+    from simvo.io.output_policy import os_errors
+    from simvo.training.checkpoints import export_checkpoint
+
+    with os_errors(f"--out {cfg.out}"):
+        cfg.out.mkdir(parents=True, exist_ok=True)
+    result = DaggerResult()
+    best_rate = -1.0
+    val_loss: float | None = None
+    for k in range(cfg.rounds + 1):
+        model = _round_model(cfg, k)
+        doc = _fly_round(cfg, k, model)
+        r = _round_result(k, model, doc, cfg.out / "recordings" / f"round_{k}", val_loss)
+        r.improved = k > 0 and r.success_rate > best_rate
+        best_rate = max(best_rate, r.success_rate)
+        result.rounds.append(r)
+        echo(f"round {k}: suite success {r.successes}/{r.runs} ({100 * r.success_rate:.0f}%), nav drift "
+             f"{100 * r.nav_drift_frac:.1f}% of distance, final true error {r.final_true_error_m:.2f} m"
+             + ("" if k == 0 else f", val loss {r.val_loss:.4g}, {'improved' if r.improved else 'no better'}"))
+        if k < cfg.rounds:
+            val_loss = _fine_tune(cfg, k, model)
+    best = _best(result.rounds)
+    result.best_round = best.round
+    result.best_checkpoint = export_checkpoint(best.checkpoint, cfg.out / "best.pt")
+    doc = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+           "rounds": [{**asdict(r), "success_rate": r.success_rate} for r in result.rounds],
+           "best_round": best.round, "best_checkpoint": str(result.best_checkpoint)}
+    doc["config"]["data"] = [str(d) for d in cfg.data]
+    atomic_write_text(cfg.out / "summary.json", json.dumps(doc, indent=2) + "\n")
+    atomic_write_text(cfg.out / "summary.md", summary_md(result, cfg))
+    echo(f"kept round {best.round} ({best.successes}/{best.runs}) -> {result.best_checkpoint}")
+    return result
