@@ -398,3 +398,35 @@ def test_onboard_estimate_tracks_the_truth_through_a_hover_mission():
     assert info["outcome"] == "goal"
     assert np.mean(tilt_deg) < 2.0 and np.max(tilt_deg) < 5.0
     assert np.mean(vel_err) < 0.2 and np.max(vel_err) < 0.5
+
+
+@pytest.mark.slow
+def test_recorded_depth_gives_the_flow_a_mission_flies_in(tmp_path):
+    """`record_depth`: each recorded frame has its range depth (Mid-Air's definition: the range along the
+    pixel ray, so >= the planar z-depth and equal on the optical axis), and the suite's flow figure puts
+    the low mission's translational flow above the high one's (the same 2.5 m/s from 3 m vs 15 m up)."""
+    from simvo import geometry as geo
+    from simvo.io import midair
+    from simvo.io.images import read_depth
+    from simvo.jobs.fly import mission_flow
+
+    report = fly_mission("low_straight", nav_source="groundtruth", resolution_px=32, seed=0,
+                         record_dir=str(tmp_path), record_depth=True)
+    with midair.open_climate(tmp_path / "ci_small" / "sunny") as climate:
+        traj = climate.trajectory(report.recorded.rsplit("/", 1)[-1])
+        assert traj.views == ["color_left", "depth"]
+        paths = traj.image_paths("depth")
+        assert len(paths) == traj.num_frames == report.steps + 1
+        range_m = read_depth(paths[len(paths) // 2])
+    from simvo.sensors.optical_flow import range_to_z_depth
+
+    K = geo.intrinsics_from_fov(32, 32, 90.0)
+    z = range_to_z_depth(range_m, K)
+    assert np.all(range_m >= z - 1e-3) and np.all(np.isfinite(range_m))
+    assert range_m[0, 0] / z[0, 0] == pytest.approx(np.sqrt(1 + ((0.5 - 16) / 16) ** 2 + ((0.5 - 16) / 16) ** 2), rel=1e-2)
+    with pytest.raises(ConfigError, match="record_dir"):
+        gym.make("simvo/VONav-v0", nav_source="groundtruth", record_depth=True)
+    low = mission_flow("low_straight", resolution_px=32, input_width_px=128)
+    high = mission_flow("high_survey", resolution_px=32, input_width_px=128)
+    assert low["num_pairs"] > 100 and high["num_pairs"] > 100
+    assert low["translation_median_px"] > 2.0 * high["translation_median_px"] > 0.0

@@ -157,6 +157,12 @@ def test_dataset_flow_stats_measure_each_flight_once_at_every_input_size(tmp_pat
     text = format_flow_stats(doc)
     assert "| 128 | 1.600 | 2.400 | 3.200 | 1.600 | 2.400 | 3.200 | 0.000 |" in text
     assert "1 trajectories have no depth view" in text and "surface (not sky) per pair: median 100%" in text
+    # each flight's own figures: 0.8 px per pair (x2 at 128 px) for the cloudy copy of flight 0, 1.6 for flight 1
+    own = dataset_flow_stats(root, input_widths_px=(128,), per_trajectory=True)["per_trajectory"]
+    assert sorted(own) == doc["trajectories"]
+    assert own["Synth/cloudy/trajectory_3000"]["per_input_width"]["128"]["median_px"]["p50"] == pytest.approx(1.6, rel=1e-3)
+    assert own["Synth/sunny/trajectory_0001"]["per_input_width"]["128"]["median_px"]["p90"] == pytest.approx(3.2, rel=1e-3)
+    assert own["Synth/sunny/trajectory_0001"]["num_pairs"] == 4
     # range files misread as z: depth too large towards the edges, so the flow shrinks there
     as_z = dataset_flow_stats(root, input_widths_px=(128,), depth_kind="z")
     assert as_z["per_input_width"]["128"]["median_px"]["p50"] < 2.4 / 1.05

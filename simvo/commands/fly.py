@@ -41,6 +41,11 @@ def add_arguments(p) -> None:
     p.add_argument("--seeds", type=_seeds, default=(0, 1, 2), help="with --suite: seeds of the starts (default 0,1,2)")
     p.add_argument("--out", default="fly_out", help="folder for report.json and path.png (suite: suite.json, suite.md)")
     p.add_argument("--record", default=None, help="also write the flown episodes as Mid-Air trajectories under DIR")
+    p.add_argument("--record-depth", action="store_true",
+                   help="with --record: also record each frame's range depth (for `simvo stats --flow`)")
+    p.add_argument("--flow", action="store_true",
+                   help="with --suite: give each mission's optical flow per frame pair (one more ground-truth flight "
+                        "per mission, depth rendered), so missions in sub-pixel flow are marked")
     p.add_argument("--rerun", default=None, help="write a rerun recording (.rrd) of the flight (one mission)")
     p.add_argument("--quiet", action="store_true")
 
@@ -53,8 +58,9 @@ def _run_suite(args) -> int:
     jitter = 0.5 if args.jitter is None else args.jitter
     missions = [m for m in args.missions.split(",") if m] if args.missions else None
     rows, reports = fly_suite(missions, seeds=args.seeds, start_jitter_m=jitter, nav_source=args.nav_source,
-                              checkpoint=args.checkpoint, show_progress=not args.quiet,
-                              resolution_px=args.resolution, record_dir=args.record)
+                              checkpoint=args.checkpoint, show_progress=not args.quiet, measure_flow=args.flow,
+                              resolution_px=args.resolution, record_dir=args.record,
+                              record_depth=args.record_depth)
     out = Path(args.out)
     table = write_suite(out, rows, reports, nav_source=args.nav_source, checkpoint=args.checkpoint, seeds=args.seeds,
                         start_jitter_m=jitter, resolution_px=args.resolution)
@@ -67,13 +73,21 @@ def run(args) -> int:
     import json
     from pathlib import Path
 
+    from simvo.errors import ConfigError
+
+    if args.record_depth and not args.record:
+        raise ConfigError("--record-depth needs --record DIR")
+    if args.flow and not args.suite:
+        raise ConfigError("--flow is a --suite option (one mission: `simvo fly M --record DIR --record-depth`, "
+                          "then `simvo stats --data DIR --flow-only`)")
     if args.suite:
         return _run_suite(args)
     from simvo.jobs.fly import fly_mission, plot_flight
     from simvo.io.atomic import atomic_write_text
 
     report = fly_mission(args.mission, nav_source=args.nav_source, checkpoint=args.checkpoint, seed=args.seed,
-                         record_dir=args.record, rerun_path=args.rerun, show_progress=not args.quiet,
+                         record_dir=args.record, record_depth=args.record_depth, rerun_path=args.rerun,
+                         show_progress=not args.quiet,
                          resolution_px=args.resolution, start_jitter_m=args.jitter or 0.0)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -45,7 +45,7 @@ def _distribution(values: np.ndarray) -> dict[str, float]:
 
 def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair_stride: int = 1,
                        depth_kind: DepthKind = "range", view: str = "color_left",
-                       progress: Callable[[str], None] = lambda s: None) -> dict:
+                       progress: Callable[[str], None] = lambda s: None, per_trajectory: bool = False) -> dict:
     """The per-pair flow distribution of the dataset under ``root`` (module docstring).
 
     Args:
@@ -55,6 +55,8 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
         depth_kind: what the depth files hold, ``"z"`` or ``"range"``.
         view: the colour view whose camera the depth belongs to (poses, K).
         progress: printer of one line per trajectory.
+        per_trajectory: also give each measured flight's own distribution (``"per_trajectory": {name:
+            {"num_pairs", "per_input_width": {...}}}``, the same figures).
 
     Returns:
         ``{"depth_kind", "pair_stride", "num_pairs", "trajectories": [names measured], "no_depth": [names],
@@ -79,6 +81,7 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
     surface: list[float] = []
     widths_native: list[int] = []
     measured, no_depth, seen = [], [], set()
+    own: dict[str, dict] = {}
     for folder in climates:
         with midair.open_climate(folder) as climate:
             for traj in climate.trajectories():
@@ -96,6 +99,7 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
                 if len(depth_paths) != len(T):
                     raise FormatError(f"{name}: {len(depth_paths)} depth images for {len(T)} frames")
                 K = None
+                first = len(per_pair["median_px"])
                 for i in range(0, len(T) - 1, pair_stride):
                     d = read_depth(depth_paths[i])
                     if K is None:
@@ -110,6 +114,10 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
                         per_pair[k].append(s[k] / w)
                     surface.append(s["mask_fraction"])
                 measured.append(name)
+                if per_trajectory:
+                    mine = {k: np.array(v[first:]) for k, v in per_pair.items()}
+                    own[name] = {"num_pairs": int(len(mine["median_px"])), "per_input_width": {
+                        str(int(wd)): {k: _distribution(mine[k] * int(wd)) for k in FIGURES} for wd in input_widths_px}}
                 progress(f"{name}: {len(range(0, len(T) - 1, pair_stride))} pairs")
     arrays = {k: np.array(v) for k, v in per_pair.items()}
     doc = {"depth_kind": depth_kind, "pair_stride": pair_stride, "num_pairs": int(len(arrays["median_px"])),
@@ -118,6 +126,8 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
     if measured:
         for width in input_widths_px:
             doc["per_input_width"][str(int(width))] = {k: _distribution(arrays[k] * int(width)) for k in FIGURES}
+    if per_trajectory:
+        doc["per_trajectory"] = own
     return doc
 
 

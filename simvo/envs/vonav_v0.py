@@ -138,6 +138,7 @@ class VONavEnv(gym.Env):
         vo_overlap: int = 15,
         vo_precision: str = "fp32",
         record_dir: str | None = None,
+        record_depth: bool = False,
         render_mode: str | None = None,
     ):
         from simvo.sim.flight_spec import check_rates, load_mission
@@ -185,6 +186,11 @@ class VONavEnv(gym.Env):
                             crash=w_crash, geofence=w_geofence)
         self.checkpoint = checkpoint
         self.record_dir = record_dir
+        if record_depth and not record_dir:
+            raise ConfigError("record_depth needs record_dir (the depth is written with the recording)")
+        #: views written by :meth:`write_recording`: the onboard colour, and depth when asked (for
+        #: measuring the optical flow of the flight: ``simvo stats --flow``)
+        self.record_views = ("color_left", "depth") if record_depth else ("color_left",)
         self.render_mode = render_mode
         self._noisy = (noisy_trans_frac, noisy_rot_rad)
         self._vo = (vo_window, vo_overlap, vo_precision)
@@ -223,7 +229,16 @@ class VONavEnv(gym.Env):
         return VOSource(factory)
 
     def _render(self) -> np.ndarray:
-        return self.renderer.render(self.sim.data, "color_left", color=True, depth=False).color_rgb
+        """The onboard colour frame; with ``record_depth`` its range depth is logged beside it."""
+        want_depth = "depth" in self.record_views
+        view = self.renderer.render(self.sim.data, "color_left", color=True, depth=want_depth)
+        if want_depth:
+            from simvo.sensors.camera import range_from_zdepth
+            from simvo.sim.cameras import FOV_DEG
+
+            K = geo.intrinsics_from_fov(self.resolution_px, self.resolution_px, FOV_DEG)
+            self._depth_log.append(range_from_zdepth(view.depth_m, K).astype(np.float32))
+        return view.color_rgb
 
     def _true_T_world_cam(self) -> np.ndarray:
         s = self.sim.state
@@ -306,6 +321,7 @@ class VONavEnv(gym.Env):
         f0, _ = self._sample_imu()
         self.onboard = OnboardNavigator(gravity_mps2=self.sim.drone.gravity_mps2)
         self.onboard.reset(m.start_xyz, m.start_yaw_rad, f0)  # the nominal start: the jitter is unknown
+        self._depth_log: list[np.ndarray] = []
         self._frame = self._render()
         self.source = self._make_source()
         T_nominal_cam = camera_pose_from_body(geo.se3_from_rt(geo.rot_z(m.start_yaw_rad), m.start_xyz))
@@ -465,12 +481,15 @@ class VONavEnv(gym.Env):
                                   f"({number // 1000 * 1000 - 100}-{number // 1000 * 1000 - 1}) are used; "
                                   "record into another folder")
             name = midair.trajectory_name(number)
-            rec = build_trajectory_record(gt, imu_r, gps_r, name=name, views=("color_left",), n_frames=n_frames,
+            rec = build_trajectory_record(gt, imu_r, gps_r, name=name, views=self.record_views, n_frames=n_frames,
                                           local_positions=local, camera_rate_hz=self.camera_rate_hz)
-            folders = ImageFolders(climate_dir, name, ("color_left",))
+            folders = ImageFolders(climate_dir, name, self.record_views)
             with folders as tmp:
                 for i, frame in enumerate(self._log["frames"][:n_frames]):
                     images.write_color_jpeg(tmp["color_left"] / f"{i:06d}.JPEG", frame)
+                if "depth" in self.record_views:
+                    for i, range_m in enumerate(self._depth_log[:n_frames]):
+                        images.write_depth_png(tmp["depth"] / f"{i:06d}.PNG", range_m)
                 settings = {"mission": self.mission.name, "nav_source": self.nav_source,
                             "checkpoint": self.checkpoint, "episode_seed": seed}
                 folders.commit_and_write(lambda: midair.write_trajectory(
@@ -485,7 +504,7 @@ class VONavEnv(gym.Env):
         from simvo.sim.cameras import FOV_DEG
 
         return {"scene": self.scene_name, "climate": climate, "resolution_px": self.resolution_px,
-                "views": ["color_left"], "quality": "full", "simvo_version": __version__, "fov_deg": FOV_DEG,
+                "views": list(self.record_views), "quality": "full", "simvo_version": __version__, "fov_deg": FOV_DEG,
                 "camera_rate_hz": float(self.camera_rate_hz), "groundtruth_rate_hz": MIDAIR_GT_RATE_HZ,
                 "source": "simvo/VONav-v0 closed-loop recording"}
 

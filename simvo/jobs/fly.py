@@ -186,6 +186,9 @@ class SuiteRow:
         mission: name. runs: flights flown. successes: of them, how many reached the goal (true).
         outcomes: outcome -> count. final_true_error_m: mean true distance to the goal at the end.
         nav_drift_frac: mean of final nav error / distance flown. distance_flown_m: mean true path.
+        flow_median_px, flow_translation_median_px: with ``measure_flow``, the mission's optical flow
+            per frame pair (:func:`mission_flow`): median over pairs of the per-pair median flow and
+            of its translational part, pixels at the onboard camera's width; else None.
     """
 
     mission: str
@@ -195,19 +198,44 @@ class SuiteRow:
     final_true_error_m: float
     nav_drift_frac: float
     distance_flown_m: float
+    flow_median_px: float | None = None
+    flow_translation_median_px: float | None = None
 
     @property
     def success_rate(self) -> float:
         return self.successes / max(self.runs, 1)
 
 
+def mission_flow(mission: str, *, resolution_px: int = 128, input_width_px: int | None = None) -> dict:
+    """The optical flow a VO network must read on ``mission``: the mission flown on ground truth
+    (seed 0, no start jitter), its range depth recorded with every frame, and the exact per-pair flow
+    of that flight (:func:`simvo.data.flow_stats.dataset_flow_stats`) in pixels at ``input_width_px``
+    (default: the camera's ``resolution_px``). Returns ``{"num_pairs", "median_px",
+    "translation_median_px", "rotation_median_px"}`` (medians over pairs of the per-pair figures).
+    """
+    import tempfile
+
+    from simvo.data.flow_stats import FIGURES, dataset_flow_stats
+
+    width = int(input_width_px or resolution_px)
+    with tempfile.TemporaryDirectory(prefix="simvo-flow-") as tmp:
+        fly_mission(mission, nav_source="groundtruth", seed=0, record_dir=tmp, record_depth=True,
+                    resolution_px=resolution_px)
+        doc = dataset_flow_stats(tmp, input_widths_px=(width,))
+    figures = doc["per_input_width"].get(str(width), {})
+    return {"num_pairs": doc["num_pairs"], "input_width_px": width,
+            **{k: (figures[k]["p50"] if k in figures else float("nan")) for k in FIGURES}}
+
+
 def fly_suite(missions: Sequence[str] | None = None, *, seeds: Sequence[int] = (0, 1, 2), start_jitter_m: float = 0.5,
               nav_source: str = "vo", checkpoint: str | None = None, show_progress: bool = False,
-              **env_kwargs) -> tuple[list[SuiteRow], list[FlightReport]]:
+              measure_flow: bool = False, **env_kwargs) -> tuple[list[SuiteRow], list[FlightReport]]:
     """Fly every mission from every seeded jittered start; rows per mission and every report.
 
     The seed draws the true take-off point (``start_jitter_m`` uniform per axis, unknown to the
-    drone) and every sensor's noise, so one (mission, seed) is one reproducible flight.
+    drone) and every sensor's noise, so one (mission, seed) is one reproducible flight. With
+    ``measure_flow`` each row also gets the mission's optical flow (:func:`mission_flow`, one more
+    ground-truth flight per mission), so a mission whose motion is sub-pixel says so.
     """
     from tqdm import tqdm
 
@@ -224,29 +252,42 @@ def fly_suite(missions: Sequence[str] | None = None, *, seeds: Sequence[int] = (
             outcomes: dict[str, int] = {}
             for r in mine:
                 outcomes[r.reason] = outcomes.get(r.reason, 0) + 1
+            flow = (mission_flow(name, resolution_px=int(env_kwargs.get("resolution_px", 128))) if measure_flow
+                    else {"median_px": None, "translation_median_px": None})
             rows.append(SuiteRow(mission=mine[0].mission, runs=len(mine), successes=sum(r.success for r in mine),
                                  outcomes=outcomes,
                                  final_true_error_m=float(np.mean([r.final_true_error_m for r in mine])),
                                  nav_drift_frac=float(np.mean([r.nav_error_per_distance for r in mine])),
-                                 distance_flown_m=float(np.mean([r.distance_flown_m for r in mine]))))
+                                 distance_flown_m=float(np.mean([r.distance_flown_m for r in mine])),
+                                 flow_median_px=flow["median_px"],
+                                 flow_translation_median_px=flow["translation_median_px"]))
             reports += mine
     return rows, reports
 
 
+def _px(v: float | None) -> str:
+    return "-" if v is None or not np.isfinite(v) else f"{v:.2f}"
+
+
 def suite_table_md(rows: Sequence[SuiteRow], *, nav_source: str, seeds: Sequence[int], start_jitter_m: float) -> str:
     """The suite's success table as Markdown (one row per mission and a total)."""
+    flow = any(r.flow_median_px is not None for r in rows)
     lines = [f"Mission suite on `{nav_source}`: seeds {', '.join(str(s) for s in seeds)}, start jitter "
-             f"+-{start_jitter_m:g} m per axis (unknown to the drone). Success and errors are judged on the true state.",
-             "", "| mission | success | outcomes | final true error (m) | nav drift (% of distance) | flown (m) |",
-             "|---|---|---|---|---|---|"]
+             f"+-{start_jitter_m:g} m per axis (unknown to the drone). Success and errors are judged on the true state."
+             + (" Flow: the mission's median optical flow per frame pair (all / translational part) at the camera's "
+                "width, measured on its ground-truth flight." if flow else ""),
+             "", "| mission | success | outcomes | final true error (m) | nav drift (% of distance) | flown (m) |"
+             + (" flow (px) | translation flow (px) |" if flow else ""),
+             "|---|---|---|---|---|---|" + ("---|---|" if flow else "")]
     for r in rows:
         outcomes = ", ".join(f"{k} {v}" for k, v in sorted(r.outcomes.items()))
+        cells = (f" {_px(r.flow_median_px)} | {_px(r.flow_translation_median_px)} |" if flow else "")
         lines.append(f"| {r.mission} | {r.successes}/{r.runs} | {outcomes} | {r.final_true_error_m:.2f} | "
-                     f"{100 * r.nav_drift_frac:.1f} | {r.distance_flown_m:.1f} |")
+                     f"{100 * r.nav_drift_frac:.1f} | {r.distance_flown_m:.1f} |" + cells)
     runs, wins = sum(r.runs for r in rows), sum(r.successes for r in rows)
     lines.append(f"| **all** | **{wins}/{runs} ({100 * wins / max(runs, 1):.0f}%)** | | "
                  f"{np.mean([r.final_true_error_m for r in rows]):.2f} | "
-                 f"{100 * np.mean([r.nav_drift_frac for r in rows]):.1f} | |")
+                 f"{100 * np.mean([r.nav_drift_frac for r in rows]):.1f} | |" + (" | |" if flow else ""))
     return "\n".join(lines) + "\n"
 
 
