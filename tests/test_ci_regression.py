@@ -106,3 +106,32 @@ def test_motion_diagnostics_are_reported_beside_the_reference_predictors(evaluat
     assert mm["stride2_pred_trans_m"] == pytest.approx(mm["moving_pred_trans_m"], rel=1e-12)
     assert mm["stride2_ratio"] == pytest.approx(mm["moving_pred_trans_m"] / mm["moving_true_trans_m"], rel=1e-12)
     assert "| mean motion |" in regression.motion_report(motion)
+
+
+def test_compare_motion_gates_each_model_either_way(goldens):
+    """The models' static fraction, reversed correlation and stride-2 ratio must stay within their tolerance
+    of the goldens, either way; a missing golden is reported."""
+    gold = goldens["motion_diagnostics"]["figures"]
+    assert regression.compare_motion(gold, goldens) == []
+    moved = json.loads(json.dumps(gold))
+    g = gold["SelfAttentionVO"]["static_fraction"]
+    moved["SelfAttentionVO"]["static_fraction"] = g + abs(g) * regression.MOTION_TOLERANCE_REL + \
+        regression.MOTION_TOLERANCE_ABS + 0.01
+    moved["DeepVO"]["stride2_ratio"] = gold["DeepVO"]["stride2_ratio"] - 0.5
+    problems = regression.compare_motion(moved, goldens)
+    assert len(problems) == 2 and problems[0].startswith("SelfAttentionVO static_fraction")
+    assert problems[1].startswith("DeepVO stride2_ratio")
+    nudged = json.loads(json.dumps(gold))
+    nudged["DeepVO"]["reversed_corr_translation"] += 0.02
+    assert regression.compare_motion(nudged, goldens) == []
+    assert "no motion-diagnostic goldens" in regression.compare_motion(gold, {"metrics": {}})[0]
+
+
+def test_motion_targets_name_each_miss():
+    ok = {"static_fraction": 0.05, "reversed_corr_translation": 0.9, "stride2_ratio": 1.9}
+    assert regression.motion_target_misses(ok) == []
+    prior = {"static_fraction": 1.0, "reversed_corr_translation": -0.97, "stride2_ratio": 0.92}
+    misses = regression.motion_target_misses(prior)
+    assert [m.split(" ")[0] for m in misses] == ["static_fraction", "reversed_corr_translation", "stride2_ratio"]
+    assert "target in 1.6-2.4" in misses[2]
+    assert len(regression.motion_target_misses({**ok, "stride2_ratio": None})) == 1

@@ -11,9 +11,11 @@ the drift metric uses lengths of 5-25 m instead of KITTI's 100-800 m (stated in 
 
 The motion diagnostics (issue 14: static, reversed and stride-2 clips cut from the test flights,
 :mod:`simvo.metrics.motion_diagnostics`) of both checkpoints and of the zero-motion and
-mean-motion predictors are measured and printed too (:func:`motion_figures`), and ``--update``
-stores them in the goldens under ``motion_diagnostics``; they are not gated yet (the current
-checkpoints are known to replay their prior).
+mean-motion predictors are measured and printed too (:func:`motion_figures`), ``--update``
+stores them in the goldens under ``motion_diagnostics``, and the models' gated figures
+(:data:`MOTION_GATED`) must stay within their tolerance of the goldens, either way, like the drift
+figures (:func:`compare_motion`). :func:`motion_target_misses` says which of issue 14's targets
+(:data:`MOTION_TARGETS`) a model misses.
 """
 
 from __future__ import annotations
@@ -47,6 +49,14 @@ _NAMES = {"selfattention": "SelfAttentionVO", "deepvo": "DeepVO"}
 #: tolerance absorbs BLAS and Mesa differences between machines).
 TOLERANCE_REL = 0.05
 TOLERANCE_ABS = {"t_rel_percent": 0.5, "r_rel_deg_per_100m": 1.0, "ate_trans_m": 0.1}
+#: Motion-diagnostic figures gated against the goldens (each model), with their tolerance either way:
+#: relative to the golden plus an absolute floor (fractions, correlations and ratios are O(1)).
+MOTION_GATED = ("static_fraction", "reversed_corr_translation", "stride2_ratio")
+MOTION_TOLERANCE_REL = 0.05
+MOTION_TOLERANCE_ABS = 0.05
+#: Issue 14's targets for a model that reads motion: (lowest, highest) allowed, None = unbounded.
+MOTION_TARGETS = {"static_fraction": (None, 0.10), "reversed_corr_translation": (0.8, None),
+                  "stride2_ratio": (1.6, 2.4)}
 #: Rows computed from the ground truth alone, compared to float round-off (relative, floor 1).
 EXACT_ROWS = ("zero motion",)
 EXACT_REL = 1e-6
@@ -163,12 +173,54 @@ def compare(measured: dict, goldens: dict) -> list[str]:
     return problems
 
 
+def compare_motion(motion: dict, goldens: dict) -> list[str]:
+    """Gated motion-diagnostic figures (:data:`MOTION_GATED`) of the models (SelfAttentionVO, DeepVO)
+    outside their tolerance of the goldens, either way (empty when everything agrees)."""
+    gold = (goldens.get("motion_diagnostics") or {}).get("figures") or {}
+    problems = []
+    for est in CHECKPOINTS:
+        if est not in gold:
+            problems.append(f"{est}: no motion-diagnostic goldens (python -m simvo.jobs.regression --update)")
+            continue
+        if est not in motion:
+            problems.append(f"{est}: motion diagnostics not measured")
+            continue
+        for k in MOTION_GATED:
+            g, v = gold[est].get(k), motion[est].get(k)
+            if g is None or v is None or not (math.isfinite(g) and math.isfinite(v)):
+                if not (g is None and v is None):
+                    problems.append(f"{est} {k}: {v} vs golden {g}")
+                continue
+            tol = abs(g) * MOTION_TOLERANCE_REL + MOTION_TOLERANCE_ABS
+            if abs(v - g) > tol:
+                problems.append(f"{est} {k} = {v:.4g} moved past its golden {g:.4g} +- {tol:.3g}; update the goldens "
+                                "on purpose if this is meant (python -m simvo.jobs.regression --update)")
+    return problems
+
+
+def motion_target_misses(figures: dict) -> list[str]:
+    """Issue 14's targets (:data:`MOTION_TARGETS`) that one estimator's figures miss, as lines."""
+    misses = []
+    for k, (lo, hi) in MOTION_TARGETS.items():
+        v = figures.get(k)
+        if v is None or not math.isfinite(v) or (lo is not None and v < lo) or (hi is not None and v > hi):
+            want = f">= {lo}" if hi is None else (f"<= {hi}" if lo is None else f"in {lo}-{hi}")
+            misses.append(f"{k} = {v if v is None else f'{v:.3g}'} (target {want})")
+    return misses
+
+
 def motion_report(motion: dict) -> str:
-    """The motion diagnostics as printed by ``python -m simvo.jobs.regression`` (a markdown table, not gated)."""
+    """The motion diagnostics as printed by ``python -m simvo.jobs.regression`` (a markdown table), with the
+    targets each model misses."""
     from simvo.metrics.motion_diagnostics import diagnostics_table
 
-    return (f"motion diagnostics ({MOTION_CLIPS_PER_TRAJECTORY} clips of {MOTION_CLIP_FRAMES} frames per test flight; "
-            "reported, not gated):\n" + diagnostics_table(motion))
+    lines = [f"motion diagnostics ({MOTION_CLIPS_PER_TRAJECTORY} clips of {MOTION_CLIP_FRAMES} frames per test "
+             f"flight; gated against the goldens: {', '.join(MOTION_GATED)}):", diagnostics_table(motion).rstrip()]
+    for est in CHECKPOINTS:
+        if est in motion:
+            misses = motion_target_misses(motion[est])
+            lines.append(f"{est}: {'meets every issue-14 target' if not misses else 'misses ' + '; '.join(misses)}")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
@@ -194,7 +246,8 @@ def main(argv=None) -> int:
         atomic_write_text(GOLDENS, json.dumps(doc, indent=2) + "\n")
         print(f"wrote {GOLDENS}")
         return 0
-    problems = compare(measured, json.loads(GOLDENS.read_text()))
+    goldens = json.loads(GOLDENS.read_text())
+    problems = compare(measured, goldens) + compare_motion(motion, goldens)
     for line in problems:
         print(f"regression: {line}", file=sys.stderr)
     return 1 if problems else 0
