@@ -85,9 +85,15 @@ def test_compare_is_two_sided_and_exact_for_ground_truth_rows(goldens):
     assert len(regression.compare(nan, goldens)) == 2  # NaN passes no comparison, so it is reported
 
 
+def test_motion_diagnostics_within_goldens(evaluation, goldens):
+    """The models' static fraction, reversed correlation and stride-2 ratio stay where the goldens hold them
+    (either way: a model that starts reading motion shows up as a change to take on purpose)."""
+    assert regression.compare_motion(regression.motion_figures(evaluation), goldens) == []
+
+
 def test_motion_diagnostics_are_reported_beside_the_reference_predictors(evaluation):
-    """Issue 14's figures for both checkpoints, zero motion and mean motion (reported, not gated: the
-    current checkpoints replay their prior, model/ci/README.md). The reference predictors' figures are
+    """Issue 14's figures for both checkpoints, zero motion and mean motion (the committed checkpoints
+    replay their prior and miss every target, model/ci/README.md). The reference predictors' figures are
     exact: the mean-motion predictor predicts the same motion on static clips as on moving ones."""
     motion = regression.motion_figures(evaluation)
     assert list(motion) == ["SelfAttentionVO", "DeepVO", "zero motion", "mean motion"]

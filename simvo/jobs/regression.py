@@ -4,11 +4,12 @@ compare with the versioned goldens.
     python -m simvo.jobs.regression                 # check (what tests/test_ci_regression.py runs)
     python -m simvo.jobs.regression --update        # re-measure and rewrite model/ci/goldens.json on purpose
 
-The test flights come from ``model/ci/recipe_v2.yaml`` (its ``test`` split: two low motion
-flights and two high explorations per climate, re-rendered from the fixed seeds every time, colour
-only, so a change to the scene or renderer shows up here). The checkpoints are
-``model/ci/{selfattention,deepvo}_small.pt``. The CI flights are short (about 17-40 m), so the
-drift metric uses lengths of 5-25 m instead of KITTI's 100-800 m (stated in the goldens).
+The test flights come from ``model/ci/recipe.yaml`` (its ``test`` split, re-rendered from the
+fixed seeds every time, colour only, so a change to the scene or renderer shows up here): the
+data the committed checkpoints were trained for (the retrained ``recipe_v2`` models did not beat
+them, ``model/ci/README.md``). The checkpoints are ``model/ci/{selfattention,deepvo}_small.pt``.
+The CI flights are short (about 30-60 m), so the drift metric uses lengths of 5-25 m instead of
+KITTI's 100-800 m (stated in the goldens).
 
 The motion diagnostics (issue 14: static, reversed and stride-2 clips cut from the test flights,
 :mod:`simvo.metrics.motion_diagnostics`) of both checkpoints and of the zero-motion and
@@ -32,12 +33,12 @@ from simvo.errors import ConfigError
 from simvo import resources
 
 CI_DIR = resources.data_dir("model") / "ci"
-RECIPE = CI_DIR / "recipe_v2.yaml"
+RECIPE = CI_DIR / "recipe.yaml"
 GOLDENS = CI_DIR / "goldens.json"
 CHECKPOINTS = {"SelfAttentionVO": CI_DIR / "selfattention_small.pt", "DeepVO": CI_DIR / "deepvo_small.pt"}
 LENGTHS_M = (5.0, 10.0, 15.0, 20.0, 25.0)
 METRICS = ("t_rel_percent", "r_rel_deg_per_100m", "ate_trans_m")
-#: Motion-diagnostic clips: 60 frames, 3 per test flight (24 clips of each kind on the 8 test flights).
+#: Motion-diagnostic clips: 60 frames, 3 per test flight (12 clips of each kind on the 4 test flights).
 MOTION_CLIP_FRAMES = 60
 MOTION_CLIPS_PER_TRAJECTORY = 3
 #: The diagnostics figures reported (see simvo.metrics.motion_diagnostics).
