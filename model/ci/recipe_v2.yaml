@@ -1,4 +1,4 @@
-# The retrained CI dataset (issue 14): the data of the committed CI checkpoints from 2026-12-15.
+# The CI dataset for motion (issue 14): the retraining of 2026-12-15 ran on it (model/ci/README.md).
 #   simvo generate --recipe model/ci/recipe_v2.yaml --out data/ci_v2 --jobs 2
 # Three quarters of the training flights are low stop-and-go motion flights among the obstacles
 # (flights/ci_motion.yaml: 2-6 m up, hovers, yaw in place, climbs, descents, forward/backward/
@@ -8,6 +8,8 @@
 # high missions are not out of the training distribution. 128 px, with depth so that
 # `simvo stats --data data/ci_v2 --flow-only` measures the optical flow the network must read.
 # Seeds: ci_motion 1100.., ci_explore 100.. (the v1 recipe's explorations); no split shares a seed.
+# Flights recorded in closed loop join the training data through `simvo dagger` (model/ci/README.md,
+# "Retraining for motion"), which mixes every round's recordings with train and train_high.
 name: ci_small_v2
 scene: ci_small
 resolution_px: 128
