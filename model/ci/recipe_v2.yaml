@@ -2,8 +2,9 @@
 #   simvo generate --recipe model/ci/recipe_v2.yaml --out data/ci_v2 --jobs 2
 # Three quarters of the training flights are low stop-and-go motion flights among the obstacles
 # (flights/ci_motion.yaml: 2-6 m up, hovers, yaw in place, climbs, descents, forward/backward/
-# sideways and turning legs, 0-5 m/s), where the closed-loop missions fly and the motion is readable
-# (about 1-2 px of flow per frame pair at 128 px); a quarter are the CI explorations above them
+# sideways and turning legs, 0-5 m/s), where the closed-loop missions fly and the image moves most
+# (measured at 128 px: median 0.76 px of flow per frame pair, 0.41 px of it from translation, p90
+# 1.9 px); a quarter are the CI explorations above them
 # (flights/ci_explore.yaml, 13-17 m, 2-4.5 m/s forward, sub-pixel translational flow), so the
 # high missions are not out of the training distribution. 128 px, with depth so that
 # `simvo stats --data data/ci_v2 --flow-only` measures the optical flow the network must read.
