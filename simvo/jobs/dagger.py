@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+from simvo.data.motion_augment import SUGGESTED_MAX_STRIDE, SUGGESTED_REVERSE_PROBABILITY, SUGGESTED_STATIC_PROBABILITY
 from simvo.errors import ConfigError
 
 
@@ -68,9 +69,9 @@ class DaggerConfig:
     batch_size: int = 15
     seed: int = 0
     workers: int = 0
-    reverse_probability: float = 0.25
-    static_probability: float = 0.1
-    max_stride: int = 3
+    reverse_probability: float = SUGGESTED_REVERSE_PROBABILITY
+    static_probability: float = SUGGESTED_STATIC_PROBABILITY
+    max_stride: int = SUGGESTED_MAX_STRIDE
     progress: bool = True
 
     def __post_init__(self) -> None:
