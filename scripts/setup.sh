@@ -40,4 +40,11 @@ if ! .venv/bin/python -c "import torch" 2>/dev/null; then
 fi
 echo "setup: installing simvo and its dependencies"
 "${PIP[@]}" install -e ".[dev,bench]"
+# Optional: torchao for `--precision int8-static` (PT2E static int8). Set-up goes on without it;
+# its tests then skip and say why.
+if "${PIP[@]}" install -e ".[int8]"; then
+  echo "setup: installed the int8 extra ($(.venv/bin/python -c 'import importlib.metadata as m; print("torchao", m.version("torchao"))'))"
+else
+  echo "setup: warning: the int8 extra (torchao) did not install: --precision int8-static and its tests are unavailable"
+fi
 echo "setup: done ($(.venv/bin/python -c 'import torch, mujoco; print("torch", torch.__version__, "mujoco", mujoco.__version__)'))"

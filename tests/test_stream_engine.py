@@ -330,7 +330,11 @@ def test_module_path_as_on_a_gpu(monkeypatch):
 def test_auto_precision_follows_the_device():
     assert auto_precision("cpu", flags=frozenset({"avx2", "amx_bf16"}))[0] == "bf16"
     assert auto_precision("cpu", flags=frozenset({"avx2", "avx512_bf16"}))[0] == "bf16"
-    assert auto_precision("cpu", flags=frozenset({"avx2", "avx512_vnni"}))[0] == "int8"
+    from simvo.stream.static_int8 import torchao_problem
+
+    vnni = "int8-static" if torchao_problem() is None else "int8"  # the static one needs torchao
+    assert auto_precision("cpu", flags=frozenset({"avx2", "avx512_vnni"}))[0] == vnni
+    assert auto_precision("cpu", flags=frozenset({"avx2", "avx512_vnni", "avx512_bf16"}))[0] == "bf16"
     assert auto_precision("cpu", flags=frozenset({"avx2", "fma"}))[0] == "fp32"
     assert auto_precision("cuda", cuda_bf16=True)[0] == "bf16"
     assert auto_precision("cuda:1", cuda_bf16=False)[0] == "fp32"

@@ -32,9 +32,18 @@
   arrival); 8: as from a file or a source that is ahead (up to 8 pairs per encoder call).
 * accuracy: t_rel (KITTI drift on segments of 25/50/75 % of the flight's path, a start every 5
   frames) against the ground truth; ``t_rel_change_%`` is relative to the engine's fp32 t_rel;
-  ``dpose6_rms_%`` is the RMS difference of the predicted motions from fp32, in % of their RMS.
+  ``dpose6_rms_%`` is the RMS difference of the predicted motions from fp32, in % of their RMS;
+  ``feature_err_%`` the encoder's: ``|f - f_fp32| / |f_fp32|`` (L2 over all features) on up to 32
+  pairs after the first window, against the BatchNorm-folded fp32 encoder.
   With an untrained model t_rel itself means little; its change and ``dpose6_rms_%`` show what
   the precision does. The 2 % rule: a setting counts only if its ``t_rel_change_%`` is within 2 %.
+* ``int8-static`` rows (where torchao is installed): the encoder's convolutions statically
+  quantised (:mod:`simvo.stream.static_int8`), calibrated on the flight's first window (30
+  frames: what the engine calibrates on by itself; here before the timed pushes, since
+  quantising and compiling takes 10-30 s), the head in bf16 where the CPU has native bf16, else
+  int8; ``int8-static/int8-head`` is the same encoder with the dynamic int8 head, what ``auto``
+  runs on CPUs with VNNI but no native bf16 (accuracy; its speed there is the int8 head's plus
+  the static encoder's).
 * bf16 rows run only where the CPU has native bf16 (``avx512_bf16`` / ``amx_bf16``); elsewhere
   oneDNN emulates it tens of times slower than fp32.
 * paper preset on the first 120 frames (6 windows after the first); quick mode: 60 frames (two
@@ -52,6 +61,7 @@ import numpy as np
 
 WINDOW, OVERLAP = 30, 15
 STRIDE = WINDOW - OVERLAP
+FEATURE_PAIRS = 32
 TARGET_FPS = 25.0
 _NOTES: list[str] = []
 _HEADER: list[str] = []
@@ -166,15 +176,36 @@ def _rms(x) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
 
-def _configs(quick: bool, preset: str, bf16_ok: bool) -> list[tuple[str, int]]:
-    """(precision name, pair batch) of the engine rows at the process's threads; ``auto`` first."""
+def _configs(quick: bool, preset: str, bf16_ok: bool, static_ok: bool = False) -> list[tuple[str, int]]:
+    """(precision label, pair batch) of the engine rows at the process's threads; ``auto`` first.
+
+    ``int8-static/int8-head`` is int8-static with the dynamic int8 head, what ``auto`` runs on a
+    CPU with VNNI but no native bf16 (:func:`_precision`)."""
     cfgs = [("auto", 1), ("auto", 8), ("fp32", 1)]
     if not quick or preset == "small":
         cfgs.append(("fp32", 8))
     if bf16_ok:
         cfgs += [("bf16", 1), ("bf16", 8)]
     cfgs.append(("int8", 8))
+    if static_ok:
+        cfgs += [("int8-static", 1), ("int8-static", 8)]
+        if bf16_ok:
+            cfgs.append(("int8-static/int8-head", 8))
     return cfgs
+
+
+def _precision(label: str):
+    """The PrecisionConfig of a :func:`_configs` label."""
+    from simvo.stream.precision import PrecisionConfig
+
+    name, _, head = label.partition("/")
+    return PrecisionConfig(name, head=head.removesuffix("-head") or None)
+
+
+def _label(cfg) -> str:
+    """A row's precision: the config, and for int8-static the head it runs."""
+    text = cfg.describe()
+    return text + (f" (head {cfg.head_precision()})" if cfg.precision == "int8-static" and not cfg.head else "")
 
 
 def _probes(model, frames, preset: str, bf16_ok: bool, single_thread: bool) -> list:
@@ -199,21 +230,40 @@ def _run_set(model, frames, preset: str, quick: bool, bf16_ok: bool, threads: in
     """One lockstep at ``threads`` torch threads: (probes, results by key, labels by key)."""
     import torch
 
-    from simvo.stream.engine import RecomputeEngine, StreamingEngine
-    from simvo.stream.precision import PrecisionConfig
-
     single = threads == 1
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)  # before building: inductor compiles int8-static for this many threads
+    try:
+        return _run_set_at(model, frames, preset, quick, bf16_ok, single)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _run_set_at(model, frames, preset: str, quick: bool, bf16_ok: bool, single: bool) -> tuple[list, dict, dict]:
+    import torch
+
+    from simvo.stream.engine import RecomputeEngine, StreamingEngine
+    from simvo.stream.kernels import folded_flownet
+
+    threads = torch.get_num_threads()
     engines = [("recompute", RecomputeEngine(model, window=WINDOW, overlap=OVERLAP), False)]
     labels = {"recompute": ("recompute (paper)", "fp32", 1)}
-    cfgs = [c for c in _configs(quick, preset, bf16_ok) if not single or c[0] == "auto"]
+    from simvo.stream.static_int8 import torchao_problem
+
+    static_ok = torchao_problem() is None
+    cfgs = [c for c in _configs(quick, preset, bf16_ok, static_ok) if not single or c[0] == "auto"]
     seen = set()
     for name, batch in cfgs:
-        resolved = PrecisionConfig(name).resolve("cpu").describe()
+        cfg = _precision(name).resolve("cpu")
+        resolved = _label(cfg)
         if (resolved, batch) in seen:
             continue  # auto already runs this setting
         seen.add((resolved, batch))
-        engine = StreamingEngine(model, window=WINDOW, overlap=OVERLAP, precision=PrecisionConfig(name),
-                                 pair_batch=batch)
+        # int8-static: calibrated on the stream's first window, as the engine does by itself, but
+        # before the timed pushes (quantising and compiling takes 10-30 s)
+        calib = frames[:WINDOW] if cfg.precision == "int8-static" else None
+        engine = StreamingEngine(model, window=WINDOW, overlap=OVERLAP, precision=cfg, pair_batch=batch,
+                                 calibration_frames=calib)
         key = f"{name}/{batch}"
         label = f"auto ({resolved})" if name == "auto" else resolved
         engines.append((key, engine, batch > 1))
@@ -222,12 +272,15 @@ def _run_set(model, frames, preset: str, quick: bool, bf16_ok: bool, threads: in
     entries = engines + [(f"probe{i}", p, False) for i, p in enumerate(probes)]
     _progress(f"{preset}: {len(engines)} methods and {len(probes)} ceiling probes in lockstep on "
               f"{frames.shape[0]} frames, {threads} thread(s)")
-    before = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        results = _lockstep(entries, frames)
-    finally:
-        torch.set_num_threads(before)
+    results = _lockstep(entries, frames)
+    # feature error: up to 32 pairs after the first window (not the int8-static calibration frames)
+    pairs = torch.cat([frames[WINDOW:-1], frames[WINDOW + 1:]], dim=1)[:FEATURE_PAIRS]
+    with torch.inference_mode():
+        ref = folded_flownet(model.encoder)(pairs).flatten(1)
+        for key, engine, _ in engines:
+            if key != "recompute" and pairs.shape[0]:
+                got = torch.cat([engine.encode_pairs(pairs[i:i + 8]) for i in range(0, pairs.shape[0], 8)])
+                results[key]["feature_err"] = 100 * float((got - ref).norm() / ref.norm())
     return probes, results, labels
 
 
@@ -242,7 +295,7 @@ def _ceiling_rows(preset: str, threads: int, probes) -> list[dict]:
                      "fps": 1000.0 / p.ms_per_pair if enc else "-", "speedup": "-", "ceiling_fps": "-",
                      "of_ceiling": "-", "encoder_ms_per_pair": p.ms_per_pair if enc else "-",
                      "head_ms_per_window": "-" if enc else p.ms_per_window, "max_push_ms": "-", "t_rel_%": "-",
-                     "t_rel_change_%": "-", "dpose6_rms_%": "-"})
+                     "t_rel_change_%": "-", "dpose6_rms_%": "-", "feature_err_%": "-"})
     return rows
 
 
@@ -309,7 +362,9 @@ def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Pa
                     k = res["pose6"].shape[0]
                     ceil = "-"
                     if method == "engine":
-                        ceil = _ceiling_of(probes, "bf16" in label, batch if batch in (1, 8) else 8)
+                        # int8-static has no bare int8 encoder to compare with: the fastest bare one
+                        fast = "bf16" in label or ("int8-static" in label and bf16_ok)
+                        ceil = _ceiling_of(probes, fast, batch if batch in (1, 8) else 8)
                     rows.append({
                         "preset": preset, "threads": threads, "method": method, "precision": label,
                         "pair_batch": batch, "frames": res["frames"], "fps": res["fps"],
@@ -320,6 +375,7 @@ def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Pa
                         "t_rel_%": "-" if t_rel is None else t_rel,
                         "t_rel_change_%": "-" if t_rel is None or not t_ref else 100 * (t_rel - t_ref) / t_ref,
                         "dpose6_rms_%": 100 * _rms(res["pose6"] - ref["pose6"][:k]) / _rms(ref["pose6"][:k]),
+                        "feature_err_%": res.get("feature_err", "-"),
                     })
                 del probes, results
             del model, frames, ref

@@ -65,6 +65,7 @@ from simvo.errors import ConfigError, TrajectoryError
 from simvo.inference.sliding_window import DEFAULT_OVERLAP_FRAMES, DEFAULT_WINDOW_FRAMES, check_window
 from simvo.stream.lstm import ProjectedLSTM
 from simvo.stream.precision import PrecisionConfig, prepare_encoder, prepare_projection, quantize_int8
+from simvo.stream.static_int8 import StaticInt8Encoder, require_torchao
 
 EmitMode = Literal["final", "provisional"]
 
@@ -183,7 +184,7 @@ class WindowedStream:
             start = self._k * self.stride
             if t == start + self.window - 1:
                 out += self._complete(start, t + 1)
-            elif self.emit == "provisional" and t >= 1:
+            elif self.emit == "provisional" and t >= 1 and self._provisional_ready():
                 out.append(self._provisional(start, t + 1))
         return out
 
@@ -230,6 +231,10 @@ class WindowedStream:
 
     def _add_frame(self, t: int, frame: torch.Tensor) -> None:
         raise NotImplementedError
+
+    def _provisional_ready(self) -> bool:
+        """False while the engine cannot predict a partial window yet (int8-static before calibration)."""
+        return True
 
     def _predict(self, start: int, stop: int) -> np.ndarray:
         raise NotImplementedError
@@ -288,6 +293,11 @@ class StreamingEngine(WindowedStream):
             which case up to this many are encoded together (bf16, 2-core Xeon, batch 8 against
             1: paper encoder 11.0 vs 13.2 ms per pair, small 0.52 vs 1.24). Pending pairs are
             always encoded before a window is predicted, so the poses do not depend on it.
+        calibration_frames: for ``int8-static`` only: (N >= 2, 3, H, W) normalised frames in stream
+            order (as pushed; e.g. the first frames of a rendered flight) that calibrate the
+            quantised encoder when the engine is built. None: the stream's first window calibrates
+            it when that window completes (the first ``window`` frames, or all of a shorter
+            stream); until then pairs are not encoded and ``emit="provisional"`` emits nothing.
         head_threads: torch threads for the projections, recurrences and head (restored after
             each window); None keeps the process's setting. The recurrences are chains of small
             operations (per window 2 layers x 29 steps x ~8 ops for the paper preset) where
@@ -297,12 +307,14 @@ class StreamingEngine(WindowedStream):
 
     Attributes:
         precision: the resolved config (never ``auto``); ``requested_precision`` is what was asked.
-        timings_s: seconds spent in "encode", "project" (layer-1 input terms) and "head".
+        timings_s: seconds spent in "encode", "project" (layer-1 input terms) and "head"; int8-static
+            calibrated on the stream adds "calibrate" (quantisation and compilation, once).
     """
 
     def __init__(self, model: nn.Module, *, window: int = DEFAULT_WINDOW_FRAMES,
                  overlap: int = DEFAULT_OVERLAP_FRAMES, emit: EmitMode = "final",
-                 precision: PrecisionConfig | str = "fp32", pair_batch: int = 8, head_threads: int | None = 1):
+                 precision: PrecisionConfig | str = "fp32", pair_batch: int = 8, head_threads: int | None = 1,
+                 calibration_frames: torch.Tensor | None = None):
         super().__init__(model, window=window, overlap=overlap, emit=emit)
         if head_threads is not None and int(head_threads) < 1:
             raise ConfigError(f"head_threads must be at least 1 (or None), got {head_threads}")
@@ -310,8 +322,13 @@ class StreamingEngine(WindowedStream):
         requested = PrecisionConfig(precision) if isinstance(precision, str) else precision
         self.requested_precision = requested
         self.precision = requested.resolve(self.device)
-        if self.precision.precision == "int8" and self.device.type != "cpu":
-            raise ConfigError("int8 (dynamic quantisation) runs on the CPU only")
+        static = self.precision.precision == "int8-static"
+        if self.precision.precision.startswith("int8") and self.device.type != "cpu":
+            raise ConfigError(f"{self.precision.precision} (quantisation) runs on the CPU only")
+        if calibration_frames is not None and not static:
+            raise ConfigError(f"calibration frames are for --precision int8-static, not {self.precision.precision}")
+        if static:
+            require_torchao()
         if int(pair_batch) < 1:
             raise ConfigError(f"pair_batch must be at least 1, got {pair_batch}")
         # a compiled encoder is specialised to one batch size: keep it at one pair per call
@@ -320,11 +337,16 @@ class StreamingEngine(WindowedStream):
             raise ConfigError("compile needs a model with a preset (its input size)")
         # the stream's pair size: compile compiles for it, the CPU kernels fuse single pairs of it
         example = None if self.frame_hw is None else torch.zeros(1, 6, *self.frame_hw, device=self.device)
-        self._encode = prepare_encoder(model.encoder, self.precision, example)
+        if not static:
+            self._encode = prepare_encoder(model.encoder, self.precision, example)
+        elif calibration_frames is not None:
+            self._encode = StaticInt8Encoder(model.encoder, calibration_frames, frame_hw=self.frame_hw)
+        else:
+            self._encode = None  # calibrated on the stream's first window (_encode_pending)
         self._frame_dtype = self.precision.compute_dtype()
         self._pair_buffer: torch.Tensor | None = None  # (1, 6, H, W): the single pair, reused
         self.head_model = self._head(model)
-        self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision)
+        self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision.head_config())
         self._frames: dict[int, torch.Tensor] = {}   # frames still needed to form a pair
         self._pending: list[int] = []                # pairs (by first frame) not encoded yet
         self._features: dict[int, torch.Tensor] = {}  # pair -> (D,) encoder features, not projected yet
@@ -333,21 +355,23 @@ class StreamingEngine(WindowedStream):
 
     def _head(self, model: nn.Module) -> nn.Module:
         """The model's head over layer-1 projections, in the resolved precision (module docstring of
-        :mod:`simvo.stream.precision`): fp32 as it is; int8 with its Linear layers quantised; bf16
+        :mod:`simvo.stream.precision`, :meth:`~simvo.stream.precision.PrecisionConfig.head_precision`
+        for int8-static): fp32 as it is; int8 with its Linear layers quantised; bf16
         with the modules after the LSTM copied to bfloat16 and the upper LSTM layers' input
         projections packed in bfloat16 (the recurrences stay float32)."""
         rnn = ProjectedLSTM(model.rnn)
         head = head_from_projections(model, rnn)
-        prec = self.precision.precision
+        head_cfg = self.precision.head_config(self.device)
+        prec = head_cfg.precision
         if prec == "int8":
             # new module objects, the same tensors: quantising them in place leaves `model` untouched
             shared = {id(t): t for t in [*model.parameters(), *model.buffers(), *rnn.buffers(),
                                          *(lin.bias for lin in rnn.input_projection),
                                          *(lin.bias for layer in rnn.upper_projection for lin in layer)]}
             return quantize_int8(copy.deepcopy(head, memo=shared)).eval()
-        rnn.upper_project_fns = [prepare_projection(layer, self.precision) for layer in rnn.upper_projection] or None
+        rnn.upper_project_fns = [prepare_projection(layer, head_cfg) for layer in rnn.upper_projection] or None
         if prec == "bf16":
-            dtype = self.precision.compute_dtype()
+            dtype = head_cfg.compute_dtype()
             for name, mod in list(head._modules.items()):
                 if name != "rnn":
                     head._modules[name] = copy.deepcopy(mod).to(dtype)
@@ -365,8 +389,37 @@ class StreamingEngine(WindowedStream):
             if not self._more_queued or len(self._pending) >= self.pair_batch:
                 self._encode_pending()
 
-    def _encode_pending(self) -> None:
+    def encode_pairs(self, pairs: torch.Tensor) -> torch.Tensor:
+        """(B, 6, H, W) float32 pairs -> (B, D) float32 features as this engine computes them (accuracy
+        checks; the stream's own pairs go through :meth:`push`). int8-static must be calibrated."""
+        if self._encode is None:
+            raise ConfigError("int8-static is not calibrated yet: push a first window or pass calibration_frames")
+        with torch.inference_mode():
+            return self._encode(pairs.to(device=self.device, dtype=self._frame_dtype)).float()
+
+    def _provisional_ready(self) -> bool:
+        return self._encode is not None
+
+    def _calibrate_on_stream(self) -> None:
+        """int8-static without calibration frames: quantise on every frame so far (the first window)."""
+        frames = torch.stack([self._frames[i] for i in sorted(self._frames)])
+        self._encode = StaticInt8Encoder(self.model.encoder, frames, frame_hw=self.frame_hw)
+
+    def _encode_pending(self, force: bool = False) -> None:
+        """Encode the pending pairs; an int8-static engine still to be calibrated waits for ``force``
+        (a window to predict) and then calibrates first."""
         if not self._pending:
+            return
+        if self._encode is None:
+            if not force:
+                return
+            t0 = time.perf_counter()
+            self._calibrate_on_stream()
+            self.timings_s["calibrate"] = time.perf_counter() - t0
+            pending = self._pending
+            for k in range(0, len(pending), self.pair_batch):  # batch sizes the encoder was compiled for
+                self._pending = pending[k:k + self.pair_batch]
+                self._encode_pending()
             return
         t0 = time.perf_counter()
         if len(self._pending) == 1:  # a live source: one pair per frame, no per-call allocations
@@ -403,7 +456,7 @@ class StreamingEngine(WindowedStream):
         self.timings_s["project"] += time.perf_counter() - t0
 
     def _predict(self, start, stop):
-        self._encode_pending()
+        self._encode_pending(force=True)
         threads = torch.get_num_threads()
         switch = self.head_threads is not None and self.head_threads != threads
         if switch:

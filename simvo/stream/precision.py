@@ -1,4 +1,4 @@
-"""Speed options of the streaming engine: precision (auto, fp32, bf16, int8), channels-last, torch.compile.
+"""Speed options of the streaming engine: precision (auto, fp32, bf16, int8, int8-static), channels-last, torch.compile.
 
 The engine (:mod:`simvo.stream.engine`) has four parts: the encoder (once per pair), the layer-1
 LSTM input projection (once per pair, batched per window), the recurrences and the attention /
@@ -18,6 +18,12 @@ option          what changes                                exact?
                 of every LSTM input projection and the      activations quantised per call
                 head's ``nn.Linear`` layers; convolutions
                 and recurrences stay fp32
+``int8-static`` encoder convolutions statically quantised  no: int8 weights per output
+                (PT2E, ``X86InductorQuantizer``, calibrated channel, uint8 activations per
+                on frames: :mod:`.static_int8`), compiled   tensor; features 1-5 % off fp32
+                by inductor; head as ``bf16`` where the
+                CPU has native bfloat16, else as ``int8``
+                (:meth:`PrecisionConfig.head_precision`)
 ``auto``        one of the above, chosen for the device     as the one chosen
                 (:func:`auto_precision`)
 ``channels_last`` module encoder (CUDA, compile) in NHWC;    yes up to round-off
@@ -45,13 +51,11 @@ timing at start-up on a shared machine would make the pick depend on the neighbo
   int8 gained only 8 % on an AVX2-only AMD EPYC before the fp32 path got its prepacked kernels,
   not measured since, too little to give up an exact result by default.
 
-Static int8 of the convolutions (PT2E with ``X86InductorQuantizer``) is not offered: in torch 2.13
-``torch.ao.quantization.quantize_pt2e`` has moved to the separate ``torchao`` package, which is
-not a dependency of simvo. Tried once from an unpacked torchao 0.18.0 wheel (not installed; the
-paper encoder exported, default x86 config, calibrated on 20 rendered pairs, inductor with
-freezing; same Xeon, one run): 70 ms per pair at batch 1 (prepacked fp32 56, bf16 11) and 10.9
-at batch 8 (bf16 7.9), with a 31 % relative feature error against fp32 (bf16: 0.7 %). On a CPU
-with AMX-BF16 it is slower and much less exact than bf16; it might pay on VNNI-only CPUs.
+``int8-static`` needs ``torchao`` (``pip install 'simvo[int8]'``) and calibration frames: given
+to the engine (``StreamingEngine(calibration_frames=...)``, e.g. frames of a rendered flight), or
+else the stream's own first window (the first ``window`` frames: their poses wait for the
+quantisation and compilation, 10-30 s, and ``--emit provisional`` starts after them). ``auto``
+does not pick it (measurements in :mod:`.static_int8` and BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -64,10 +68,10 @@ from typing import Callable, Literal, Sequence, get_args
 
 from simvo.errors import ConfigError
 
-Precision = Literal["auto", "fp32", "bf16", "int8"]
+Precision = Literal["auto", "fp32", "bf16", "int8", "int8-static"]
 #: Every accepted precision name; ``auto`` resolves to one of :data:`CONCRETE_PRECISIONS`.
 PRECISIONS: tuple[str, ...] = get_args(Precision)
-CONCRETE_PRECISIONS: tuple[str, ...] = ("fp32", "bf16", "int8")
+CONCRETE_PRECISIONS: tuple[str, ...] = ("fp32", "bf16", "int8", "int8-static")
 
 
 @dataclass(frozen=True)
@@ -75,18 +79,23 @@ class PrecisionConfig:
     """How the engine runs its parts (see the module docstring).
 
     Attributes:
-        precision: "auto", "fp32", "bf16" or "int8".
+        precision: "auto", "fp32", "bf16", "int8" or "int8-static".
         channels_last: NHWC encoder weights and inputs (module encoder only; see the module docstring).
         compile: ``torch.compile`` the encoder.
+        head: int8-static only: the head's precision ("bf16" or "int8"); None picks it
+            (:meth:`head_precision`). The bench measures both.
     """
 
     precision: Precision = "fp32"
     channels_last: bool = False
     compile: bool = False
+    head: Literal["bf16", "int8"] | None = None
 
     def __post_init__(self) -> None:
         if self.precision not in PRECISIONS:
             raise ConfigError(f"unknown precision {self.precision!r}; choose one of {', '.join(PRECISIONS)}")
+        if self.head is not None and (self.precision != "int8-static" or self.head not in ("bf16", "int8")):
+            raise ConfigError(f"a head precision ({self.head!r}) is for int8-static only, as bf16 or int8")
 
     @property
     def exact(self) -> bool:
@@ -95,7 +104,8 @@ class PrecisionConfig:
 
     def describe(self) -> str:
         """Short label, e.g. ``int8+channels-last+compile``."""
-        parts = [self.precision] + ["channels-last"] * self.channels_last + ["compile"] * self.compile
+        parts = [self.precision + (f"/{self.head}-head" if self.head else "")]
+        parts += ["channels-last"] * self.channels_last + ["compile"] * self.compile
         return "+".join(parts)
 
     def resolve(self, device="cpu") -> "PrecisionConfig":
@@ -105,12 +115,33 @@ class PrecisionConfig:
         return PrecisionConfig(auto_precision(device)[0], channels_last=self.channels_last, compile=self.compile)
 
     def compute_dtype(self):
-        """The torch dtype of the encoder and the projections: bfloat16 for bf16, else float32."""
+        """The torch dtype of the encoder's input and (but for int8-static) the projections: bfloat16 for
+        bf16, else float32 (int8-static quantises float32 input itself; its head: :meth:`head_config`)."""
         import torch
 
         if self.precision == "auto":
             raise ConfigError("resolve() an auto precision before asking for its dtype")
         return torch.bfloat16 if self.precision == "bf16" else torch.float32
+
+    def head_precision(self, device="cpu") -> str:
+        """The precision of the layer-1 projections, recurrences' inputs and head: the config's own, but
+        for ``int8-static`` ``bf16`` on a CPU with native bfloat16 (there the bf16 head measured as fast
+        as the dynamic int8 one, 196 vs 197 ms per paper window, and closer to fp32) and ``int8``
+        (dynamic) elsewhere, where bf16 is emulated."""
+        import torch
+
+        if self.precision != "int8-static":
+            return self.precision
+        if self.head is not None:
+            return self.head
+        from simvo.stream.kernels import onednn_kernels
+
+        return "bf16" if torch.device(device).type == "cpu" and native_bf16() and onednn_kernels(torch.bfloat16) \
+            else "int8"
+
+    def head_config(self, device="cpu") -> "PrecisionConfig":
+        """This config with :meth:`head_precision` as its precision."""
+        return PrecisionConfig(self.head_precision(device), channels_last=self.channels_last)
 
     def autocast(self, device_type: str = "cpu"):
         """Context manager: bf16 autocast for ``bf16``, else a no-op. The engine converts weights once
@@ -172,7 +203,13 @@ def auto_precision(device="cpu", *, flags: frozenset[str] | None = None,
     if native_bf16(flags) and (flags is not None or onednn_kernels(torch.bfloat16)):
         return "bf16", "the CPU has native bfloat16 (avx512_bf16/amx_bf16): fastest within the 2 % t_rel rule"
     if native_int8_dot(flags) and (flags is not None or torch.backends.quantized.supported_engines != ["none"]):
-        return "int8", "the CPU has int8 dot products (VNNI/AMX) but no native bfloat16: int8 is faster than fp32"
+        from simvo.stream.static_int8 import torchao_problem
+
+        if torchao_problem() is None:
+            return "int8-static", ("the CPU has int8 dot products (VNNI/AMX) but no native bfloat16: static int8 "
+                                   "convolutions + dynamic int8 head, fastest within the 2 % t_rel rule")
+        return "int8", ("the CPU has int8 dot products (VNNI/AMX) but no native bfloat16: int8 is faster than fp32 "
+                        "(int8-static, faster still, needs torchao: pip install 'simvo[int8]')")
     return "fp32", "no native bfloat16 or int8 dot products on this CPU: fp32 (exact)"
 
 
@@ -182,7 +219,11 @@ def precision_warnings(cfg: PrecisionConfig) -> list[str]:
     if cfg.precision == "bf16" and not native_bf16():
         notes.append("this CPU has no native bfloat16 (no avx512_bf16 / amx_bf16 flag): bf16 is emulated and "
                      "much slower than fp32 here")
-    if cfg.precision == "int8" and not native_int8_dot():
+    if cfg.precision == "int8-static":
+        notes.append(f"int8-static: encoder convolutions quantised (PT2E), head {cfg.head_precision()}; without "
+                     "calibration frames the stream's first window calibrates it, and its poses wait for the "
+                     "quantisation and compilation (10-30 s)")
+    if cfg.precision.startswith("int8") and not native_int8_dot():
         notes.append("this CPU has no VNNI/AMX int8 instructions: int8 layers run on AVX2 (still about half the "
                      "memory traffic of fp32)")
     return notes
