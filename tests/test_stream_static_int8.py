@@ -9,8 +9,8 @@ import torch
 from simvo.errors import ConfigError
 from simvo.inference import TensorFrames, predict_pose6
 from simvo.stream.engine import StreamingEngine
-from simvo.stream.kernels import flownet_layers, folded_flownet
-from simvo.stream.precision import PrecisionConfig, auto_precision
+from simvo.stream.kernels import flownet_layers, folded_flownet, onednn_kernels
+from simvo.stream.precision import PrecisionConfig, auto_precision, native_bf16
 from simvo.stream.static_int8 import StaticInt8Encoder, calibration_pairs, quantize_encoder, quantized_ops, \
     torchao_problem
 
@@ -130,13 +130,15 @@ def rendered_ci_frames(tmp_path_factory):
 
 @needs_torchao
 @pytest.mark.slow
-def test_static_int8_features_close_to_fp32_on_rendered_frames(rendered_ci_frames):
+@pytest.mark.parametrize("bf16_activations", [False, True] if native_bf16() else [False])
+def test_static_int8_features_close_to_fp32_on_rendered_frames(rendered_ci_frames, bf16_activations):
     """The trained CI encoder, calibrated on the flight's first 30 frames, on the 89 pairs after them:
-    features within 6 % of fp32 (relative L2; measured 3.6 % here and 1.4-4.8 % on the four CI
-    validation flights, each calibrated on its own first frames; bf16: 0.4 %), and the
-    inductor-lowered int8 kernels compute the converted graph (measured 0.16 % apart)."""
+    features within 6 % of fp32 (relative L2; measured 3.6 % here, float32 or bf16 between the
+    convolutions alike, and 1.4-4.8 % on the four CI validation flights, each calibrated on its own
+    first frames; bf16: 0.4 %), and the inductor-lowered int8 kernels compute the converted graph
+    (measured 0.16 % apart, 0.76 % with bf16 activations)."""
     model, fr = rendered_ci_frames
-    enc = StaticInt8Encoder(model.encoder, fr[:30], frame_hw=(64, 64))
+    enc = StaticInt8Encoder(model.encoder, fr[:30], frame_hw=(64, 64), bf16_activations=bf16_activations)
     assert enc.calibration_pairs == 29
     test = torch.cat([fr[30:-1], fr[31:]], dim=1)
     with torch.inference_mode():
@@ -146,5 +148,18 @@ def test_static_int8_features_close_to_fp32_on_rendered_frames(rendered_ci_frame
         reference_graph = enc.quantized(test).flatten(1)
     rel = float((got - ref).norm() / ref.norm())
     assert 0.002 < rel < 0.06, rel
-    assert float((got - reference_graph).norm() / ref.norm()) < 0.005
+    assert float((got - reference_graph).norm() / ref.norm()) < (0.015 if bf16_activations else 0.005)
     assert torch.allclose(single[0], got[0], rtol=0, atol=1e-4 * float(ref.abs().max()))
+
+
+def test_int8_static_head_follows_the_cpu():
+    """The head of int8-static: bf16 where the CPU computes bfloat16 natively, else dynamic int8; a head
+    precision is accepted for int8-static only."""
+    cfg = PrecisionConfig("int8-static")
+    assert cfg.head_precision() == ("bf16" if native_bf16() and onednn_kernels(torch.bfloat16) else "int8")
+    assert PrecisionConfig("int8-static", head="int8").head_precision() == "int8"
+    assert PrecisionConfig("int8-static", head="int8").describe() == "int8-static/int8-head"
+    assert PrecisionConfig("bf16").head_precision() == "bf16"
+    for bad in (dict(precision="bf16", head="int8"), dict(precision="int8-static", head="fp16")):
+        with pytest.raises(ConfigError, match="int8-static only"):
+            PrecisionConfig(**bad)

@@ -58,7 +58,9 @@ def add_arguments(parser) -> None:
                              "that support it, else int8 on CPUs with VNNI/AMX int8, else fp32 (the pick is logged); "
                              "fp32: exact, the poses of simvo evaluate; bf16: encoder, "
                              "projections and head in bfloat16, recurrences fp32 (fast only with native bf16); "
-                             "int8: dynamic quantisation of the Linear layers")
+                             "int8: dynamic quantisation of the Linear layers; int8-static: the encoder's "
+                             "convolutions statically quantised (PT2E, needs torchao: pip install 'simvo[int8]'), "
+                             "calibrated on the stream's first window, which waits 10-30 s for it")
     parser.add_argument("--channels-last", action="store_true",
                         help="NHWC encoder weights and inputs (GPU / --compile; the CPU kernels are always NHWC)")
     parser.add_argument("--compile", action="store_true", help="torch.compile the encoder (slow first frame)")

@@ -340,7 +340,8 @@ class StreamingEngine(WindowedStream):
         if not static:
             self._encode = prepare_encoder(model.encoder, self.precision, example)
         elif calibration_frames is not None:
-            self._encode = StaticInt8Encoder(model.encoder, calibration_frames, frame_hw=self.frame_hw)
+            self._encode = StaticInt8Encoder(model.encoder, calibration_frames, frame_hw=self.frame_hw,
+                                             bf16_activations=self._bf16_activations())
         else:
             self._encode = None  # calibrated on the stream's first window (_encode_pending)
         self._frame_dtype = self.precision.compute_dtype()
@@ -403,7 +404,13 @@ class StreamingEngine(WindowedStream):
     def _calibrate_on_stream(self) -> None:
         """int8-static without calibration frames: quantise on every frame so far (the first window)."""
         frames = torch.stack([self._frames[i] for i in sorted(self._frames)])
-        self._encode = StaticInt8Encoder(self.model.encoder, frames, frame_hw=self.frame_hw)
+        self._encode = StaticInt8Encoder(self.model.encoder, frames, frame_hw=self.frame_hw,
+                                         bf16_activations=self._bf16_activations())
+
+    def _bf16_activations(self) -> bool:
+        """int8-static: bfloat16 between the int8 convolutions exactly where the head runs in bfloat16
+        (native bf16; :meth:`~simvo.stream.precision.PrecisionConfig.head_precision`)."""
+        return self.precision.head_precision(self.device) == "bf16"
 
     def _encode_pending(self, force: bool = False) -> None:
         """Encode the pending pairs; an int8-static engine still to be calibrated waits for ``force``

@@ -15,13 +15,33 @@ The streaming engine's ``int8-static`` precision (:mod:`simvo.stream.precision`)
    ``dequantize -> conv`` by oneDNN's ``qconv_pointwise`` (u8 x s8, VNNI / AMX-INT8) with
    prepacked weights. Compiled for one pair and for batches (batch 1 is specialised, batches of
    2-15 share one dynamic-batch graph, a larger batch compiles once more), 10-30 s per engine.
+   On CPUs with native bfloat16 compiled and run under bf16 autocast (the x86 quantiser's
+   "int8-mixed-bf16" recipe: each convolution's output, the LeakyReLU and the requantisation in
+   bfloat16, half the memory traffic of float32 between the int8 convolutions), elsewhere in
+   float32. The LeakyReLU is not a post-op of the int8 convolution (the x86 quantiser and
+   inductor fuse ReLU, hardtanh, hardswish and SiLU only): inductor generates one C++ kernel
+   for LeakyReLU + quantize after each convolution.
 
-Measured (2-core Xeon with AMX, one torch thread, shared with two training jobs; medians of 10
-calls, paper preset at 608x184, untrained seed 0, 29 calibration pairs): the reference graph
-without lowering was 27.7 ms per pair at batch 1 and 82 at batch 8 through
-``lower_pt2e_quantized_to_x86`` (no inductor code generation), the inductor-compiled one 17.7
-and 19.8; the prepacked bf16 kernels 18.5-19.0 and 15.2-16.1. ``simvo bench stream`` has the
-engine rows.
+Measured while writing this (2-core Xeon with AMX, one torch thread, shared with two training
+jobs, so only ratios within a run count; ms per pair at batch 1 / batch 8, paper preset at
+608x184, untrained seed 0, 29 calibration pairs):
+
+=============================================================  =============  =============
+encoder                                                        batch 1        batch 8
+=============================================================  =============  =============
+converted graph through ``lower_pt2e_quantized_to_x86``         27.7           82
+  (torchao's lowering without inductor code generation)
+inductor + freezing, float32 between the int8 convolutions     17.7-20.4      19.8-25.6
+inductor + freezing under bf16 autocast (int8-mixed-bf16)       14.6-15.7      15.8-16.1
+prepacked bf16 kernels (``--precision bf16``)                  18.5-19.3      15.2-17.5
+=============================================================  =============  =============
+
+Small preset (128x128), same run kind: float32-between 1.6 / 0.62-0.72, mixed 1.5-2.2 /
+0.43-0.55, bf16 1.0-1.1 / 0.42-0.47. With oneDNN capped at AVX512-VNNI
+(``ONEDNN_MAX_CPU_ISA=AVX512_CORE_VNNI``: no AMX, no bf16 kernels, as on a VNNI-only Xeon)
+against the prepacked fp32 kernels that ``int8`` (dynamic) keeps for the encoder: paper 34.8
+vs 101 ms (batch 1) and 48 vs 111 (batch 8), small 1.54 vs 2.13 and 0.78 vs 1.21.
+``simvo bench stream`` has the engine rows on an idle machine (BENCHMARKS.md).
 
 The observers' smallest scale: the x86 config clamps every scale to at least ``2**-12``. The
 untrained (PyTorch-initialised, BatchNorm at its initial statistics) paper encoder's activations
@@ -183,6 +203,9 @@ class StaticInt8Encoder:
         frame_hw: (H, W) the frames must have (the model's input size), or None.
         lower: compile with inductor + freezing (the fast int8 kernels); False runs the reference
             quantize / dequantize graph as it is (for inspection; slow).
+        bf16_activations: compile and run under bfloat16 autocast ("int8-mixed-bf16": the
+            convolutions' outputs, the LeakyReLU and the requantisation in bfloat16 instead of
+            float32; module docstring). Only fast on CPUs with native bf16.
 
     Attributes:
         quantized: the converted reference graph (quantize / dequantize ops, int8 weights).
@@ -190,8 +213,9 @@ class StaticInt8Encoder:
     """
 
     def __init__(self, encoder: nn.Module, frames: torch.Tensor, *, frame_hw: tuple[int, int] | None = None,
-                 lower: bool = True):
+                 lower: bool = True, bf16_activations: bool = False):
         pairs = calibration_pairs(frames, frame_hw)
+        self.bf16_activations = bool(bf16_activations)
         self.calibration_pairs = int(pairs.shape[0])
         self.quantized = quantize_encoder(encoder, pairs)
         self._run: Callable = self.quantized
@@ -204,7 +228,7 @@ class StaticInt8Encoder:
         try:
             with _quiet():
                 run = torch.compile(self.quantized)
-                with inductor_config.patch(freezing=True), torch.inference_mode():
+                with inductor_config.patch(freezing=True), torch.inference_mode(), self._autocast():
                     run(pairs[:1].clone())  # batch 1 (specialised), then one graph for every larger batch
                     run(pairs[:2].clone() if pairs.shape[0] >= 2 else pairs.expand(2, *pairs.shape[1:]).clone())
         except Exception as exc:  # the compiler raises many types (no C++ compiler, unsupported op, ...)
@@ -212,11 +236,14 @@ class StaticInt8Encoder:
                               f"({exc.__class__.__name__}: {str(exc)[:160]})") from None
         return run
 
+    def _autocast(self):
+        return torch.autocast("cpu", dtype=torch.bfloat16) if self.bf16_activations else contextlib.nullcontext()
+
     def __call__(self, pairs: torch.Tensor) -> torch.Tensor:
         import torch._inductor.config as inductor_config
 
         x = pairs.to(torch.float32).contiguous()
-        with inductor_config.patch(freezing=True), torch.inference_mode():
+        with inductor_config.patch(freezing=True), torch.inference_mode(), self._autocast():
             # compiled for inference tensors (the engine's): others would recompile. A recompile (a
             # batch size above 15) keeps the int8 kernels under the freezing flag
             out = self._run(x if x.is_inference() else x.clone())
