@@ -163,3 +163,55 @@ def test_int8_static_head_follows_the_cpu():
     for bad in (dict(precision="bf16", head="int8"), dict(precision="int8-static", head="fp16")):
         with pytest.raises(ConfigError, match="int8-static only"):
             PrecisionConfig(**bad)
+
+
+# ----------------------------------------------------------------------------- simvo stream
+
+
+@pytest.fixture(scope="module")
+def tiny_stream(tmp_path_factory):
+    """A 40-frame Mid-Air trajectory (64 px) and a tiny SelfAttentionVO checkpoint: (trajectory folder, checkpoint)."""
+    from simvo.data.normalization import Normalization
+    from simvo.data.synthetic import write_textured_plane_climate
+    from simvo.training.checkpoints import save_checkpoint
+
+    root = tmp_path_factory.mktemp("int8cli")
+    climate = write_textured_plane_climate(root / "Synth" / "sunny", num_trajectories=1, num_frames=40, size_px=64,
+                                           seed=5)
+    model = tiny_model("selfattention")
+    ckpt = save_checkpoint(root / "tiny.pt", {"model_kind": "selfattention", "preset": model.preset.to_dict(),
+                                              "model_state": model.state_dict(),
+                                              "normalization": Normalization.identity().to_dict(), "epoch": 0})
+    return climate / "trajectory_0000", ckpt
+
+
+CLI = ["--window", "10", "--overlap", "4", "--threads", "1", "--stats-interval", "0", "--precision", "int8-static"]
+
+
+def test_cli_int8_static_without_torchao_is_one_line(tmp_path, tiny_stream, capsys, monkeypatch):
+    from simvo.cli import main
+
+    traj, ckpt = tiny_stream
+    monkeypatch.setitem(sys.modules, "torchao", None)
+    out = tmp_path / "poses.jsonl"
+    assert main(["stream", str(traj), "--checkpoint", str(ckpt), "--out", str(out), *CLI]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "int8-static: torchao is not installed" in err, err
+    assert not out.exists()
+
+
+@needs_torchao
+@pytest.mark.slow
+def test_cli_streams_every_pose_with_int8_static(tmp_path, tiny_stream, capsys):
+    """simvo stream --precision int8-static: calibrates on the first window, says so, writes every final pose."""
+    import json
+
+    from simvo.cli import main
+
+    traj, ckpt = tiny_stream
+    out = tmp_path / "poses.jsonl"
+    assert main(["stream", str(traj), "--checkpoint", str(ckpt), "--out", str(out), *CLI]) == 0
+    err = capsys.readouterr().err
+    assert "int8-static" in err and "first window" in err
+    finals = [r for r in map(json.loads, out.read_text().splitlines()) if r["final"]]
+    assert [r["index"] for r in finals] == list(range(40))
