@@ -21,8 +21,10 @@ option          what changes                                exact?
 ``int8-static`` encoder convolutions statically quantised  no: int8 weights per output
                 (PT2E, ``X86InductorQuantizer``, calibrated channel, uint8 activations per
                 on frames: :mod:`.static_int8`), compiled   tensor; features 1-5 % off fp32
-                by inductor; head as ``bf16`` where the
-                CPU has native bfloat16, else as ``int8``
+                by inductor; where the CPU has native       (trained CI encoder), 2.5 %
+                bfloat16 bf16 between the convolutions and  (untrained paper encoder)
+                the head as ``bf16``, else fp32 between
+                them and the head as ``int8``
                 (:meth:`PrecisionConfig.head_precision`)
 ``auto``        one of the above, chosen for the device     as the one chosen
                 (:func:`auto_precision`)
@@ -44,9 +46,16 @@ timing at start-up on a shared machine would make the pick depend on the neighbo
   frames/s at pair batch 1 against 12.8 for fp32 and 14.1 for int8 (batch 8), small preset 1,171
   against 735 (fp32) and 800 (int8) at batch 8; t_rel changed by 0.008 % (paper) and 0.10 %
   (small), inside the bench's 2 % rule.
+  ``int8-static`` is not picked there: BENCHMARKS.md.
 * CPU with int8 dot products (``avx512_vnni``, ``avx_vnni`` or ``amx_int8``) but no native
-  bf16: ``int8``, faster than fp32 on the same Xeon (1.2x paper, 1.1x small at batch 8) with
-  t_rel changes of 0.014 % and 0.007 %.
+  bf16: ``int8-static`` where torchao is installed, else ``int8``. ``int8`` keeps the fp32
+  encoder and was faster than fp32 on the same Xeon (1.2x paper, 1.1x small at batch 8) with
+  t_rel changes of 0.014 % and 0.007 %. With oneDNN capped at AVX512-VNNI on that Xeon (no AMX,
+  no bf16: a VNNI-only CPU's kernels) the static int8 encoder took 34.8 ms per pair against the
+  fp32 encoder's 101 (paper, batch 1; 48 vs 111 at batch 8; small 1.54 vs 2.13 and 0.78 vs
+  1.21; one thread, loaded machine: :mod:`.static_int8`), and ``int8-static/int8-head`` (the
+  engine that runs there) stayed inside the 2 % t_rel rule in ``simvo bench stream``. Its cost:
+  a stream calibrated on its first window waits 10-30 s for the quantisation once.
 * any other CPU (AVX2 only): ``fp32``. bf16 is emulated there, tens of times slower than fp32;
   int8 gained only 8 % on an AVX2-only AMD EPYC before the fp32 path got its prepacked kernels,
   not measured since, too little to give up an exact result by default.
@@ -54,8 +63,7 @@ timing at start-up on a shared machine would make the pick depend on the neighbo
 ``int8-static`` needs ``torchao`` (``pip install 'simvo[int8]'``) and calibration frames: given
 to the engine (``StreamingEngine(calibration_frames=...)``, e.g. frames of a rendered flight), or
 else the stream's own first window (the first ``window`` frames: their poses wait for the
-quantisation and compilation, 10-30 s, and ``--emit provisional`` starts after them). ``auto``
-does not pick it (measurements in :mod:`.static_int8` and BENCHMARKS.md).
+quantisation and compilation, 10-30 s, and ``--emit provisional`` starts after them).
 """
 
 from __future__ import annotations
