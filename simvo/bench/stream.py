@@ -203,9 +203,12 @@ def _precision(label: str):
 
 
 def _label(cfg) -> str:
-    """A row's precision: the config, and for int8-static the head it runs."""
-    text = cfg.describe()
-    return text + (f" (head {cfg.head_precision()})" if cfg.precision == "int8-static" and not cfg.head else "")
+    """A row's precision: the config, for int8-static with the head it runs (``int8-static/bf16-head``)."""
+    import dataclasses
+
+    if cfg.precision == "int8-static" and not cfg.head:
+        cfg = dataclasses.replace(cfg, head=cfg.head_precision())
+    return cfg.describe()
 
 
 def _probes(model, frames, preset: str, bf16_ok: bool, single_thread: bool) -> list:

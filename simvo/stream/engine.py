@@ -347,7 +347,8 @@ class StreamingEngine(WindowedStream):
         self._frame_dtype = self.precision.compute_dtype()
         self._pair_buffer: torch.Tensor | None = None  # (1, 6, H, W): the single pair, reused
         self.head_model = self._head(model)
-        self._project_fn = prepare_projection(self.head_model.rnn.input_projection, self.precision.head_config())
+        self._project_fn = prepare_projection(self.head_model.rnn.input_projection,
+                                              self.precision.head_config(self.device))
         self._frames: dict[int, torch.Tensor] = {}   # frames still needed to form a pair
         self._pending: list[int] = []                # pairs (by first frame) not encoded yet
         self._features: dict[int, torch.Tensor] = {}  # pair -> (D,) encoder features, not projected yet
