@@ -44,6 +44,15 @@
   int8; ``int8-static/int8-head`` is the same encoder with the dynamic int8 head, what ``auto``
   runs on CPUs with VNNI but no native bf16 (accuracy; its speed there is the int8 head's plus
   the static encoder's).
+  Outside this run (``simvo/stream/static_int8.py`` has the set-up): with oneDNN capped at
+  AVX512-VNNI (``ONEDNN_MAX_CPU_ISA=AVX512_CORE_VNNI``: a VNNI-only CPU's kernels) the static
+  int8 encoder took 34.8 ms per pair against the fp32 encoder's 101 (paper, batch 1; 48 vs 111
+  at batch 8; small 1.54 vs 2.13 and 0.78 vs 1.21), which is why ``auto`` picks it on CPUs
+  with VNNI but no native bf16. With the trained CI checkpoint (``model/ci/selfattention_small.pt``)
+  on the 8 rendered test flights of ``model/ci/recipe_v2.yaml`` (default stream settings), mean
+  t_rel changed by -0.90 % (int8-static, bf16 head), -0.63 % (int8 head), -0.33 % (bf16) and
+  -0.02 % (int8) against fp32's 59.6 %; per flight by -2.3 .. +0.1 %, -2.4 .. +3.4 %, -2.3 .. +0.1 %
+  and -0.5 .. +3.1 %.
 * bf16 rows run only where the CPU has native bf16 (``avx512_bf16`` / ``amx_bf16``); elsewhere
   oneDNN emulates it tens of times slower than fp32.
 * paper preset on the first 120 frames (6 windows after the first); quick mode: 60 frames (two
@@ -398,6 +407,10 @@ def preamble() -> str:
     return "\n".join(_HEADER) + "\n" if _HEADER else ""
 
 
+def _pct(v) -> str:
+    return f"{v:.2g} %" if isinstance(v, float) else str(v)
+
+
 def summarize(rows: list[dict]) -> str:
     """Markdown lines: the targets of the issue checked on this run's ratios."""
     lines = []
@@ -420,6 +433,13 @@ def summarize(rows: list[dict]) -> str:
                 if preset == "paper":
                     part += f": {'meets' if best['fps'] >= TARGET_FPS else 'misses'} {TARGET_FPS:g} fps"
                 lines.append(f"- {preset}, {threads} thread(s): {part}.")
+            for r in (r for r in rs if r["precision"].startswith("int8-static")):
+                rival = "bf16" if any(x["precision"] == "bf16" for x in rs) else "fp32"
+                other = [x for x in rs if x["precision"] == rival and x["pair_batch"] == r["pair_batch"]]
+                vs = f"{r['fps'] / other[0]['fps']:.2f}x {rival}'s fps at the same pair batch, " if other else ""
+                lines.append(f"- {preset}, {threads} thread(s), {r['precision']} (pair batch {r['pair_batch']}): "
+                             f"{vs}t_rel change {_pct(r['t_rel_change_%'])}, features {_pct(r['feature_err_%'])} "
+                             "off fp32.")
             low = [r for r in rs if isinstance(r["of_ceiling"], float) and r["of_ceiling"] < 0.8]
             if low:
                 lines.append(f"- {preset}, {threads} thread(s): below 0.8 of the ceiling: "
