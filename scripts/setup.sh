@@ -43,7 +43,7 @@ echo "setup: installing simvo and its dependencies"
 # Optional: torchao for `--precision int8-static` (PT2E static int8). Set-up goes on without it;
 # its tests then skip and say why.
 if "${PIP[@]}" install -e ".[int8]"; then
-  echo "setup: installed the int8 extra ($(.venv/bin/python -c 'import importlib.metadata as m; print("torchao", m.version("torchao"))'))"
+  echo "setup: installed the int8 extra (torchao $(.venv/bin/python -c 'import importlib.metadata as m; print(m.version("torchao"))' 2>/dev/null || echo '?'))"
 else
   echo "setup: warning: the int8 extra (torchao) did not install: --precision int8-static and its tests are unavailable"
 fi

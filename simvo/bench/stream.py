@@ -49,7 +49,8 @@
   int8 encoder took 34.8 ms per pair against the fp32 encoder's 101 (paper, batch 1; 48 vs 111
   at batch 8; small 1.54 vs 2.13 and 0.78 vs 1.21), which is why ``auto`` picks it on CPUs
   with VNNI but no native bf16. With the trained CI checkpoint (``model/ci/selfattention_small.pt``)
-  on the 8 rendered test flights of ``model/ci/recipe_v2.yaml`` (default stream settings), mean
+  on the 8 rendered test flights of ``model/ci/recipe_v2.yaml`` (half of them stop-and-go flights
+  it was not trained for; calibrated on each flight's first window, window 30 / overlap 15), mean
   t_rel changed by -0.90 % (int8-static, bf16 head), -0.63 % (int8 head), -0.33 % (bf16) and
   -0.02 % (int8) against fp32's 59.6 %; per flight by -2.3 .. +0.1 %, -2.4 .. +3.4 %, -2.3 .. +0.1 %
   and -0.5 .. +3.1 %.

@@ -20,6 +20,7 @@ import importlib
 _EXPORTS = {
     "FramePose": "engine", "ProjectedLSTM": "engine", "RecomputeEngine": "engine", "StreamingEngine": "engine",
     "emission_note": "engine", "PRECISIONS": "precision", "PrecisionConfig": "precision",
+    "StaticInt8Encoder": "static_int8",
     "open_source": "sources", "open_pose_sink": "sinks", "run_stream": "runner",
 }
 __all__ = sorted(_EXPORTS)
