@@ -47,11 +47,14 @@ The observers' smallest scale: the x86 config clamps every scale to at least ``2
 untrained (PyTorch-initialised, BatchNorm at its initial statistics) paper encoder's activations
 shrink ~2.5x per layer, to a std of 6e-5 after conv6_1, below that floor: calibrated with it the
 features were 31 % off fp32 (relative L2 norm; 0.6 % after conv1, doubling per layer from
-conv4_1 on). With the float32 machine epsilon as the floor: 2.5 % (bf16: 0.7 %). Trained
-encoders have larger activations (BatchNorm's statistics): the CI checkpoint's 64 px encoder is
-1.3 % off with either floor.
+conv4_1 on; the 31 % of the one-off trial recorded before this module). With the float32 machine
+epsilon as the floor: 2.5 % (bf16: 0.7 %). Trained encoders have larger activations (BatchNorm's
+statistics): the CI checkpoint's 64 px encoder is 1.4-4.8 % off on the four CI validation
+flights (each calibrated on its first 30 frames, tested on frames 40-80), the same with either
+floor (bf16: 0.4 %). Keeping the first and last convolutions in float32 reduced that only to
+1.2-3.7 %, so all nine are quantised.
 
-torchao (``pip install 'simvo[int8]'``) holds PT2E since torch 2.10; without it
+In torch 2.13 PT2E lives in torchao (``pip install 'simvo[int8]'``); without it
 :func:`require_torchao` raises one :class:`~simvo.errors.ConfigError`.
 """
 
