@@ -435,8 +435,10 @@ def summarize(rows: list[dict]) -> str:
                     part += f": {'meets' if best['fps'] >= TARGET_FPS else 'misses'} {TARGET_FPS:g} fps"
                 lines.append(f"- {preset}, {threads} thread(s): {part}.")
             for r in (r for r in rs if r["precision"].startswith("int8-static")):
-                rival = "bf16" if any(x["precision"] == "bf16" for x in rs) else "fp32"
-                other = [x for x in rs if x["precision"] == rival and x["pair_batch"] == r["pair_batch"]]
+                # bf16's row is "auto (bf16)" where auto picks it
+                rival = "bf16" if any(x["precision"] in ("bf16", "auto (bf16)") for x in rs) else "fp32"
+                other = [x for x in rs if x["precision"] in (rival, f"auto ({rival})")
+                         and x["pair_batch"] == r["pair_batch"]]
                 vs = f"{r['fps'] / other[0]['fps']:.2f}x {rival}'s fps at the same pair batch, " if other else ""
                 lines.append(f"- {preset}, {threads} thread(s), {r['precision']} (pair batch {r['pair_batch']}): "
                              f"{vs}t_rel change {_pct(r['t_rel_change_%'])}, features {_pct(r['feature_err_%'])} "

@@ -46,16 +46,21 @@ timing at start-up on a shared machine would make the pick depend on the neighbo
   frames/s at pair batch 1 against 12.8 for fp32 and 14.1 for int8 (batch 8), small preset 1,171
   against 735 (fp32) and 800 (int8) at batch 8; t_rel changed by 0.008 % (paper) and 0.10 %
   (small), inside the bench's 2 % rule.
-  ``int8-static`` is not picked there: BENCHMARKS.md.
+  ``int8-static`` is not picked there: in one ``simvo bench stream`` run (BENCHMARKS.md, 2
+  threads, load 1-3.8) it ran at 0.62x bf16's frames/s at pair batch 1 and 0.87x at batch 8
+  (paper; small 0.35x and 0.68x), with t_rel changes as small (paper 0.008 %, small 0.085 %)
+  but features 2.6-2.8 % off fp32 against bf16's 0.7 %.
 * CPU with int8 dot products (``avx512_vnni``, ``avx_vnni`` or ``amx_int8``) but no native
   bf16: ``int8-static`` where torchao is installed, else ``int8``. ``int8`` keeps the fp32
   encoder and was faster than fp32 on the same Xeon (1.2x paper, 1.1x small at batch 8) with
   t_rel changes of 0.014 % and 0.007 %. With oneDNN capped at AVX512-VNNI on that Xeon (no AMX,
   no bf16: a VNNI-only CPU's kernels) the static int8 encoder took 34.8 ms per pair against the
   fp32 encoder's 101 (paper, batch 1; 48 vs 111 at batch 8; small 1.54 vs 2.13 and 0.78 vs
-  1.21; one thread, loaded machine: :mod:`.static_int8`), and ``int8-static/int8-head`` (the
-  engine that runs there) stayed inside the 2 % t_rel rule in ``simvo bench stream``. Its cost:
-  a stream calibrated on its first window waits 10-30 s for the quantisation once.
+  1.21; one thread, loaded machine: :mod:`.static_int8`). In the bench run on the AMX Xeon
+  ``int8-static/int8-head`` (what runs there) reached 2.1x ``int8``'s frames/s for the paper
+  preset at pair batch 8 (23.1 vs 11.1) but only 0.61x for the small preset (49.9 vs 81.9, two
+  threads on a loaded machine), t_rel within 0.02 % of fp32. Not measured on a real VNNI-only
+  CPU. Its cost: a stream calibrated on its first window waits 10-30 s for the quantisation once.
 * any other CPU (AVX2 only): ``fp32``. bf16 is emulated there, tens of times slower than fp32;
   int8 gained only 8 % on an AVX2-only AMD EPYC before the fp32 path got its prepacked kernels,
   not measured since, too little to give up an exact result by default.
