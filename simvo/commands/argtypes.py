@@ -70,6 +70,17 @@ def seed(text: str) -> int:
     return nonnegative_int(text)
 
 
+def seed_list(text: str) -> tuple[int, ...]:
+    """Comma-separated seeds (``0,1,2``): one or more whole numbers >= 0."""
+    try:
+        seeds = tuple(int(v) for v in text.replace(" ", "").split(",") if v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be whole numbers >= 0, got {text!r}")
+    return seeds
+
+
 class _DeprecatedAlias(argparse.Action):
     """An old spelling of an option: stores like the new one and says once, on stderr, to use that."""
 

@@ -3,8 +3,8 @@ fine-tune on the recordings plus the recipe's data, repeat; keep the best round)
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_float, positive_int, probability
-from simvo.commands.fly import _seeds
+from simvo.commands.argtypes import (nonnegative_float, nonnegative_int, positive_float, positive_int, probability,
+                                     seed_list)
 
 NAME = "dagger"
 HELP = ("closed-loop fine-tuning (DAgger-style): fly the mission suite on the model, record the flights, "
@@ -28,7 +28,7 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default="runs/dagger", help="run folder (rounds, recordings, summary, best.pt)")
     p.add_argument("--rounds", type=positive_int, default=3, help="fine-tuning rounds")
     p.add_argument("--missions", default=None, help="comma-separated suite missions (default: all)")
-    p.add_argument("--seeds", type=_seeds, default=(0, 1, 2), help="seeds of the jittered starts (every round)")
+    p.add_argument("--seeds", type=seed_list, default=(0, 1, 2), help="seeds of the jittered starts (every round)")
     p.add_argument("--jitter", type=nonnegative_float, default=0.5,
                    help="true start displaced up to this many metres per axis, unknown to the drone")
     p.add_argument("--resolution", type=positive_int, default=128, help="onboard camera size in pixels")

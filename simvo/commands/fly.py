@@ -3,23 +3,11 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_int
+from simvo.commands.argtypes import nonnegative_float, nonnegative_int, positive_int, seed_list
 
 NAME = "fly"
 HELP = ("fly a mission (flights/missions/) with VO as the only navigation source; report success and errors "
         "(--suite: every mission from several jittered starts, a success table)")
-
-
-def _seeds(text: str) -> tuple[int, ...]:
-    import argparse
-
-    try:
-        seeds = tuple(int(v) for v in text.replace(" ", "").split(",") if v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
-    if not seeds or any(s < 0 for s in seeds):
-        raise argparse.ArgumentTypeError(f"seeds must be whole numbers >= 0, got {text!r}")
-    return seeds
 
 
 def add_arguments(p) -> None:
@@ -38,7 +26,7 @@ def add_arguments(p) -> None:
                         "(default 0, or 0.5 with --suite)")
     p.add_argument("--suite", action="store_true", help="fly every mission of flights/missions/ (or --missions)")
     p.add_argument("--missions", default=None, help="with --suite: comma-separated mission names")
-    p.add_argument("--seeds", type=_seeds, default=(0, 1, 2), help="with --suite: seeds of the starts (default 0,1,2)")
+    p.add_argument("--seeds", type=seed_list, default=(0, 1, 2), help="with --suite: seeds of the starts (default 0,1,2)")
     p.add_argument("--out", default="fly_out", help="folder for report.json and path.png (suite: suite.json, suite.md)")
     p.add_argument("--record", default=None, help="also write the flown episodes as Mid-Air trajectories under DIR")
     p.add_argument("--record-depth", action="store_true",
