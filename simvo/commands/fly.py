@@ -50,8 +50,8 @@ def _run_suite(args) -> int:
                               resolution_px=args.resolution, record_dir=args.record,
                               record_depth=args.record_depth)
     out = Path(args.out)
-    table = write_suite(out, rows, reports, nav_source=args.nav_source, checkpoint=args.checkpoint, seeds=args.seeds,
-                        start_jitter_m=jitter, resolution_px=args.resolution)
+    table, _ = write_suite(out, rows, reports, nav_source=args.nav_source, checkpoint=args.checkpoint, seeds=args.seeds,
+                           start_jitter_m=jitter, resolution_px=args.resolution)
     print(table, end="")
     print(f"wrote {out / 'suite.json'} and {out / 'suite.md'}")
     return 0 if all(r.successes == r.runs for r in rows) else 1

@@ -129,7 +129,7 @@ def _round_model(cfg: DaggerConfig, k: int) -> Path:
 
 def _fly_round(cfg: DaggerConfig, k: int, model: Path) -> dict:
     """Suite flights of model k (recorded), or the stored ``suite.json`` of a finished round."""
-    from simvo.jobs.fly import fly_suite, suite_document, write_suite
+    from simvo.jobs.fly import fly_suite, write_suite
 
     suite_dir = cfg.out / f"round_{k}" / "suite"
     done = cfg.out / "recordings" / f"round_{k}"
@@ -148,10 +148,9 @@ def _fly_round(cfg: DaggerConfig, k: int, model: Path) -> dict:
     for r in reports:  # the reports name where each flight now lies
         if r.recorded:
             r.recorded = str(done / Path(r.recorded).relative_to(partial))
-    write_suite(suite_dir, rows, reports, nav_source="vo", checkpoint=str(model), seeds=cfg.seeds,
-                start_jitter_m=cfg.start_jitter_m, resolution_px=cfg.resolution_px)
-    return suite_document(rows, reports, nav_source="vo", checkpoint=str(model), seeds=cfg.seeds,
-                          start_jitter_m=cfg.start_jitter_m, resolution_px=cfg.resolution_px)
+    _, doc = write_suite(suite_dir, rows, reports, nav_source="vo", checkpoint=str(model), seeds=cfg.seeds,
+                         start_jitter_m=cfg.start_jitter_m, resolution_px=cfg.resolution_px)
+    return doc
 
 
 def _recorded_roots(cfg: DaggerConfig, upto: int) -> list[Path]:

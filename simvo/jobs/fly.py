@@ -305,9 +305,10 @@ def suite_document(rows: Sequence[SuiteRow], reports: Sequence[FlightReport], *,
 
 
 def write_suite(out, rows: Sequence[SuiteRow], reports: Sequence[FlightReport], *, nav_source: str,
-                checkpoint: str | None, seeds: Sequence[int], start_jitter_m: float, resolution_px: int) -> str:
+                checkpoint: str | None, seeds: Sequence[int], start_jitter_m: float,
+                resolution_px: int) -> tuple[str, dict]:
     """Write ``out/suite.json`` (:func:`suite_document`) and ``out/suite.md`` (:func:`suite_table_md`),
-    each atomically; returns the Markdown table."""
+    each atomically; returns (the Markdown table, the document)."""
     import json
 
     from simvo.io.atomic import atomic_write_text
@@ -319,4 +320,4 @@ def write_suite(out, rows: Sequence[SuiteRow], reports: Sequence[FlightReport], 
     table = suite_table_md(rows, nav_source=nav_source, seeds=seeds, start_jitter_m=start_jitter_m)
     atomic_write_text(out / "suite.json", json.dumps(doc, indent=2) + "\n")
     atomic_write_text(out / "suite.md", table)
-    return table
+    return table, doc
