@@ -430,3 +430,30 @@ def test_recorded_depth_gives_the_flow_a_mission_flies_in(tmp_path):
     high = mission_flow("high_survey", resolution_px=32, input_width_px=128)
     assert low["num_pairs"] > 100 and high["num_pairs"] > 100
     assert low["translation_median_px"] > 2.0 * high["translation_median_px"] > 0.0
+
+
+@pytest.mark.slow
+def test_fly_suite_cli_writes_the_table_with_each_missions_flow(tmp_path, capsys):
+    """`simvo fly --suite --flow`: suite.json and suite.md with the mission's flow figures (from its ground-truth
+    flight with depth); --flow without --suite and --record-depth without --record are one clear error each."""
+    import json
+
+    from simvo.cli import main as cli_main
+
+    out = tmp_path / "suite"
+    assert cli_main(["fly", "--suite", "--missions", "low_straight", "--seeds", "0", "--nav", "groundtruth",
+                     "--resolution", "32", "--flow", "--quiet", "--out", str(out)]) == 0
+    doc = json.loads((out / "suite.json").read_text())
+    row = doc["missions"][0]
+    assert row["mission"] == "low_straight" and row["successes"] == 1 and doc["seeds"] == [0]
+    from simvo.jobs.fly import mission_flow
+
+    flow = mission_flow("low_straight", resolution_px=32)  # the same deterministic ground-truth flight
+    assert row["flow_median_px"] == pytest.approx(flow["median_px"], rel=1e-9) and flow["median_px"] > 0
+    assert row["flow_translation_median_px"] == pytest.approx(flow["translation_median_px"], rel=1e-9)
+    md = (out / "suite.md").read_text()
+    assert "| flow (px) | translation flow (px) |" in md
+    assert f"| {row['flow_median_px']:.2f} | {row['flow_translation_median_px']:.2f} |" in md
+    assert md in capsys.readouterr().out
+    assert cli_main(["fly", "--flow"]) == 2 and "--flow is a --suite option" in capsys.readouterr().err
+    assert cli_main(["fly", "--record-depth"]) == 2 and "--record-depth needs --record" in capsys.readouterr().err
