@@ -191,6 +191,10 @@ class VONavEnv(gym.Env):
         #: views written by :meth:`write_recording`: the onboard colour, and depth when asked (for
         #: measuring the optical flow of the flight: ``simvo stats --flow``)
         self.record_views = ("color_left", "depth") if record_depth else ("color_left",)
+        if record_depth:
+            from simvo.sim.cameras import FOV_DEG
+
+            self._K_depth = geo.intrinsics_from_fov(resolution_px, resolution_px, FOV_DEG)  # range from z-depth
         self.render_mode = render_mode
         self._noisy = (noisy_trans_frac, noisy_rot_rad)
         self._vo = (vo_window, vo_overlap, vo_precision)
@@ -234,10 +238,8 @@ class VONavEnv(gym.Env):
         view = self.renderer.render(self.sim.data, "color_left", color=True, depth=want_depth)
         if want_depth:
             from simvo.sensors.camera import range_from_zdepth
-            from simvo.sim.cameras import FOV_DEG
 
-            K = geo.intrinsics_from_fov(self.resolution_px, self.resolution_px, FOV_DEG)
-            self._depth_log.append(range_from_zdepth(view.depth_m, K).astype(np.float32))
+            self._depth_log.append(range_from_zdepth(view.depth_m, self._K_depth).astype(np.float32))
         return view.color_rgb
 
     def _true_T_world_cam(self) -> np.ndarray:

@@ -190,17 +190,12 @@ def _model_of(cfg: DaggerConfig, k: int, init: Path) -> tuple[str, str]:
 
     doc = read_checkpoint(init)
     target = cfg.out / f"round_{k + 1}" / "preset.yaml"
-    text = yaml.safe_dump(load_preset_dict(doc["preset"]), sort_keys=False)
+    text = yaml.safe_dump(dict(doc["preset"]), sort_keys=False)  # ModelPreset.to_dict(): plain values
     if not target.is_file() or target.read_text(encoding="utf-8") != text:
         target.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(target, text)
     load_preset(target)  # the checkpoint's preset must be one this simvo builds
     return str(doc["model_kind"]), str(target)
-
-
-def load_preset_dict(entry: dict) -> dict:
-    """A checkpoint's preset entry as plain YAML-safe values."""
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dict(entry).items()}
 
 
 def _round_result(k: int, model: Path, doc: dict, recordings: Path, val_loss: float | None) -> RoundResult:
