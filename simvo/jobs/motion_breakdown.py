@@ -34,7 +34,11 @@ def primitive_labels(climate_dir: Path, name: str, num_frames: int, _cache: dict
     from simvo.sim.planner import plan_reference
     from simvo.sim.scene import build_scene
 
-    dataset, flights = midair.read_settings(climate_dir)
+    cache = {} if _cache is None else _cache  # scenes and climate settings, shared over calls
+    key = ("settings", str(climate_dir))
+    if key not in cache:
+        cache[key] = midair.read_settings(climate_dir)
+    dataset, flights = cache[key]
     flight = flights.get(name)
     if not flight or "flight" not in flight:
         return None
@@ -47,7 +51,6 @@ def primitive_labels(climate_dir: Path, name: str, num_frames: int, _cache: dict
     if flight.get("flight_spec_sha256") and flight_spec_digest(flight["flight"]) != flight["flight_spec_sha256"]:
         raise ConfigError(f"{climate_dir}/{name}: flight {flight['flight']!r} changed since it was rendered "
                           "(spec digest differs): its primitives cannot be planned again")
-    cache = {} if _cache is None else _cache
     scene_name = (dataset or {}).get("scene") or spec.scene
     if scene_name not in cache:
         cache[scene_name] = build_scene(scene_name, render_size=(16, 16))
