@@ -70,3 +70,25 @@ def test_labels_of_a_rendered_motion_flight_match_its_motion(tmp_path):
     for k in legs:
         assert rows[k]["true_trans_m"] > 0.03, (k, rows[k]["true_trans_m"])
     assert primitive_labels(climate, "trajectory_9999", len(T)) is None  # nothing recorded for it
+
+    # the command over an evaluation folder: an estimator equal to the truth, one that reports standstill
+    import json
+
+    from simvo.io.poses import write_kitti_poses
+    from simvo.jobs.motion_breakdown import main
+
+    slug = f"{climate.relative_to(tmp_path).as_posix()}/{name}".replace("/", "_")
+    poses = tmp_path / "eval" / "poses" / slug
+    poses.mkdir(parents=True)
+    write_kitti_poses(poses / "groundtruth.kitti.txt", T)
+    write_kitti_poses(poses / "Exact.kitti.txt", T)
+    write_kitti_poses(poses / "Still.kitti.txt", np.repeat(T[:1], len(T), axis=0))
+    out = tmp_path / "breakdown.json"
+    assert main([str(tmp_path / "eval"), str(tmp_path), "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["trajectories"] == [f"{climate.relative_to(tmp_path).as_posix()}/{name}"]
+    exact, still = doc["estimators"]["Exact"]["all"], doc["estimators"]["Still"]["all"]
+    assert exact["pairs"] == len(T) - 1 and max(exact["trans_rmse_m"]) < 1e-6
+    assert exact["trans_corr"][2] == pytest.approx(1.0, abs=1e-6)
+    assert still["pred_trans_m"] == 0.0 and still["trans_corr"] == [None, None, None]
+    assert main([str(tmp_path / "eval"), str(tmp_path / "eval")]) == 2  # no motion flights there: one line
