@@ -46,10 +46,11 @@ timing at start-up on a shared machine would make the pick depend on the neighbo
   frames/s at pair batch 1 against 12.8 for fp32 and 14.1 for int8 (batch 8), small preset 1,171
   against 735 (fp32) and 800 (int8) at batch 8; t_rel changed by 0.008 % (paper) and 0.10 %
   (small), inside the bench's 2 % rule.
-  ``int8-static`` is not picked there: in one ``simvo bench stream`` run (BENCHMARKS.md, 2
-  threads, load 1-3.8) it ran at 0.62x bf16's frames/s at pair batch 1 and 0.87x at batch 8
-  (paper; small 0.35x and 0.68x), with t_rel changes as small (paper 0.008 %, small 0.085 %)
-  but features 2.6-2.8 % off fp32 against bf16's 0.7 %.
+  ``int8-static`` is not picked there: in ``simvo bench stream`` on the idle machine (BENCHMARKS.md,
+  2 threads, load 1.0-1.1) it ran at 0.92x bf16's frames/s at pair batch 1 (a live source) and
+  1.03x at batch 8 (paper; small 0.51x and 0.88x), with t_rel changes as small (paper 0.008 %,
+  small 0.085 %) but features 2.6-2.8 % off fp32 against bf16's 0.7 %, and a stream calibrated
+  on its first window waits for the quantisation once.
 * CPU with int8 dot products (``avx512_vnni``, ``avx_vnni`` or ``amx_int8``) but no native
   bf16: ``int8-static`` where torchao is installed, else ``int8``. ``int8`` keeps the fp32
   encoder and was faster than fp32 on the same Xeon (1.2x paper, 1.1x small at batch 8) with
