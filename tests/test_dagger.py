@@ -81,3 +81,12 @@ def test_bad_options_are_one_clear_error(start, tmp_path):
         DaggerConfig(checkpoint=tmp_path / "missing.pt", data=(data,), val=val, out=tmp_path / "o")
     with pytest.raises(ConfigError, match="rounds"):
         DaggerConfig(checkpoint=ckpt, data=(data,), val=val, out=tmp_path / "o", rounds=0)
+    # recordings without the suite that made them are not replaced (nor flown over)
+    from simvo.jobs.dagger import run_dagger
+
+    theirs = tmp_path / "o" / "recordings" / "round_0"
+    theirs.mkdir(parents=True)
+    (theirs / "keep.txt").write_text("not simvo's")
+    with pytest.raises(ConfigError, match="suite.json does not"):
+        run_dagger(DaggerConfig(checkpoint=ckpt, data=(data,), val=val, out=tmp_path / "o", progress=False))
+    assert (theirs / "keep.txt").read_text() == "not simvo's"

@@ -18,7 +18,8 @@ success (ties: lower nav drift) is exported to ``OUT/best.pt``. Layout:
 
 Resumable: a round whose ``suite.json`` exists is not flown again; a round's recordings are
 written under ``OUT/recordings/.round_K.partial`` and renamed when its suite is complete (an
-interrupted suite is flown again from scratch, its partial recordings removed: simvo wrote them);
+interrupted suite is flown again from scratch, its partial recordings removed: simvo wrote them;
+a ``recordings/round_K`` without its ``suite.json`` is refused, never replaced);
 fine-tuning resumes from its ``last.pt``. Success is judged on the true state (the env's rule);
 nothing of the truth reaches the drone's stack while it flies.
 """
@@ -135,6 +136,9 @@ def _fly_round(cfg: DaggerConfig, k: int, model: Path) -> dict:
     done = cfg.out / "recordings" / f"round_{k}"
     if (suite_dir / "suite.json").is_file() and done.is_dir():
         return json.loads((suite_dir / "suite.json").read_text(encoding="utf-8"))
+    if done.exists():  # recordings without the suite that made them: not replaced (they may not be ours)
+        raise ConfigError(f"{done} exists but {suite_dir / 'suite.json'} does not: remove {done} to fly round {k} "
+                          "again, or use another --out")
     partial = cfg.out / "recordings" / f".round_{k}.partial"
     if partial.exists():  # an interrupted suite of ours: fly it again from scratch
         shutil.rmtree(partial)
@@ -142,8 +146,6 @@ def _fly_round(cfg: DaggerConfig, k: int, model: Path) -> dict:
     rows, reports = fly_suite(cfg.missions, seeds=cfg.seeds, start_jitter_m=cfg.start_jitter_m, nav_source="vo",
                               checkpoint=str(model), show_progress=cfg.progress, resolution_px=cfg.resolution_px,
                               record_dir=str(partial))
-    if done.exists():  # a suite.json lost after the rename: the flights are flown again, the old ones replaced
-        shutil.rmtree(done)
     partial.rename(done)
     for r in reports:  # the reports name where each flight now lies
         if r.recorded:
