@@ -79,6 +79,8 @@ def test_bad_options_are_one_clear_error(start, tmp_path):
 
     with pytest.raises(ConfigError, match="no such file"):
         DaggerConfig(checkpoint=tmp_path / "missing.pt", data=(data,), val=val, out=tmp_path / "o")
+    with pytest.raises(ConfigError, match="--val .*no such folder"):
+        DaggerConfig(checkpoint=ckpt, data=(data,), val=tmp_path / "nowhere", out=tmp_path / "o")
     with pytest.raises(ConfigError, match="rounds"):
         DaggerConfig(checkpoint=ckpt, data=(data,), val=val, out=tmp_path / "o", rounds=0)
     # recordings without the suite that made them are not replaced (nor flown over)

@@ -86,6 +86,9 @@ class DaggerConfig:
             raise ConfigError("--seeds needs at least one seed")
         if not self.checkpoint.is_file():
             raise ConfigError(f"--checkpoint {self.checkpoint}: no such file")
+        for what, root in [*(("--data", d) for d in self.data), ("--val", self.val)]:
+            if not root.is_dir():  # found before the first suite is flown, not after it
+                raise ConfigError(f"{what} {root}: no such folder")
         if not (self.start_jitter_m >= 0 and math.isfinite(self.start_jitter_m)):
             raise ConfigError(f"--jitter must be a finite number >= 0, got {self.start_jitter_m}")
 
