@@ -10,9 +10,9 @@ from simvo.errors import ConfigError
 from simvo.inference import TensorFrames, predict_pose6
 from simvo.stream.engine import StreamingEngine
 from simvo.stream.kernels import flownet_layers, folded_flownet, onednn_kernels
-from simvo.stream.precision import PrecisionConfig, auto_precision, native_bf16
-from simvo.stream.static_int8 import StaticInt8Encoder, calibration_pairs, quantize_encoder, quantized_ops, \
-    torchao_problem
+from simvo.stream.precision import PrecisionConfig, auto_precision, int8_dot_kernels, native_bf16
+from simvo.stream.static_int8 import StaticInt8Encoder, calibration_pairs, int8_static_config, quantize_encoder, \
+    quantized_ops, torchao_problem
 
 from test_stream_engine import frames, stream_all, tiny_model
 
@@ -128,16 +128,52 @@ def rendered_ci_frames(tmp_path_factory):
     return model, torch.stack([meta.normalization.apply_uint8(resize_rgb(read_color(p), w, h)) for p in paths[:120]])
 
 
+def test_int8_dot_kernels_follow_the_cpu_flags_and_onednn_isa_cap():
+    vnni, avx2 = frozenset({"avx2", "avx512_vnni"}), frozenset({"avx2", "fma"})
+    assert int8_dot_kernels(vnni, isa_cap="") and int8_dot_kernels(frozenset({"amx_int8"}), isa_cap="AVX512_CORE_AMX")
+    assert int8_dot_kernels(vnni, isa_cap="avx512_core_vnni")
+    assert not int8_dot_kernels(avx2, isa_cap="")
+    assert not int8_dot_kernels(vnni, isa_cap="AVX2") and not int8_dot_kernels(vnni, isa_cap="avx512_core")
+
+
+@needs_torchao
+def test_int8_static_activations_are_7_bit_without_int8_dot_products():
+    """u8 x s8 without VNNI (vpmaddubsw) saturates a 16-bit pair sum for 8-bit activations: 7-bit there."""
+    assert int8_static_config(reduce_range=True).input_activation.quant_max == 127
+    assert int8_static_config(reduce_range=False).input_activation.quant_max == 255
+    assert int8_static_config().input_activation.quant_max == (255 if int8_dot_kernels() else 127)
+
+
 @needs_torchao
 @pytest.mark.slow
 @pytest.mark.parametrize("bf16_activations", [False, True] if native_bf16() else [False])
 def test_static_int8_features_close_to_fp32_on_rendered_frames(rendered_ci_frames, bf16_activations):
     """The trained CI encoder, calibrated on the flight's first 30 frames, on the 89 pairs after them:
-    features within 6 % of fp32 (relative L2; measured 3.6 % here, float32 or bf16 between the
-    convolutions alike, and 1.4-4.8 % on the four CI validation flights, each calibrated on its own
-    first frames; bf16: 0.4 %), and the inductor-lowered int8 kernels compute the converted graph
-    (measured 0.16 % apart, 0.76 % with bf16 activations)."""
-    model, fr = rendered_ci_frames
+    features within 6 % of fp32 (relative L2; measured 3.6 % on an AMX Xeon, float32 or bf16 between
+    the convolutions alike, and 1.4-4.8 % on the four CI validation flights, each calibrated on its own
+    first frames; bf16: 0.4 %; 4.2 % on an AVX2-only AMD EPYC with its 7-bit activations, where 8-bit
+    ones saturate and were 11 % off), and the inductor-lowered int8 kernels compute the converted graph
+    (measured 0.16 % apart, 0.76 % with bf16 activations; 0.01 % on the EPYC)."""
+    _check_static_int8_features(*rendered_ci_frames, bf16_activations)
+
+
+@needs_torchao
+@pytest.mark.slow
+@pytest.mark.skipif(not int8_dot_kernels(), reason="oneDNN's int8 kernels here have no int8 dot products (an AVX2 "
+                    "CPU or an ISA cap): the test above runs the AVX2 int8 path itself")
+def test_static_int8_features_close_to_fp32_with_onednn_capped_at_avx2():
+    """The same check on this CPU's AVX2 int8 kernels (oneDNN capped at AVX2, as an AVX2-only CPU runs)."""
+    import os
+    import subprocess
+
+    env = {**os.environ, "ONEDNN_MAX_CPU_ISA": "AVX2"}
+    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", __file__, "-k",
+                          "features_close_to_fp32_on_rendered_frames and False"], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert run.returncode == 0 and " passed" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]
+
+
+def _check_static_int8_features(model, fr, bf16_activations):
     enc = StaticInt8Encoder(model.encoder, fr[:30], frame_hw=(64, 64), bf16_activations=bf16_activations)
     assert enc.calibration_pairs == 29
     test = torch.cat([fr[30:-1], fr[31:]], dim=1)

@@ -194,6 +194,21 @@ def native_int8_dot(flags: frozenset[str] | None = None) -> bool:
     return bool({"avx512_vnni", "avx_vnni", "amx_int8"} & (cpu_flags() if flags is None else flags))
 
 
+#: ``ONEDNN_MAX_CPU_ISA`` values (oneDNN's ISA cap) whose kernels have no int8 dot products.
+_ISA_CAPS_WITHOUT_INT8_DOT = frozenset({"SSE41", "AVX", "AVX2", "AVX512_CORE", "AVX512_MIC", "AVX512_MIC_4OPS"})
+
+
+def int8_dot_kernels(flags: frozenset[str] | None = None, isa_cap: str | None = None) -> bool:
+    """True when oneDNN's int8 kernels use int8 dot products here: the CPU has them
+    (:func:`native_int8_dot`) and ``ONEDNN_MAX_CPU_ISA`` (``isa_cap``; default: the environment's)
+    does not cap oneDNN below them (``AVX2`` caps a VNNI CPU to AVX2 kernels)."""
+    import os
+
+    cap = (os.environ.get("ONEDNN_MAX_CPU_ISA") or os.environ.get("DNNL_MAX_CPU_ISA") or "") if isa_cap is None \
+        else isa_cap
+    return native_int8_dot(flags) and cap.strip().upper() not in _ISA_CAPS_WITHOUT_INT8_DOT
+
+
 def auto_precision(device="cpu", *, flags: frozenset[str] | None = None,
                    cuda_bf16: bool | None = None) -> tuple[str, str]:
     """The precision ``auto`` picks on ``device`` and why: ``(precision, reason)`` (module docstring).

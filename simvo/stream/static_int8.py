@@ -116,14 +116,29 @@ def require_torchao() -> None:
         raise ConfigError(f"--precision int8-static: {problem}")
 
 
-def int8_static_config():
-    """The quantisation config (module docstring): x86 default static config, observers' scale floor float32 eps."""
+def int8_static_config(reduce_range: bool | None = None):
+    """The quantisation config (module docstring): x86 default static config, observers' scale floor float32 eps.
+
+    Args:
+        reduce_range: 7-bit activations (uint8 0..127) instead of 8-bit; default: where oneDNN's int8
+            kernels have no int8 dot products (:func:`~simvo.stream.precision.int8_dot_kernels` false:
+            AVX2-only CPUs, or an ISA cap below VNNI). Without VNNI, x86 multiplies u8 x s8 pairs with
+            ``vpmaddubsw``, whose 16-bit sum of two products saturates for 8-bit activations (255 x 127 x 2
+            > 32767); 7-bit activations cannot saturate it (fbgemm's ``reduce_range`` for the same reason).
+            Measured on a 2-core AMD EPYC (AVX2 only), trained CI encoder, 89 rendered pairs: the lowered
+            int8 kernels 11.0 % off fp32 with 8-bit activations against the reference graph's 4.1 %; with
+            7-bit activations 4.17 %, equal to their reference graph (4.17 %).
+    """
+    if reduce_range is None:
+        from simvo.stream.precision import int8_dot_kernels
+
+        reduce_range = not int8_dot_kernels()
     with _quiet():
         from torchao.quantization.pt2e.observer import HistogramObserver, PerChannelMinMaxObserver
         from torchao.quantization.pt2e.quantizer import QuantizationConfig, QuantizationSpec
 
     eps = float(torch.finfo(torch.float32).eps)
-    act = QuantizationSpec(dtype=torch.uint8, quant_min=0, quant_max=255, qscheme=torch.per_tensor_affine,
+    act = QuantizationSpec(dtype=torch.uint8, quant_min=0, quant_max=127 if reduce_range else 255, qscheme=torch.per_tensor_affine,
                            is_dynamic=False, observer_or_fake_quant_ctr=HistogramObserver.with_args(eps=eps))
     weight = QuantizationSpec(dtype=torch.int8, quant_min=-128, quant_max=127, qscheme=torch.per_channel_symmetric,
                               ch_axis=0, is_dynamic=False,
