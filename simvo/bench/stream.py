@@ -212,6 +212,16 @@ def _precision(label: str):
     return PrecisionConfig(name, head=head.removesuffix("-head") or None)
 
 
+def _fp32_key(labels: dict) -> str:
+    """The key of the fp32 engine row at pair batch 1: ``fp32/1``, or ``auto/1`` where ``auto``
+    resolves to fp32 (on a CPU without native bf16 or int8 dot products the explicit fp32 row
+    is skipped as a duplicate of auto's)."""
+    for key, (method, label, batch) in labels.items():
+        if method == "engine" and batch == 1 and label in ("fp32", "auto (fp32)"):
+            return key
+    raise KeyError(f"no fp32 engine row at pair batch 1 among {sorted(labels)}")
+
+
 def _label(cfg) -> str:
     """A row's precision: the config, for int8-static with the head it runs (``int8-static/bf16-head``)."""
     import dataclasses
@@ -364,7 +374,7 @@ def bench_stream(quick: bool = False, presets=("paper", "small"), data: str | Pa
                 probes, results, labels = _run_set(model, frames, preset, quick, bf16_ok, threads)
                 base = results["recompute"]
                 if ref is None:
-                    ref = results["fp32/1"]
+                    ref = results[_fp32_key(labels)]
                     t_ref = _t_rel(T_gt, ref["T"])
                     _NOTES.append(f"{preset}: engine fp32 vs recompute, max |pose difference| over {n} frames: "
                                   f"{np.abs(ref['T'] - base['T']).max():.1e}")
