@@ -102,7 +102,7 @@ def test_collisions_can_be_recorded_instead_of_raised(ci):
     sim = DroneSim(ci.model, raise_on_collision=False)
     sim.reset(DroneState.at_rest([-8.0 - 2.0, -2.0, 1.2]))  # 0.5 m from box_a's west face
     for _ in range(100):
-        sim.step_control(Setpoint.hover([-8.0, -2.0, 1.2]))
+        fly_to(sim, Setpoint.hover([-8.0, -2.0, 1.2]))
     assert sim.collision is not None and sim.collision.scene_geom == "box_a"
     assert sim.collision.scene_class == "obstacle" and 0.0 < sim.collision.time_s < 1.0
 
@@ -132,22 +132,23 @@ def test_drone_sim_holds_and_moves_to_setpoints(ci):
     sim.reset(start)
     assert sim.steps_per_control == 2 and sim.time_s == 0.0
     for _ in range(250):  # one second of hover
-        state = sim.step_control(Setpoint.hover([-14.0, -8.0, 2.0], 0.3))
+        state = fly_to(sim, Setpoint.hover([-14.0, -8.0, 2.0], 0.3))
     assert sim.time_s == pytest.approx(1.0)
     assert np.linalg.norm(state.position_xyz - start.position_xyz) < 0.005
     np.testing.assert_allclose(sim.thrusts_n, sim.drone.hover_thrust_n, atol=0.05)
     for _ in range(750):  # a 1 m step to the west and a 60 deg turn settle within 3 s
-        state = sim.step_control(Setpoint.hover([-14.0, -7.0, 2.0], 1.3))
+        state = fly_to(sim, Setpoint.hover([-14.0, -7.0, 2.0], 1.3))
     assert np.linalg.norm(state.position_xyz - [-14.0, -7.0, 2.0]) < 0.02
     assert abs(yaw_of(state.quat_wxyz) - 1.3) < 0.01
     # same inputs, same outputs
     other = DroneSim(ci.model)
     other.reset(start)
     for _ in range(50):
-        a = other.step_control(Setpoint.hover([-13.0, -8.0, 2.5]))
+        a = fly_to(other, Setpoint.hover([-13.0, -8.0, 2.5]))
     sim.reset(start)
+    sim._test_controller.reset()  # the controller's integral is the flight software's, not the simulator's
     for _ in range(50):
-        b = sim.step_control(Setpoint.hover([-13.0, -8.0, 2.5]))
+        b = fly_to(sim, Setpoint.hover([-13.0, -8.0, 2.5]))
     np.testing.assert_array_equal(a.position_xyz, b.position_xyz)
 
 
@@ -191,3 +192,12 @@ def test_start_state_and_reference_inputs(ci):
     assert rec.position_error_m()[-200:].max() < 0.05  # the controller pulls it back
     with pytest.raises(ConfigError, match="needs a scene"):
         simulate_flight(ci.model, load_flight_spec("random_explore"), seed=0)
+
+
+def fly_to(sim, setpoint, controller=None):
+    """One control period of the cascaded controller on the true state towards ``setpoint``."""
+    from simvo.flight.controller import CascadedController
+
+    if controller is None:
+        controller = sim.__dict__.setdefault("_test_controller", CascadedController(sim.drone, sim.control_rate_hz))
+    return sim.step_thrusts(controller.compute(sim.state, setpoint))

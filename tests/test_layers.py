@@ -16,7 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "simvo"
 #: Layer of each top-level unit of the package (a module or a subpackage), bottom first.
 LAYERS: list[set[str]] = [
     {"geometry", "trajectory", "errors", "config", "resources", "rates"},  # foundation
-    {"io", "sim", "sensors", "models", "metrics", "nav"},  # formats, physics and rendering, sensors, networks
+    {"io", "sim", "sensors", "models", "metrics", "flight"},  # formats, physics and rendering, sensors, networks, flight software
     {"data", "inference", "training", "baselines", "report"},  # datasets, running and training models
     {"stream", "envs"},  # live inference, closed loop
     {"jobs"},  # generate, evaluate, fly, view, regression, study

@@ -420,7 +420,7 @@ def test_flying_into_a_batched_tree_is_a_collision():
     sim = DroneSim(m, raise_on_collision=False)
     sim.reset(DroneState.at_rest([x - 1.5, y, z]))
     for _ in range(250):
-        sim.step_control(Setpoint.hover([x + 1.0, y, z]))
+        fly_to(sim, Setpoint.hover([x + 1.0, y, z]))
         if sim.collision is not None:
             break
     assert sim.collision is not None and sim.collision.scene_geom == m.geom(trunks[k]).name
@@ -630,3 +630,12 @@ def test_levels_of_detail_leave_boxes_as_they_are():
     mujoco.mj_forward(m, data)
     with OffscreenRenderer(m, 64, 64, lod_tolerance_px=None) as full, OffscreenRenderer(m, 64, 64) as lod:
         np.testing.assert_array_equal(lod.render(data, "color_left").color_rgb, full.render(data, "color_left").color_rgb)
+
+
+def fly_to(sim, setpoint, controller=None):
+    """One control period of the cascaded controller on the true state towards ``setpoint``."""
+    from simvo.flight.controller import CascadedController
+
+    if controller is None:
+        controller = sim.__dict__.setdefault("_test_controller", CascadedController(sim.drone, sim.control_rate_hz))
+    return sim.step_thrusts(controller.compute(sim.state, setpoint))

@@ -9,18 +9,15 @@ import numpy as np
 from gymnasium import spaces
 
 from simvo import geometry as geo
-from simvo.envs.navigation import (GroundTruthSource, NavState, NoisySource, SourceInputs, VOSource,
-                                   VOTiltAidedSource, body_pose_from_camera, camera_pose_from_body)
 from simvo.errors import ConfigError, FormatError
-from simvo.nav.onboard import OnboardNavigator
+from simvo.flight.sources import SourceInputs, camera_pose_from_body
 from simvo.rates import MIDAIR_GT_RATE_HZ
 from simvo.sensors.imu import ACCEL_RANGE_MPS2, GYRO_RANGE_RAD_S, OnboardImu
 
+NAV_SOURCES = ("vo", "vo_tilt", "vio", "noisy", "groundtruth")
+
 #: The checkpoint ``nav_source="vo"`` uses when none is given (shipped with simvo).
 DEFAULT_CHECKPOINT = ("ci", "selfattention_small.pt")
-
-OUTCOMES = ("goal", "missed", "crash", "geofence", "time limit")
-
 
 def default_checkpoint() -> Path:
     from simvo.resources import data_dir
@@ -35,20 +32,23 @@ class VONavEnv(gym.Env):
     ``control_rate_hz`` and its forward camera at ``camera_rate_hz``. One env step is one
     camera period, ``dt = 1 / camera_rate_hz``. For every ``nav_source`` but ``groundtruth``
     **no true state reaches the policy or any control loop**: everything the drone flies on
-    comes from its own sensors through the onboard stack (:mod:`simvo.nav`):
+    comes from its own sensors through its flight stack (:class:`simvo.flight.stack.FlightStack`);
+    the env only wires the simulator, the stack and Gymnasium:
 
-    | loop / signal | rate | fed by (``vo``, ``vo_tilt``, ``noisy``) | ``groundtruth`` |
+    | loop / signal | rate | fed by (``vo``, ``vio``, ``noisy``) | ``groundtruth`` |
     |---|---|---|---|
     | IMU (accelerometer, gyroscope) | control | true specific force and body rates + Mid-Air noise model (:class:`~simvo.sensors.imu.OnboardImu`) | same |
-    | attitude estimate | control | Mahony filter on the IMU; heading aided by the nav source's yaw each frame | true attitude |
-    | position, velocity estimate | control | Kalman filter: IMU prediction, nav-source position each frame | true state |
-    | nav source (pose measurement) | camera | ``vo``: VO on the camera frames; ``vo_tilt``: VO yaw/translation + estimated tilt; ``noisy``: simulated odometry (truth + drift) | true pose |
+    | attitude estimate | control | Mahony filter on the IMU; heading: gyroscope, gently corrected by the source's relative rotations (gated) | true attitude |
+    | position, velocity, accel bias | control | Kalman filter (:mod:`simvo.flight.filter`): IMU prediction; each frame the source's *motion* (``vo``, ``noisy``: metric translation since the last frame) or *direction* (``vio``: up-to-scale translation since the keyframe, scale from the IMU), rotated by the estimated attitude, chi-square gated (5 sigma), fused at its frame's time | true state |
+    | nav source | camera | ``vo``/``vo_tilt``: the learned VO on the camera frames, covariance calibrated on validation flights; ``vio``: the classical front end on the frames; ``noisy``: simulated odometry (truth + white noise + a time-driven bias walk); ``fault``: any of them with an injected fault (:mod:`simvo.flight.faults`) | - |
+    | fault detection | camera | rejected measurements for 1 s, or none accepted for the source's silence limit -> hold on the IMU, outcome ``nav fault`` | - |
+    | velocity reference | control | the action, acceleration- and jerk-limited (:mod:`simvo.flight.reference`) | same |
     | position loop (P) | control | estimated position (velocity mode holds the current estimate) | true |
     | velocity loop (PI) | control | estimated velocity | true |
     | attitude loop (P) | control | estimated attitude | true |
     | rate loop (P) | control | gyroscope minus its estimated bias | true rates |
     | observation, waypoint switching | camera | the estimate | true |
-    | reward, success, geofence, crash | camera | **true state** (judging only) | true |
+    | reward, success, geofence, crash, graded figures | camera | **true state** (judging only) | true |
 
     The estimate starts at the mission's *nominal* take-off pose: ``start_jitter_m`` displaces
     the true start and stays unknown to the drone.
@@ -88,20 +88,24 @@ class VONavEnv(gym.Env):
     radius; ``goal`` = ``w_goal`` on success; ``crash`` = ``-w_crash`` on a collision;
     ``geofence`` = ``-w_geofence`` when leaving the scene's flyable box.
 
-    **Episode end**: terminated on arrival (success or miss), a collision or leaving the
-    geofence; truncated at the mission's time limit (``max_steps``). ``step()`` after the end
+    **Episode end**: terminated on arrival (success or miss), a collision, leaving the
+    geofence or a navigation fault (``"nav fault"``: the stack holds on the IMU); truncated at the mission's time limit (``max_steps``). ``step()`` after the end
     raises ``gymnasium.error.ResetNeeded``.
 
     **Info**: ``true_position``, ``true_quat_wxyz``, ``est_position``, ``nav_error_m`` (|estimated
-    - true position|; ``vo_error_m`` is the same), ``est_distance_to_waypoint_m``,
+    - true position|), ``nav_fault`` (the stack's fault reason or None), ``est_distance_to_waypoint_m``,
     ``true_distance_to_waypoint_m``, ``distance_to_goal_m`` (true), ``waypoint_index``,
     ``reward_terms``, ``collision`` (message or None), ``outcome`` (None while flying, else one of
-    :data:`OUTCOMES`), ``is_success``, ``time_s``, ``distance_flown_m`` (true path length).
+    ``goal``, ``missed``, ``crash``, ``geofence``, ``nav fault``, ``time limit``), ``is_success``, ``time_s``, ``distance_flown_m`` (true path length).
 
     **Arguments**: see ``__init__``; ``checkpoint`` defaults to the shipped CI checkpoint.
     ``render_mode="rgb_array"`` returns the last onboard frame; ``render_fps`` is the camera rate.
 
-    **Version history**: v0, the first version.
+    :meth:`graded` gives the graded figures of the flight (time to the first 1 m / 3 m navigation
+    error, fraction of the distance flown within 1 m / 3 m of the planned path, mean NEES per axis).
+
+    **Version history**: v0, the first version (the flight stack's fusion changed within v0:
+    relative motion with covariances and gates instead of composed positions).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -127,6 +131,8 @@ class VONavEnv(gym.Env):
         start_jitter_m: float = 0.0,
         noisy_trans_frac: float = 0.05,
         noisy_rot_rad: float = 0.002,
+        noisy_bias_walk_mps: float = 0.02,
+        fault: str | None = None,
         w_progress: float = 1.0,
         w_time: float = 0.01,
         w_effort: float = 0.001,
@@ -152,8 +158,13 @@ class VONavEnv(gym.Env):
         check_rates(physics_rate_hz, control_rate_hz, int(MIDAIR_GT_RATE_HZ), camera_rate_hz, where="VONav rates")
         if physics_rate_hz % camera_rate_hz or control_rate_hz % camera_rate_hz:
             raise ConfigError("the camera rate must divide the physics and control rates")
-        if nav_source not in ("vo", "vo_tilt", "groundtruth", "noisy"):
-            raise ConfigError(f"nav_source must be vo, vo_tilt, groundtruth or noisy, not {nav_source!r}")
+        if nav_source not in NAV_SOURCES:
+            raise ConfigError(f"nav_source must be one of {', '.join(NAV_SOURCES)}, not {nav_source!r}")
+        from simvo.flight.faults import FaultSpec, parse_fault
+
+        self.fault = None if fault is None else (fault if isinstance(fault, FaultSpec) else parse_fault(fault))
+        if self.fault is not None and nav_source == "groundtruth":
+            raise ConfigError("a fault needs a navigation source the stack fuses (not the privileged groundtruth)")
         if action_mode not in ("velocity", "thrust_rates"):
             raise ConfigError(f"action_mode must be velocity or thrust_rates, not {action_mode!r}")
         if render_mode not in (None, "rgb_array"):
@@ -168,7 +179,11 @@ class VONavEnv(gym.Env):
                                   render_size=(resolution_px, resolution_px))
         self.sim = DroneSim(self.bundle.model, physics_rate_hz=physics_rate_hz, control_rate_hz=control_rate_hz,
                             raise_on_collision=False)
-        self.renderer = OffscreenRenderer(self.bundle.model, resolution_px, resolution_px)
+        # the GL context is made on first use (reset), not here: a context made before a fork is
+        # unusable in the child (Mesa's llvmpipe blocks), and AsyncVectorEnv builds an env in the
+        # parent first
+        self.renderer = None
+        self._renderer_pid = None
         self.resolution_px = int(resolution_px)
         self.physics_rate_hz, self.control_rate_hz, self.camera_rate_hz = physics_rate_hz, control_rate_hz, camera_rate_hz
         self.frame_skip = physics_rate_hz // camera_rate_hz
@@ -196,7 +211,7 @@ class VONavEnv(gym.Env):
 
             self._K_depth = geo.intrinsics_from_fov(resolution_px, resolution_px, FOV_DEG)  # range from z-depth
         self.render_mode = render_mode
-        self._noisy = (noisy_trans_frac, noisy_rot_rad)
+        self._noisy = (noisy_trans_frac, noisy_rot_rad, noisy_bias_walk_mps)
         self._vo = (vo_window, vo_overlap, vo_precision)
         self._frame = None
         self._done = True
@@ -216,26 +231,51 @@ class VONavEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def _make_source(self):
+        from simvo.flight import sources
+
         if self.nav_source == "groundtruth":
-            return GroundTruthSource()
+            return None
         if self.nav_source == "noisy":
-            return NoisySource(*self._noisy)
-        from simvo.envs.navigation import EngineTracker
+            trans, rot, walk = self._noisy
+            src = sources.NoisyOdometrySource(trans, rot, walk)
+        elif self.nav_source == "vio":
+            from simvo.sim.cameras import FOV_DEG
 
-        window, overlap, precision = self._vo
+            from simvo.baselines.classical_vo import ClassicalFrontEnd
 
-        def factory():
-            return EngineTracker(self.checkpoint, window=window, overlap=overlap, precision=precision,
-                                 camera_rate_hz=self.camera_rate_hz)
+            K = geo.intrinsics_from_fov(self.resolution_px, self.resolution_px, FOV_DEG)
+            src = sources.ClassicalVIOSource(lambda: ClassicalFrontEnd(K))
+        else:
+            from simvo.flight.calibration import load_motion_noise
+            from simvo.stream.tracker import EngineTracker
 
-        if self.nav_source == "vo_tilt":
-            return VOTiltAidedSource(factory)
-        return VOSource(factory)
+            window, overlap, precision = self._vo
+
+            def factory():
+                return EngineTracker(self.checkpoint, window=window, overlap=overlap, precision=precision,
+                                             camera_rate_hz=self.camera_rate_hz)
+
+            src = sources.LearnedVOSource(factory, load_motion_noise(self.checkpoint))
+        return self.fault.wrap(src) if self.fault is not None else src
+
+    def _ensure_renderer(self):
+        import os
+
+        from simvo.sim.render import OffscreenRenderer
+
+        if self.renderer is not None and self._renderer_pid != os.getpid():
+            raise ConfigError("this env's GL context was made in another process (the env was used before a fork): "
+                              "make the env in the worker process, e.g. gymnasium's AsyncVectorEnv with env "
+                              "factories, or context='spawn'")
+        if self.renderer is None:
+            self.renderer = OffscreenRenderer(self.bundle.model, self.resolution_px, self.resolution_px)
+            self._renderer_pid = os.getpid()
+        return self.renderer
 
     def _render(self) -> np.ndarray:
         """The onboard colour frame; with ``record_depth`` its range depth is logged beside it."""
         want_depth = "depth" in self.record_views
-        view = self.renderer.render(self.sim.data, "color_left", color=True, depth=want_depth)
+        view = self._ensure_renderer().render(self.sim.data, "color_left", color=True, depth=want_depth)
         if want_depth:
             from simvo.sensors.camera import range_from_zdepth
 
@@ -255,33 +295,21 @@ class VONavEnv(gym.Env):
                                             self.sim.drone.gravity_mps2)
         return self._imu_reading
 
-    def _control_state(self):
-        """The state the controller's loops close on: the onboard estimate (truth only for groundtruth)."""
-        from simvo.sim.drone import DroneState
-
+    def _estimate(self):
+        """The state the drone believes it is in (the true one only for ``groundtruth``)."""
         if self.privileged:
-            return self.sim.state
-        e = self.onboard.estimate()
-        return DroneState(e.position_xyz, e.quat_wxyz, e.velocity_xyz, e.rate_body_rad_s)
-
-    def _nav_state(self) -> NavState:
-        if self.privileged:
-            s = self.sim.state
-            return NavState(s.position_xyz, s.quat_wxyz, s.velocity_xyz)
-        e = self.onboard.estimate()
-        return NavState(e.position_xyz, e.quat_wxyz, e.velocity_xyz)
-
-    def _R_world_body_est(self) -> np.ndarray:
-        return self.sim.state.rotation if self.privileged else self.onboard.ahrs.R_world_body.copy()
+            self.stack.set_true_state(self.sim.state)
+        return self.stack.estimate()
 
     def _source_inputs(self) -> SourceInputs:
-        truth = self._true_T_world_cam() if self.source.needs_truth else None
-        return SourceInputs(self._frame, self._R_world_body_est(), truth)
+        source = self.stack.source
+        truth = self._true_T_world_cam() if source is not None and source.needs_truth else None
+        return SourceInputs(self._t_step * self.dt, self._frame, truth)
 
     def _observation(self) -> dict:
         """The observation: a function of the onboard estimate and the mission alone."""
-        nav = self._nav_state()
-        yaw = geo.yaw_of(geo.quat_to_rotmat(nav.quat_wxyz))
+        nav = self._estimate()
+        yaw = nav.yaw_rad
         rel_world = self.mission.waypoints_xyz[self._wp] - nav.position_xyz
         obs = {
             "position": nav.position_xyz.astype(np.float64),
@@ -297,7 +325,7 @@ class VONavEnv(gym.Env):
         return float(np.linalg.norm(self.sim.state.position_xyz - self.mission.waypoints_xyz[self._wp]))
 
     def _est_distance(self) -> float:
-        return float(np.linalg.norm(self._nav_state().position_xyz - self.mission.waypoints_xyz[self._wp]))
+        return float(np.linalg.norm(self._estimate().position_xyz - self.mission.waypoints_xyz[self._wp]))
 
     def _outside_geofence(self, p: np.ndarray) -> bool:
         return not bool(self.bundle.bounds.contains(p))
@@ -313,7 +341,6 @@ class VONavEnv(gym.Env):
         m = self.mission
         start_true = m.start_xyz + self.np_random.uniform(-1.0, 1.0, 3) * self.start_jitter_m
         self.sim.reset(DroneState.at_rest(start_true, m.start_yaw_rad))
-        self._yaw_sp = m.start_yaw_rad
         self._wp = 0
         self._hold_elapsed_s = 0.0
         self._t_step = 0
@@ -321,13 +348,15 @@ class VONavEnv(gym.Env):
         self._prev_true_pos = self.sim.state.position_xyz.copy()
         self.imu = OnboardImu(self.control_rate_hz, self.np_random)
         f0, _ = self._sample_imu()
-        self.onboard = OnboardNavigator(gravity_mps2=self.sim.drone.gravity_mps2)
-        self.onboard.reset(m.start_xyz, m.start_yaw_rad, f0)  # the nominal start: the jitter is unknown
         self._depth_log: list[np.ndarray] = []
         self._frame = self._render()
-        self.source = self._make_source()
-        T_nominal_cam = camera_pose_from_body(geo.se3_from_rt(geo.rot_z(m.start_yaw_rad), m.start_xyz))
-        self.source.reset(T_nominal_cam, self._source_inputs(), self.np_random)
+        from simvo.flight.stack import FlightStack
+
+        self.stack = FlightStack(self.sim.drone, self.control_rate_hz, self._make_source(), privileged=self.privileged)
+        # the nominal start: the jitter is unknown to the drone
+        self.stack.reset(m.start_xyz, m.start_yaw_rad, f0, self._source_inputs(), self.np_random)
+        self._grades = {"nees": [], "t_1m": None, "t_3m": None, "within_1m": 0.0, "within_3m": 0.0}
+        self._plan_xyz = np.vstack([m.start_xyz[None], m.waypoints_xyz])
         self._prev_dist = self._true_distance()
         self._log = {"gt_pos": [], "gt_quat": [], "frames": [self._frame]}
         self._record_gt()
@@ -340,28 +369,18 @@ class VONavEnv(gym.Env):
         self._log["gt_pos"].append(s.position_xyz.copy())
         self._log["gt_quat"].append(s.quat_wxyz.copy())
 
-    def _setpoint(self, a: np.ndarray, state):
-        from simvo.sim.planner import Setpoint
-
-        yaw = geo.yaw_of(state.rotation)
-        v_world = geo.rot_z(yaw) @ (self.limits[:3] * a[:3])
-        yaw_rate = float(self.limits[3] * a[3])
-        self._yaw_sp += yaw_rate / self.control_rate_hz
-        z = np.zeros(3)
-        return Setpoint(np.array(state.position_xyz, float), v_world, z, z.copy(), float(self._yaw_sp), yaw_rate)
-
     def _control(self, a: np.ndarray) -> None:
-        """One control period's flight software: IMU -> estimators -> controller -> rotor thrusts."""
+        """One control period's flight software: IMU -> flight stack -> rotor thrusts."""
         f, w = self._sample_imu()
-        if not self.privileged:
-            self.onboard.on_imu(f, w, 1.0 / self.control_rate_hz)
-        state = self._control_state()
+        self.stack.on_imu(f, w, 1.0 / self.control_rate_hz)
+        if self.privileged:
+            self.stack.set_true_state(self.sim.state)
         if self.action_mode == "velocity":
-            thrusts = self.sim.controller.compute(state, self._setpoint(a, state))
+            thrusts = self.stack.velocity_thrusts(self.limits[:3] * a[:3], float(self.limits[3] * a[3]))
         else:
             collective = (float(a[0]) + 1.0) * 4.0 * self.sim.drone.hover_thrust_n
-            thrusts = self.sim.controller.thrusts_for_rates(state, collective, self.max_rate_rad_s * a[1:4])
-        self.sim.data.ctrl[self.sim.drone.actuator_ids] = thrusts
+            thrusts = self.stack.rate_thrusts(collective, self.max_rate_rad_s * a[1:4])
+        self.sim.apply_thrusts(thrusts)
 
     def step(self, action):
         if self._done:
@@ -384,9 +403,8 @@ class VONavEnv(gym.Env):
         self._prev_true_pos = p.copy()
         self._frame = self._render()
         self._log["frames"].append(self._frame)
-        T_meas_cam = self.source.update(self._source_inputs())
-        if not self.privileged:
-            self.onboard.on_pose(body_pose_from_camera(T_meas_cam), self.dt)
+        self.stack.on_frame(self._source_inputs())
+        self._grade()
 
         w = self.weights
         terms = {"progress": 0.0, "time": -w["time"], "effort": -w["effort"] * float(a @ a),
@@ -417,6 +435,8 @@ class VONavEnv(gym.Env):
         elif not terminated and self._outside_geofence(p):
             terms["geofence"] = -w["geofence"]
             terminated, outcome = True, "geofence"
+        elif not terminated and self.stack.fault is not None:
+            terminated, outcome = True, "nav fault"  # the stack holds on the IMU: a safe end, no penalty
         truncated = (not terminated) and self._t_step >= self.max_steps
         if truncated:
             outcome = "time limit"
@@ -429,13 +449,46 @@ class VONavEnv(gym.Env):
             info["recorded"] = str(self.write_recording(self.record_dir))
         return self._observation(), float(reward), terminated, truncated, info
 
+    def _grade(self) -> None:
+        """Graded figures of the flight so far (judging: uses the true state): time to the first 1 m
+        and 3 m navigation error, distance flown within 1 m / 3 m of the planned path, NEES."""
+        g = self._grades
+        p = self.sim.state.position_xyz
+        est = self._estimate()
+        err = est.position_xyz - p
+        nav_err = float(np.linalg.norm(err))
+        t = self._t_step * self.dt
+        if g["t_1m"] is None and nav_err >= 1.0:
+            g["t_1m"] = t
+        if g["t_3m"] is None and nav_err >= 3.0:
+            g["t_3m"] = t
+        step = float(np.linalg.norm(p - self._log["gt_pos"][-self.frame_skip // self.steps_per_gt - 1]))
+        dev = _distance_to_polyline(p, self._plan_xyz)
+        g["within_1m"] += step * (dev <= 1.0)
+        g["within_3m"] += step * (dev <= 3.0)
+        if not self.privileged:
+            cov = self.stack.filter.position_cov_m2
+            try:
+                g["nees"].append(float(err @ np.linalg.solve(cov, err)) / 3.0)
+            except np.linalg.LinAlgError:
+                pass
+
+    def graded(self) -> dict:
+        """The graded closed-loop figures of the episode so far (see :meth:`_grade`)."""
+        g = self._grades
+        flown = max(self._distance_flown, 1e-9)
+        return {"time_to_1m_nav_error_s": g["t_1m"], "time_to_3m_nav_error_s": g["t_3m"],
+                "path_within_1m_frac": g["within_1m"] / flown if self._distance_flown > 0 else 1.0,
+                "path_within_3m_frac": g["within_3m"] / flown if self._distance_flown > 0 else 1.0,
+                "mean_nees": float(np.mean(g["nees"])) if g["nees"] else None}
+
     def _info(self, terms: dict, *, collision, outcome) -> dict:
         s = self.sim.state
-        est = self._nav_state().position_xyz
+        est = self._estimate().position_xyz
         nav_error = float(np.linalg.norm(est - s.position_xyz))
         return {
             "true_position": s.position_xyz.copy(), "true_quat_wxyz": s.quat_wxyz.copy(),
-            "est_position": est.copy(), "nav_error_m": nav_error, "vo_error_m": nav_error,
+            "est_position": est.copy(), "nav_error_m": nav_error, "nav_fault": self.stack.fault,
             "est_distance_to_waypoint_m": self._est_distance(), "true_distance_to_waypoint_m": self._true_distance(),
             "distance_to_goal_m": float(np.linalg.norm(s.position_xyz - self.mission.goal_xyz)),
             "waypoint_index": int(self._wp), "reward_terms": dict(terms), "collision": collision,
@@ -514,3 +567,11 @@ class VONavEnv(gym.Env):
         if getattr(self, "renderer", None) is not None:
             self.renderer.close()
             self.renderer = None
+
+
+def _distance_to_polyline(p: np.ndarray, points_xyz: np.ndarray) -> float:
+    """Distance (m) from ``p`` (3,) to the polyline through ``points_xyz`` (N, 3)."""
+    a, b = points_xyz[:-1], points_xyz[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))

@@ -22,13 +22,17 @@ class FlightReport:
     Attributes:
         success: the drone arrived by its estimate and the true position is within the goal radius.
         reason: the env's outcome: "goal", "missed" (arrived by the estimate, not truly), "crash",
-            "geofence" or "time limit".
+            "geofence", "nav fault" (the flight stack stopped trusting its source and held) or "time limit".
         final_true_error_m: true distance from the goal at the end.
         final_nav_error_m: distance between the estimated and the true position at the end.
         distance_flown_m: true path length.
         nav_error_per_distance: final_nav_error_m / distance_flown_m (VO drift per metre).
         time_s: simulated time. steps: env steps. return_: summed reward.
         true_xyz, est_xyz: (T, 3) positions per env step (z-up world).
+        graded: the env's graded figures (:meth:`simvo.envs.vonav_v0.VONavEnv.graded`): time to the
+            first 1 m / 3 m nav error, fraction of the path within 1 m / 3 m of the plan, mean NEES.
+        nav_fault: the stack's fault reason, or None.
+        fault: the injected fault's label, or None.
     """
 
     mission: str
@@ -46,11 +50,15 @@ class FlightReport:
     est_xyz: np.ndarray = field(repr=False)
     waypoints_xyz: np.ndarray = field(repr=False)
     recorded: str | None = None
+    graded: dict = field(default_factory=dict)
+    nav_fault: str | None = None
+    fault: str | None = None
 
     def summary(self) -> dict:
         keys = ("mission", "nav_source", "success", "reason", "final_true_error_m", "final_nav_error_m",
-                "distance_flown_m", "nav_error_per_distance", "time_s", "steps", "return_", "recorded")
-        return {k: getattr(self, k) for k in keys}
+                "distance_flown_m", "nav_error_per_distance", "time_s", "steps", "return_", "recorded",
+                "nav_fault", "fault")
+        return {**{k: getattr(self, k) for k in keys}, **self.graded}
 
 
 def waypoint_policy(obs: dict, *, cruise_speed_mps: float, max_speed_mps: float, max_climb_mps: float,
@@ -102,11 +110,12 @@ def fly_mission(mission: str = "ci_small_hop", *, nav_source: str = "vo", checkp
         flown = info["distance_flown_m"]
         report = FlightReport(
             mission=env.mission.name, nav_source=nav_source, success=bool(info["is_success"]), reason=reason,
-            final_true_error_m=float(info["distance_to_goal_m"]), final_nav_error_m=float(info["vo_error_m"]),
-            distance_flown_m=float(flown), nav_error_per_distance=float(info["vo_error_m"] / max(flown, 1e-9)),
+            final_true_error_m=float(info["distance_to_goal_m"]), final_nav_error_m=float(info["nav_error_m"]),
+            distance_flown_m=float(flown), nav_error_per_distance=float(info["nav_error_m"] / max(flown, 1e-9)),
             time_s=float(info["time_s"]), steps=len(true_xyz) - 1, return_=float(total),
             true_xyz=np.array(true_xyz), est_xyz=np.array(est_xyz), waypoints_xyz=env.mission.waypoints_xyz.copy(),
-            recorded=info.get("recorded"),
+            recorded=info.get("recorded"), graded=env.graded(), nav_fault=info.get("nav_fault"),
+            fault=None if env.fault is None else env.fault.label,
         )
         if rerun_path:
             _log_rerun(report, frames, rerun_path)

@@ -26,7 +26,7 @@ import numpy as np
 
 from simvo import geometry as geo
 from simvo.errors import ConfigError, SimulationError
-from simvo.sim.controller import CascadedController, ControllerGains, start_state_from_setpoint
+from simvo.flight.controller import E_Z, CascadedController, ControllerGains, attitude_from_acceleration
 from simvo.sim.drone import DroneModel, DroneState, drone_from_model
 from simvo.sim.flight_spec import FLIGHT_SPEC_TYPES, check_rates
 from simvo.sim.planner import Reference, Setpoint, plan_reference
@@ -56,26 +56,34 @@ def _geom_name(model: mujoco.MjModel, geom_id: int) -> str:
     return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom_id) or f"geom #{geom_id}"
 
 
+def start_state_from_setpoint(setpoint: Setpoint, gravity_mps2: float = 9.81) -> DroneState:
+    """The state a flight starts in when none is given: on the reference, in the attitude its
+    acceleration and yaw ask for, turning at its yaw rate."""
+    R = attitude_from_acceleration(setpoint.acceleration_xyz, setpoint.yaw_rad, gravity_mps2)
+    w_body = R.T @ (setpoint.yaw_rate_rad_s * E_Z)
+    return DroneState(np.array(setpoint.position_xyz, float), geo.rotmat_to_quat(R),
+                      np.array(setpoint.velocity_xyz, float), w_body)
+
+
 class DroneSim:
-    """Step the quadrotor of a compiled scene under the cascaded controller.
+    """Step the quadrotor of a compiled scene: physics only (the flight software is :mod:`simvo.flight`).
 
     The stepping API for closed-loop use (the Gymnasium env): :meth:`reset` to a state,
-    :meth:`step_control` (one control period towards a setpoint) or :meth:`step_thrusts` (one
-    control period with given rotor thrusts); :attr:`state`, :attr:`time_s`, :attr:`thrusts_n`
-    and :attr:`collision` describe the result. ``model`` and ``data`` are public so a renderer
-    can draw the same MjData.
+    :meth:`apply_thrusts` (the rotor commands, clipped to their range), then :meth:`step_physics`,
+    or :meth:`step_thrusts` (one control period with given thrusts); :attr:`state`,
+    :attr:`time_s`, :attr:`thrusts_n` and :attr:`collision` describe the result. ``model`` and
+    ``data`` are public so a renderer can draw the same MjData.
 
     Args:
         model: a compiled scene (``SceneBundle.model``) or any model including scenes/drone/drone.xml.
             Its ``opt.timestep`` is set to ``1 / physics_rate_hz``.
         physics_rate_hz, control_rate_hz: rates (Hz); the control rate must divide the physics rate.
-        gains: controller gains.
         raise_on_collision: raise :class:`SimulationError` at the first contact with the scene
             (default); otherwise record it in :attr:`collision` and keep simulating.
     """
 
     def __init__(self, model: mujoco.MjModel, *, physics_rate_hz: int = 500, control_rate_hz: int = 250,
-                 gains: ControllerGains | None = None, raise_on_collision: bool = True):
+                 raise_on_collision: bool = True):
         physics_hz, control_hz, _ = check_rates(physics_rate_hz, control_rate_hz, control_rate_hz,
                                                 where="simulation rates")
         self.model = model
@@ -84,7 +92,6 @@ class DroneSim:
         self.drone: DroneModel = drone_from_model(model)
         self.physics_rate_hz, self.control_rate_hz = physics_hz, control_hz
         self.steps_per_control = physics_hz // control_hz
-        self.controller = CascadedController(self.drone, control_hz, gains)
         self.raise_on_collision = raise_on_collision
         self._is_drone_geom = np.zeros(model.ngeom, dtype=bool)
         self._is_drone_geom[self.drone.geom_ids] = True
@@ -110,24 +117,27 @@ class DroneSim:
         return self.data.ctrl[self.drone.actuator_ids].copy()
 
     def reset(self, state: DroneState | None = None) -> DroneState:
-        """Reset time, controller and MjData; start in ``state`` (default: the model's qpos0, at rest)
+        """Reset time and MjData; start in ``state`` (default: the model's qpos0, at rest)
         with every rotor at hover thrust. Returns the state."""
         mujoco.mj_resetData(self.model, self.data)
         if state is not None:
             state.write(self.drone, self.data)
         self.data.ctrl[self.drone.actuator_ids] = self.drone.hover_thrust_n
-        self.controller.reset()
         self._step = 0
         self.collision = None
         mujoco.mj_forward(self.model, self.data)
         return self.state
 
     # ------------------------------------------------------------------ stepping
-    def set_setpoint(self, setpoint: Setpoint) -> np.ndarray:
-        """Run the controller once on the current state and apply its thrusts; returns them (4,) N."""
-        thrusts = self.controller.compute(self.state, setpoint)
-        self.data.ctrl[self.drone.actuator_ids] = thrusts
-        return thrusts
+    def apply_thrusts(self, thrusts_n) -> np.ndarray:
+        """Command the rotors (4,) N, MOTOR_NAMES order, clipped to their range; returns what is applied."""
+        t = np.asarray(thrusts_n, float)
+        if t.shape != (4,) or not np.all(np.isfinite(t)):
+            raise ConfigError(f"thrusts must be 4 finite numbers in newtons, got {thrusts_n!r}")
+        rng = self.drone.thrust_range_n
+        applied = np.clip(t, rng[:, 0], rng[:, 1])
+        self.data.ctrl[self.drone.actuator_ids] = applied
+        return applied
 
     def step_physics(self) -> None:
         """Advance one physics step with the current thrusts, checking contacts and warnings."""
@@ -140,20 +150,9 @@ class DroneSim:
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
             raise SimulationError(f"physics diverged at t = {self.time_s:.3f} s (MuJoCo bad acceleration)")
 
-    def step_control(self, setpoint: Setpoint) -> DroneState:
-        """One control period: controller on the current state, then ``steps_per_control`` physics steps."""
-        self.set_setpoint(setpoint)
-        for _ in range(self.steps_per_control):
-            self.step_physics()
-        return self.state
-
     def step_thrusts(self, thrusts_n) -> DroneState:
         """One control period with given rotor thrusts (4,) N (clipped to the rotors' range)."""
-        t = np.asarray(thrusts_n, float)
-        if t.shape != (4,) or not np.all(np.isfinite(t)):
-            raise ConfigError(f"thrusts must be 4 finite numbers in newtons, got {thrusts_n!r}")
-        rng = self.drone.thrust_range_n
-        self.data.ctrl[self.drone.actuator_ids] = np.clip(t, rng[:, 0], rng[:, 1])
+        self.apply_thrusts(thrusts_n)
         for _ in range(self.steps_per_control):
             self.step_physics()
         return self.state
@@ -274,7 +273,10 @@ def simulate_flight(model, spec_or_reference, *, physics_rate_hz: int | None = N
     physics_hz, control_hz, gt_hz = check_rates(physics_hz, control_hz, gt_hz, where="simulate_flight rates")
     reference = _reference_of(model, spec_or_reference, seed)
 
-    sim = DroneSim(mj_model, physics_rate_hz=physics_hz, control_rate_hz=control_hz, gains=gains)
+    sim = DroneSim(mj_model, physics_rate_hz=physics_hz, control_rate_hz=control_hz)
+    # a planned flight's autopilot flies on the true state: the data-generation flights are not
+    # closed-loop tests (the env's flight stack closes its loops on its own estimate)
+    controller = CascadedController(sim.drone, control_hz, gains)
     first = reference.sample(0.0)
     sim.reset(start_state if start_state is not None else start_state_from_setpoint(first, sim.drone.gravity_mps2))
     steps_per_gt = physics_hz // gt_hz
@@ -291,7 +293,7 @@ def simulate_flight(model, spec_or_reference, *, physics_rate_hz: int | None = N
         t = k / physics_hz
         if k % sim.steps_per_control == 0:
             setpoint = setpoints[k // sim.steps_per_control]
-            sim.set_setpoint(setpoint)
+            sim.apply_thrusts(controller.compute(sim.state, setpoint))
             err = np.linalg.norm(d.qpos[sim.drone.qpos_adr:sim.drone.qpos_adr + 3] - setpoint.position_xyz)
             if err > MAX_TRACKING_ERROR_M:
                 raise SimulationError(f"the drone lost its reference by {err:.1f} m at t = {t:.3f} s "

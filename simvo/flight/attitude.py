@@ -1,4 +1,4 @@
-"""Attitude estimation from the IMU: a Mahony complementary filter with a heading aid.
+"""Attitude estimation from the IMU: a Mahony complementary filter (heading from the gyroscope).
 
 Mahony, Hamel & Pflimlin (2008), "Nonlinear complementary filters on the special orthogonal
 group", the explicit complementary filter with bias estimation, in the body frame:
@@ -11,9 +11,8 @@ group", the explicit complementary filter with bias estimation, in the body fram
 The accelerometer measures the specific force ``f``, which points "up" only in unaccelerated
 flight; its correction is weighted down linearly to zero as ``|f|`` leaves ``g`` by more than
 ``accel_gate_frac`` (manoeuvres). Roll and pitch are observable this way, yaw is not (no
-magnetometer): :meth:`MahonyAhrs.correct_heading` takes a heading measurement (the navigation
-source's yaw: VO, or a compass in a real stack) and turns the estimate about world z by a
-fraction of the heading error, also feeding the z-gyro bias integral.
+magnetometer): the flight stack (:mod:`simvo.flight.stack`) corrects it gently from the
+navigation source's relative rotations, against the gyroscope's, and feeds the z-gyro bias.
 
 Frames: z-up world, FLU body; rotations are body->world.
 """
@@ -54,16 +53,11 @@ class MahonyGains:
             m/s mean velocity error, and every flight arrives.
         k_i_per_s2: integral gain (gyroscope bias estimation; bias time constant ``k_p / k_i``, 20 s).
         accel_gate_frac: the accelerometer correction fades out as ``| |f| - g | / g`` reaches this.
-        heading_rate_per_s: the heading error decays at this rate under heading measurements
-            (a fraction ``1 - exp(-rate dt)`` per measurement dt apart: 0.2 per 25 Hz frame).
-        heading_k_i_per_s2: z-gyro bias integral gain per radian of heading error (per second).
     """
 
     k_p_per_s: float = 0.1
     k_i_per_s2: float = 0.005
     accel_gate_frac: float = 0.2
-    heading_rate_per_s: float = 5.6
-    heading_k_i_per_s2: float = 0.5
 
 
 class MahonyAhrs:
@@ -106,15 +100,6 @@ class MahonyAhrs:
             correction = g.k_p_per_s * e
         self.rate_body_rad_s = w - self.gyro_bias_rad_s
         self.R_world_body = self.R_world_body @ geo.so3_exp((self.rate_body_rad_s + correction) * dt_s)
-
-    def correct_heading(self, yaw_measured_rad: float, dt_s: float) -> None:
-        """Turn the estimate about world z towards a measured heading (one measurement, ``dt_s``
-        after the previous one)."""
-        g = self.gains
-        err = _wrap(float(yaw_measured_rad) - geo.yaw_of(self.R_world_body))
-        self.R_world_body = geo.rot_z((1.0 - np.exp(-g.heading_rate_per_s * dt_s)) * err) @ self.R_world_body
-        e_body = self.R_world_body.T @ (E_Z * err)
-        self.gyro_bias_rad_s = self.gyro_bias_rad_s - g.heading_k_i_per_s2 * e_body * dt_s
 
     @property
     def quat_wxyz(self) -> np.ndarray:

@@ -21,12 +21,15 @@ on ``flights/ci_small_short.yaml`` at 250 Hz (see tests/test_controller.py for t
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from simvo import geometry as geo
-from simvo.sim.drone import DroneModel, DroneState
-from simvo.sim.planner import Setpoint
+
+if TYPE_CHECKING:  # the controller needs the drone's parameters and a setpoint, not the simulator
+    from simvo.sim.drone import DroneModel, DroneState
+    from simvo.sim.planner import Setpoint
 
 E_Z = np.array([0.0, 0.0, 1.0])
 
@@ -99,7 +102,7 @@ class CascadedController:
     collective thrust N, body-rate command rad/s, torque N m) for inspection.
     """
 
-    def __init__(self, drone: DroneModel, control_rate_hz: float = 250.0, gains: ControllerGains | None = None):
+    def __init__(self, drone: "DroneModel", control_rate_hz: float = 250.0, gains: ControllerGains | None = None):
         self.drone = drone
         self.gains = gains or ControllerGains()
         self.dt_s = 1.0 / float(control_rate_hz)
@@ -111,7 +114,7 @@ class CascadedController:
         self.velocity_integral_m = np.zeros(3)
         self.last: dict[str, np.ndarray | float] = {}
 
-    def compute(self, state: DroneState, setpoint: Setpoint) -> np.ndarray:
+    def compute(self, state: "DroneState", setpoint: "Setpoint") -> np.ndarray:
         """Rotor thrusts (4,) N, in :data:`simvo.sim.drone.MOTOR_NAMES` order, for one control period."""
         g = self.gains
         m, grav = self.drone.mass_kg, self.drone.gravity_mps2
@@ -156,7 +159,7 @@ class CascadedController:
         self.last.update({"R_des": R_des, "acc_cmd_mps2": acc, "attitude_error": e_R})
         return thrusts
 
-    def thrusts_for_rates(self, state: DroneState, collective_n: float, rate_cmd_rad_s) -> np.ndarray:
+    def thrusts_for_rates(self, state: "DroneState", collective_n: float, rate_cmd_rad_s) -> np.ndarray:
         """The cascade's inner loop alone: body-rate command (3,) rad/s and collective thrust (N)
         -> rotor thrusts (4,) N. Used by :meth:`compute` and by rate-level (acro) control."""
         g = self.gains
@@ -167,12 +170,3 @@ class CascadedController:
         thrusts = self.drone.thrusts_from_wrench(float(collective_n), torque)
         self.last = {"collective_n": float(collective_n), "rate_cmd_rad_s": w_cmd, "torque_nm": torque}
         return thrusts
-
-
-def start_state_from_setpoint(setpoint: Setpoint, gravity_mps2: float = 9.81) -> DroneState:
-    """The state a flight starts in when none is given: on the reference, in the attitude its
-    acceleration and yaw ask for, turning at its yaw rate."""
-    R = attitude_from_acceleration(setpoint.acceleration_xyz, setpoint.yaw_rad, gravity_mps2)
-    w_body = R.T @ (setpoint.yaw_rate_rad_s * E_Z)
-    return DroneState(np.array(setpoint.position_xyz, float), geo.rotmat_to_quat(R),
-                      np.array(setpoint.velocity_xyz, float), w_body)

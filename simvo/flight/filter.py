@@ -1,0 +1,312 @@
+"""Position, velocity and accelerometer bias from the IMU, corrected by gated navigation measurements.
+
+A linear Kalman filter (the model is linear once the attitude comes from
+:mod:`simvo.flight.attitude`), in the z-up world frame. State (12):
+
+    x = [p (3, m), v (3, m/s), b (3, m/s^2, world-axes accelerometer bias and tilt error), c (3, m)]
+
+``c`` is a *clone* of the position taken at the last camera frame (stochastic cloning, Roumeliotis
+& Burdick 2002), so a navigation source can report what it really measures, the motion between two
+frames, instead of a composed absolute position:
+
+* prediction at the control rate with the world acceleration ``u = R_est f - g e_z``:
+  ``p += v dt + (u - b) dt^2 / 2``, ``v += (u - b) dt`` (white acceleration noise of density
+  ``accel_noise_density``, bias random walk ``sigma_bias_walk``, both per sqrt(s));
+* :meth:`InertialFilter.update_displacement`: ``p - c`` measured (a metric VO's translation between
+  frames, rotated into the world by the *estimated* attitude), with the source's covariance;
+* :meth:`InertialFilter.update_direction`: only the direction of ``p - c`` (a monocular front end's
+  up-to-scale translation): the two components of ``p - c`` normal to the measured unit vector are
+  zero, with noise ``|p - c| sigma_rad``; the speed comes from the IMU (its scale);
+* :meth:`InertialFilter.update_position` / :meth:`update_velocity`: absolute measurements.
+
+Every update is **gated**: the normalised innovation squared ``y^T S^-1 y`` must be below the
+chi-square quantile of a ``gate_sigma`` (default 5, PX4 EKF2's external-vision gate) Gaussian
+tail for its degrees of freedom, else the measurement is rejected and the state left as it was.
+**Latency**: a measurement stamped ``t_meas`` earlier than now is fused at ``t_meas``: the filter
+keeps its recent states and IMU inputs (``history_s``), goes back, updates, and re-predicts to now
+(exact for a linear filter). Each update returns an :class:`UpdateResult` (accepted, NIS, dof),
+and :attr:`InertialFilter.rejected_streak_s` says how long the measurements have been rejected in
+a row, which the flight stack's fault detection reads.
+
+**Consistency of the sequence**: a source biased by a little less than the gate in every frame
+(a VO that reports 3.5 m/s while the IMU reads rest, with a 0.05 m sigma per frame: 2.8 sigma
+each) passes every single gate and drags the velocity along (measured: 4.3 m/s after 3 s). So the
+filter also tests the sequence over the last ``consistency_window_s`` of translation updates
+(:attr:`InertialFilter.inconsistent`), at the same tail probability: the sum of the NIS against the
+chi-square quantile of the summed degrees of freedom (errors larger than claimed), and the sum of
+the *whitened* innovations ``L^-1 y`` (``S = L L^T``) of each kind, whose squared norm over ``n``
+is chi-square with one update's dof for a consistent source (a persistent bias grows it with
+``n``: 2.8 sigma per frame is caught after 5 frames). White errors of the size the source claims
+pass both; the stack then declares a fault.
+
+Why by hand: the state is small and linear; filterpy/GTSAM would add a dependency for a 12-state
+linear filter, and the delayed-measurement replay is a few lines here.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import chi2, norm
+
+from simvo.errors import ConfigError
+
+P, V, B, C = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+N_STATE = 12
+
+
+@dataclass(frozen=True)
+class FilterNoise:
+    """Noise model and gate of :class:`InertialFilter` (standard deviations).
+
+    Attributes:
+        accel_noise_density_mps2_sqrt_s: white acceleration error of the prediction (accelerometer
+            noise, tilt error times g, thrust transients), m/s^2 per sqrt(Hz): 0.0316 is 0.5 m/s^2
+            (a 3 degree tilt error) per 250 Hz sample.
+        sigma_bias_walk_mps2_sqrt_s: random walk of the world-axes bias, per sqrt(s).
+        initial_position_m, initial_velocity_mps, initial_bias_mps2: prior std at reset.
+        gate_sigma: innovation gate, in standard deviations of a 1-dof Gaussian (the chi-square
+            quantile of the same tail probability is used for more dof).
+        min_direction_sigma_m: floor of a direction update's noise (m), where ``|p - c|`` is tiny.
+        history_s: how far back a delayed measurement may be fused.
+        consistency_window_s: the window of the innovation-sequence test (below).
+    """
+
+    accel_noise_density_mps2_sqrt_s: float = 0.5 / np.sqrt(250.0)
+    sigma_bias_walk_mps2_sqrt_s: float = 0.05
+    initial_position_m: float = 0.5
+    initial_velocity_mps: float = 0.1
+    initial_bias_mps2: float = 0.2
+    gate_sigma: float = 5.0
+    min_direction_sigma_m: float = 0.002
+    history_s: float = 0.5
+    consistency_window_s: float = 1.0
+
+    def gate(self, dof: int) -> float:
+        """The NIS threshold for ``dof`` degrees of freedom."""
+        return float(chi2.ppf(1.0 - 2.0 * norm.sf(self.gate_sigma), dof))
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """Outcome of one measurement update: accepted (inside the gate), its NIS and degrees of freedom."""
+
+    accepted: bool
+    nis: float
+    dof: int
+    kind: str
+
+
+class InertialFilter:
+    """The filter of the module docstring.
+
+    Args:
+        noise: :class:`FilterNoise`.
+    """
+
+    def __init__(self, noise: FilterNoise | None = None):
+        self.noise = noise or FilterNoise()
+        self.reset(np.zeros(3))
+
+    def reset(self, position_xyz: np.ndarray, velocity_xyz: np.ndarray | None = None, t_s: float = 0.0) -> None:
+        """Start at a known position (and velocity, default at rest) with the prior of the noise model."""
+        n = self.noise
+        self.x = np.zeros(N_STATE)
+        self.x[P] = np.asarray(position_xyz, float)
+        if velocity_xyz is not None:
+            self.x[V] = np.asarray(velocity_xyz, float)
+        self.x[C] = self.x[P]
+        sd = np.r_[[n.initial_position_m] * 3, [n.initial_velocity_mps] * 3, [n.initial_bias_mps2] * 3]
+        self.P = np.zeros((N_STATE, N_STATE))
+        self.P[:9, :9] = np.diag(sd ** 2)
+        self.P[C, :] = self.P[P, :]
+        self.P[:, C] = self.P[:, P]
+        self.t_s = float(t_s)
+        self._history: deque = deque()  # (t before the step, x, P, u, dt)
+        self._mats: dict[float, tuple] = {}
+        self.rejected_streak_s = 0.0
+        self._last_accept_t = self.t_s
+        self.last_result: UpdateResult | None = None
+        self._nis_window: deque = deque()  # (t, nis, dof, kind, whitened innovation) of translation updates
+        self._whitened = np.zeros(0)
+        self.inconsistent = False
+
+    # ------------------------------------------------------------------ prediction
+    def _matrices(self, dt_s: float):
+        m = self._mats.get(dt_s)
+        if m is None:
+            n = self.noise
+            F = np.eye(N_STATE)
+            F[P, V] = np.eye(3) * dt_s
+            F[P, B] = -0.5 * dt_s * dt_s * np.eye(3)
+            F[V, B] = -dt_s * np.eye(3)
+            G = np.zeros((N_STATE, 3))
+            G[P] = 0.5 * dt_s * dt_s * np.eye(3)
+            G[V] = dt_s * np.eye(3)
+            qa, qb = n.accel_noise_density_mps2_sqrt_s ** 2, n.sigma_bias_walk_mps2_sqrt_s ** 2
+            Q = np.zeros((N_STATE, N_STATE))
+            Q[P, P] = qa * dt_s ** 3 / 3 * np.eye(3)
+            Q[P, V] = Q[V, P] = qa * dt_s ** 2 / 2 * np.eye(3)
+            Q[V, V] = qa * dt_s * np.eye(3)
+            Q[B, B] = qb * dt_s * np.eye(3)
+            m = self._mats[dt_s] = (F, G, Q)
+        return m
+
+    def _propagate(self, u: np.ndarray, dt_s: float) -> None:
+        F, G, Q = self._matrices(dt_s)
+        self.x = F @ self.x + G @ u
+        self.P = F @ self.P @ F.T + Q
+        self.t_s += dt_s
+
+    def predict(self, acceleration_world_mps2: np.ndarray, dt_s: float) -> None:
+        """Propagate by ``dt_s`` with a measured world acceleration (3,) (gravity removed)."""
+        u = np.asarray(acceleration_world_mps2, float)
+        dt = float(dt_s)
+        self._history.append((self.t_s, self.x.copy(), self.P.copy(), u.copy(), dt))
+        while self._history and self._history[0][0] < self.t_s - self.noise.history_s:
+            self._history.popleft()
+        self._propagate(u, dt)
+
+    # ------------------------------------------------------------------ delayed fusion
+    def _at(self, t_meas_s: float | None, update):
+        """Run ``update()`` on the state at ``t_meas_s`` (None: now), then re-predict to now."""
+        if t_meas_s is None or t_meas_s >= self.t_s - 1e-9:
+            return update()
+        if not self._history or t_meas_s < self._history[0][0] - 1e-9:
+            raise ConfigError(f"measurement at t={t_meas_s:.3f} s is older than the filter's history "
+                              f"({self.noise.history_s} s before t={self.t_s:.3f} s)")
+        k = max(i for i, h in enumerate(self._history) if h[0] <= t_meas_s + 1e-9)
+        replay = list(self._history)[k:]
+        t0, x0, P0 = replay[0][:3]
+        for _ in range(len(self._history) - k):
+            self._history.pop()
+        self.x, self.P, self.t_s = x0.copy(), P0.copy(), t0
+        result = update()
+        for _, _, _, u, dt in replay:
+            self._history.append((self.t_s, self.x.copy(), self.P.copy(), u, dt))
+            self._propagate(u, dt)
+        return result
+
+    # ------------------------------------------------------------------ updates
+    def _gated(self, H: np.ndarray, y: np.ndarray, R: np.ndarray, kind: str) -> UpdateResult:
+        S = H @ self.P @ H.T + R
+        try:
+            Sinv_y = np.linalg.solve(S, y)
+            white = np.linalg.solve(np.linalg.cholesky(S), y)
+        except np.linalg.LinAlgError:
+            return self._record(UpdateResult(False, float("inf"), len(y), kind))
+        nis = float(y @ Sinv_y)
+        self._whitened = white
+        if not np.isfinite(nis) or nis > self.noise.gate(len(y)):
+            return self._record(UpdateResult(False, nis, len(y), kind))
+        K = np.linalg.solve(S, H @ self.P).T  # P H^T S^-1 (S symmetric)
+        self.x = self.x + K @ y
+        I_KH = np.eye(N_STATE) - K @ H
+        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T  # Joseph form: stays symmetric positive
+        return self._record(UpdateResult(True, nis, len(y), kind))
+
+    def _record(self, result: UpdateResult) -> UpdateResult:
+        self.last_result = result
+        if result.kind in ("displacement", "direction", "position", "velocity") and np.isfinite(result.nis):
+            w = self._nis_window
+            w.append((self.t_s, result.nis, result.dof, result.kind, self._whitened))
+            while w and w[0][0] < self.t_s - self.noise.consistency_window_s:
+                w.popleft()
+            total, dof = sum(e[1] for e in w), sum(e[2] for e in w)
+            same = [e[4] for e in w if e[3] == result.kind]
+            mean_sq = float(np.sum(np.sum(same, axis=0) ** 2)) / len(same)
+            if len(w) >= 5 and (total > self.noise.gate(dof) or mean_sq > self.noise.gate(result.dof)):
+                self.inconsistent = True
+        if result.accepted:
+            self._last_accept_t = self.t_s
+            self.rejected_streak_s = 0.0
+        else:
+            self.rejected_streak_s = self.t_s - self._last_accept_t
+        return result
+
+    def update_position(self, position_xyz, cov_m2, *, t_meas_s: float | None = None) -> UpdateResult:
+        """Absolute position (3,) m with covariance (3, 3) m^2."""
+        H = np.zeros((3, N_STATE))
+        H[:, P] = np.eye(3)
+        z = np.asarray(position_xyz, float)
+        return self._at(t_meas_s, lambda: self._gated(H, z - self.x[P], _cov3(cov_m2), "position"))
+
+    def update_velocity(self, velocity_xyz, cov_m2_s2, *, t_meas_s: float | None = None) -> UpdateResult:
+        """Absolute velocity (3,) m/s, world axes, with covariance (3, 3)."""
+        H = np.zeros((3, N_STATE))
+        H[:, V] = np.eye(3)
+        z = np.asarray(velocity_xyz, float)
+        return self._at(t_meas_s, lambda: self._gated(H, z - self.x[V], _cov3(cov_m2_s2), "velocity"))
+
+    def update_displacement(self, displacement_world_m, cov_m2, *, t_meas_s: float | None = None) -> UpdateResult:
+        """``p - c`` (3,) m, world axes, with covariance (3, 3): the motion since the last :meth:`clone`."""
+        H = np.zeros((3, N_STATE))
+        H[:, P], H[:, C] = np.eye(3), -np.eye(3)
+        z = np.asarray(displacement_world_m, float)
+        return self._at(t_meas_s, lambda: self._gated(H, z - (self.x[P] - self.x[C]), _cov3(cov_m2), "displacement"))
+
+    def update_direction(self, direction_world, sigma_rad: float, *, t_meas_s: float | None = None) -> UpdateResult:
+        """The unit direction (3,) of ``p - c`` (world axes), 1-sigma ``sigma_rad`` per normal axis."""
+        d = np.asarray(direction_world, float)
+        d = d / max(np.linalg.norm(d), 1e-12)
+        basis = _normal_basis(d)  # (2, 3)
+
+        def update():
+            disp = self.x[P] - self.x[C]
+            along = float(d @ disp)
+            H = np.zeros((2, N_STATE))
+            H[:, P], H[:, C] = basis, -basis
+            # the constraint is linear; its noise scales with the distance travelled along d
+            sigma = max(abs(along) * float(sigma_rad), self.noise.min_direction_sigma_m)
+            res = self._gated(H, -basis @ disp, np.eye(2) * sigma ** 2, "direction")
+            return res
+
+        return self._at(t_meas_s, update)
+
+    def clone(self, *, t_meas_s: float | None = None) -> None:
+        """``c <- p`` (with its correlations): the next displacement or direction refers to now."""
+        def do():
+            self.x[C] = self.x[P]
+            self.P[C, :] = self.P[P, :]
+            self.P[:, C] = self.P[:, P]
+            self.P[C, C] = self.P[P, P]
+
+        self._at(t_meas_s, do)
+
+    # ------------------------------------------------------------------ read-out
+    @property
+    def position_xyz(self) -> np.ndarray:
+        return self.x[P].copy()
+
+    @property
+    def velocity_xyz(self) -> np.ndarray:
+        return self.x[V].copy()
+
+    @property
+    def accel_bias_xyz(self) -> np.ndarray:
+        return self.x[B].copy()
+
+    @property
+    def position_cov_m2(self) -> np.ndarray:
+        return self.P[P, P].copy()
+
+
+def _cov3(cov) -> np.ndarray:
+    c = np.asarray(cov, float)
+    if c.ndim == 0:
+        return np.eye(3) * float(c)
+    if c.shape == (3,):
+        return np.diag(c)
+    if c.shape != (3, 3) or not np.all(np.isfinite(c)):
+        raise ConfigError(f"a measurement covariance must be a finite scalar, (3,) or (3, 3), got shape {c.shape}")
+    return c
+
+
+def _normal_basis(d: np.ndarray) -> np.ndarray:
+    """(2, 3) orthonormal rows spanning the plane normal to unit ``d``."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(d, a)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(d, e1)])

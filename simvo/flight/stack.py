@@ -1,0 +1,266 @@
+"""The drone's flight software as one object: estimators, measurement fusion, fault detection,
+reference shaping and the controller.
+
+:class:`FlightStack` is everything the drone runs on board. The env (``simvo/VONav-v0``) only
+wires it to the simulator and to Gymnasium:
+
+* every control period: :meth:`FlightStack.on_imu` (one IMU reading: the Mahony attitude
+  estimator, :mod:`simvo.flight.attitude`, and the inertial filter's prediction,
+  :mod:`simvo.flight.filter`), then :meth:`FlightStack.velocity_thrusts` or
+  :meth:`FlightStack.rate_thrusts` (the cascaded controller, :mod:`simvo.flight.controller`, on
+  the estimate, behind the acceleration- and jerk-limited reference, :mod:`simvo.flight.reference`);
+* every camera frame: :meth:`FlightStack.on_frame` (the navigation source's measurements,
+  :mod:`simvo.flight.sources`, fused as below).
+
+Fusion of a measurement stamped ``t`` (its frame's time; a late one is fused at ``t``):
+
+* ``motion`` (metric VO): the translation since the previous frame, rotated into the world by the
+  *estimated* attitude at that frame, is a displacement update of the filter (chi-square gated);
+* ``direction`` (monocular front end): the unit translation direction since the keyframe, rotated
+  the same way, is a direction update (scale from the IMU);
+* the relative rotation of every measurement corrects the heading gently: the yaw increment
+  the source saw against the gyroscope's over the same interval, weighted by their variances,
+  gated at ``gate_sigma``; the gyroscope's z bias follows slowly. Roll and pitch come from the
+  accelerometer alone.
+
+**Fault detection**: when the filter finds the source's innovation sequence inconsistent with
+the IMU (:attr:`~simvo.flight.filter.InertialFilter.inconsistent`), has rejected translation
+measurements for longer than ``fault_after_s``, or none has been accepted for the source's ``max_silence_s``, the stack declares
+a navigation fault (:attr:`FlightStack.fault`, with its reason): from then on the controller holds
+(zero velocity, current heading) on the IMU alone, and the env ends the episode with the safe
+outcome ``"nav fault"``.
+
+``privileged=True`` (the ``groundtruth`` reference): the true state is handed in with
+:meth:`FlightStack.set_true_state` and every loop closes on it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from simvo import geometry as geo
+from simvo.flight.attitude import MahonyAhrs, MahonyGains
+from simvo.flight.controller import CascadedController, ControllerGains
+from simvo.flight.estimate import NavEstimate
+from simvo.flight.filter import FilterNoise, InertialFilter, UpdateResult
+from simvo.flight.reference import ShaperLimits, VelocityShaper
+from simvo.flight.sources import R_FLU_CAM, NavMeasurement, SourceInputs
+
+E_Z = np.array([0.0, 0.0, 1.0])
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+@dataclass(frozen=True)
+class StackSettings:
+    """Tuning of :class:`FlightStack`.
+
+    Attributes:
+        fault_after_s: rejected translation measurements for this long -> navigation fault.
+        gyro_noise_rad_sqrt_s: the gyroscope's angle random walk the heading fusion assumes
+            (datasheet-like; Mid-Air's model spans 1e-4..1e-2 rad/sqrt(s)).
+        heading_gate_sigma: gate of the heading increments (standard deviations).
+        gyro_bias_gain: fraction of a heading innovation's rate taken into the z-gyro bias.
+        min_motion_dt_s: motion measurements closer in time than this are not fused.
+    """
+
+    fault_after_s: float = 1.0
+    gyro_noise_rad_sqrt_s: float = 0.003
+    heading_gate_sigma: float = 5.0
+    gyro_bias_gain: float = 0.05
+    min_motion_dt_s: float = 1e-3
+    ahrs: MahonyGains = field(default_factory=MahonyGains)
+    filter: FilterNoise = field(default_factory=FilterNoise)
+    shaper: ShaperLimits = field(default_factory=ShaperLimits)
+    controller: ControllerGains = field(default_factory=ControllerGains)
+
+
+@dataclass
+class FusionLog:
+    """What the fusion did so far: counts per measurement kind and outcome, and the NIS values."""
+
+    accepted: dict = field(default_factory=dict)
+    rejected: dict = field(default_factory=dict)
+    skipped: int = 0
+    nis: list = field(default_factory=list)
+
+    def add(self, r: UpdateResult) -> None:
+        book = self.accepted if r.accepted else self.rejected
+        book[r.kind] = book.get(r.kind, 0) + 1
+        self.nis.append((r.kind, r.nis, r.dof))
+
+
+class FlightStack:
+    """The onboard flight software (module docstring).
+
+    Args:
+        drone: the quadrotor's parameters (:class:`simvo.sim.drone.DroneModel`).
+        control_rate_hz: rate of :meth:`on_imu` and the thrust calls.
+        source: the navigation source (any object with ``reset(inputs, rng)`` and ``update(inputs)
+            -> list[NavMeasurement]``, ``needs_truth`` and optionally ``max_silence_s``), or None
+            with ``privileged``.
+        privileged: close every loop on the true state (``set_true_state``).
+        settings: :class:`StackSettings`.
+    """
+
+    def __init__(self, drone, control_rate_hz: float, source=None, *, privileged: bool = False,
+                 settings: StackSettings | None = None):
+        self.drone = drone
+        self.settings = settings or StackSettings()
+        self.control_rate_hz = float(control_rate_hz)
+        self.source = source
+        self.privileged = bool(privileged)
+        self.ahrs = MahonyAhrs(self.settings.ahrs, drone.gravity_mps2)
+        self.filter = InertialFilter(self.settings.filter)
+        self.controller = CascadedController(drone, control_rate_hz, self.settings.controller)
+        self.shaper = VelocityShaper(control_rate_hz, self.settings.shaper)
+        self.max_silence_s = float(getattr(source, "max_silence_s", 2.0))
+
+    # ------------------------------------------------------------------ lifecycle
+    def reset(self, position_xyz, yaw_rad: float, specific_force_body, inputs: SourceInputs, rng) -> None:
+        """Take-off at the nominal pose (a displaced true start stays unknown), tilt from the
+        accelerometer at rest; the source starts on the first frame."""
+        self.t_s = float(inputs.t_s)
+        self.ahrs.reset(yaw_rad, specific_force_body)
+        self.filter.reset(position_xyz, t_s=self.t_s)
+        self.controller.reset()
+        self.shaper.reset()
+        self._yaw_sp = float(yaw_rad)
+        self._true = None
+        self.fault: str | None = None
+        self.log = FusionLog()
+        self._attitude_at: dict[float, np.ndarray] = {self.t_s: self.ahrs.R_world_body.copy()}
+        self._clone_t = self.t_s
+        self._last_accept_t = self.t_s
+        if self.source is not None:
+            self.source.reset(inputs, rng)
+
+    def set_true_state(self, state) -> None:
+        """The true state, for ``privileged`` stacks only."""
+        self._true = state
+
+    # ------------------------------------------------------------------ sensors
+    def on_imu(self, specific_force_body_mps2, gyro_body_rad_s, dt_s: float) -> None:
+        """One IMU reading (FLU body): attitude update, then the filter's prediction over ``dt_s``."""
+        self.t_s += float(dt_s)
+        if self.privileged:
+            return
+        f = np.asarray(specific_force_body_mps2, float)
+        self.ahrs.update(gyro_body_rad_s, f, dt_s)
+        self.filter.predict(self.ahrs.R_world_body @ f - self.drone.gravity_mps2 * E_Z, dt_s)
+
+    def on_frame(self, inputs: SourceInputs) -> list[UpdateResult]:
+        """One camera frame: the source's measurements fused (module docstring); returns the
+        filter's update results."""
+        self._attitude_at[float(inputs.t_s)] = self.ahrs.R_world_body.copy()
+        if len(self._attitude_at) > 400:
+            for t in sorted(self._attitude_at)[:100]:
+                del self._attitude_at[t]
+        if self.source is None:
+            return []
+        measurements = self.source.update(inputs)
+        if self.privileged:
+            return []
+        results = []
+        for m in measurements:
+            results += self._fuse(m)
+        self._check_fault()
+        return results
+
+    def _attitude(self, t_s: float) -> np.ndarray | None:
+        R = self._attitude_at.get(float(t_s))
+        if R is None and self._attitude_at:
+            t = min(self._attitude_at, key=lambda k: abs(k - t_s))
+            R = self._attitude_at[t] if abs(t - t_s) < 1e-6 else None
+        return R
+
+    def _fuse(self, m: NavMeasurement) -> list[UpdateResult]:
+        out: list[UpdateResult] = []
+        R_ref = self._attitude(m.t_ref_s)
+        R_cur = self._attitude(m.t_s)
+        if R_ref is None or R_cur is None:
+            self.log.skipped += 1
+            return out
+        if m.R_ref_cur is not None and m.rot_sigma_rad is not None:
+            self._fuse_heading(m, R_ref, R_cur)
+        if m.kind in ("motion", "direction") and m.translation_ref is not None:
+            if abs(m.t_ref_s - self._clone_t) > 1e-6 or m.t_s - m.t_ref_s < self.settings.min_motion_dt_s:
+                self.log.skipped += 1  # its start is not the filter's clone (a dropped or reordered frame)
+            else:
+                R_world_cam_ref = R_ref @ R_FLU_CAM
+                t_world = R_world_cam_ref @ np.asarray(m.translation_ref, float)
+                if m.kind == "motion":
+                    cov = R_world_cam_ref @ np.asarray(m.translation_cov, float) @ R_world_cam_ref.T
+                    r = self.filter.update_displacement(t_world, cov, t_meas_s=m.t_s)
+                else:
+                    r = self.filter.update_direction(t_world, float(m.direction_sigma_rad), t_meas_s=m.t_s)
+                self.log.add(r)
+                out.append(r)
+                if r.accepted:
+                    self._last_accept_t = max(self._last_accept_t, m.t_s)
+            self.filter.clone(t_meas_s=m.t_s)
+            self._clone_t = m.t_s
+        return out
+
+    def _fuse_heading(self, m: NavMeasurement, R_ref: np.ndarray, R_cur: np.ndarray) -> None:
+        """Yaw increment of the source against the estimate's over the same interval (module docstring)."""
+        s = self.settings
+        R_vo_cur = R_ref @ R_FLU_CAM @ np.asarray(m.R_ref_cur, float) @ R_FLU_CAM.T
+        dyaw_vo = _wrap(geo.yaw_of(R_vo_cur) - geo.yaw_of(R_ref))
+        dyaw_est = _wrap(geo.yaw_of(R_cur) - geo.yaw_of(R_ref))
+        e = _wrap(dyaw_vo - dyaw_est)
+        dt = max(m.t_s - m.t_ref_s, 1e-6)
+        var_gyro = s.gyro_noise_rad_sqrt_s ** 2 * dt
+        var_src = float(m.rot_sigma_rad) ** 2
+        if e * e > s.heading_gate_sigma ** 2 * (var_gyro + var_src):
+            self.log.rejected["heading"] = self.log.rejected.get("heading", 0) + 1
+            return
+        self.log.accepted["heading"] = self.log.accepted.get("heading", 0) + 1
+        w = var_gyro / (var_gyro + var_src)
+        self.ahrs.R_world_body = geo.rot_z(w * e) @ self.ahrs.R_world_body
+        e_body = self.ahrs.R_world_body.T @ (E_Z * (w * e / dt))
+        self.ahrs.gyro_bias_rad_s = self.ahrs.gyro_bias_rad_s - s.gyro_bias_gain * e_body
+
+    def _check_fault(self) -> None:
+        if self.fault is not None:
+            return
+        if self.filter.inconsistent:
+            self.fault = ("the navigation source is inconsistent with the IMU (innovations over "
+                          f"{self.filter.noise.consistency_window_s:g} s beyond the chi-square gate)")
+        elif self.filter.rejected_streak_s > self.settings.fault_after_s:
+            self.fault = (f"navigation measurements rejected for {self.filter.rejected_streak_s:.1f} s "
+                          f"(the IMU denies what the source reports)")
+        elif self.t_s - self._last_accept_t > self.max_silence_s:
+            self.fault = f"no navigation measurement accepted for {self.t_s - self._last_accept_t:.1f} s"
+
+    # ------------------------------------------------------------------ estimate and control
+    def estimate(self) -> NavEstimate:
+        """The state every loop closes on (copies)."""
+        if self.privileged:
+            return NavEstimate.of(self._true)
+        return NavEstimate(self.filter.position_xyz, self.ahrs.quat_wxyz, self.filter.velocity_xyz,
+                           self.ahrs.rate_body_rad_s.copy())
+
+    def velocity_thrusts(self, velocity_heading_flu_mps, yaw_rate_rad_s: float) -> np.ndarray:
+        """Rotor thrusts (4,) N for a velocity command in the estimated heading frame (forward,
+        left, up; m/s) and a yaw rate (rad/s), through the shaped reference. After a fault: hold."""
+        from simvo.sim.planner import Setpoint
+
+        est = self.estimate()
+        yaw = est.yaw_rad
+        cmd = geo.rot_z(yaw) @ np.asarray(velocity_heading_flu_mps, float)
+        rate = float(yaw_rate_rad_s)
+        if self.fault is not None:
+            cmd, rate = np.zeros(3), 0.0
+        v, a, j, yaw_rate = self.shaper.step(cmd, rate)
+        self._yaw_sp += yaw_rate / self.control_rate_hz
+        sp = Setpoint(np.array(est.position_xyz, float), v, a, j, float(self._yaw_sp), float(yaw_rate))
+        return self.controller.compute(est, sp)
+
+    def rate_thrusts(self, collective_n: float, rates_body_rad_s) -> np.ndarray:
+        """Rotor thrusts (4,) N for a collective thrust and body rates (the rate loop alone, on the gyroscope)."""
+        return self.controller.thrusts_for_rates(self.estimate(), collective_n, rates_body_rad_s)

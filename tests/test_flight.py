@@ -1,0 +1,260 @@
+"""The flight stack (simvo.flight): attitude, the gated inertial filter, sources, faults, references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simvo import geometry as geo
+from simvo.errors import ConfigError
+from simvo.flight.attitude import MahonyAhrs, tilt_from_specific_force
+from simvo.flight.faults import FaultSpec, parse_fault
+from simvo.flight.filter import FilterNoise, InertialFilter
+from simvo.flight.reference import ShaperLimits, VelocityShaper
+from simvo.flight.sources import NavMeasurement, NoisyOdometrySource, SourceInputs
+from simvo.sensors.imu import ImuNoiseModel, OnboardImu
+
+yaw_of = geo.yaw_of
+
+G = 9.81
+
+
+def _tilt_error_rad(R_est, R_true) -> float:
+    """Angle between the estimated and the true "up" in body axes (blind to a heading error)."""
+    up_est, up_true = R_est.T @ np.array([0, 0, 1.0]), R_true.T @ np.array([0, 0, 1.0])
+    return float(np.arccos(np.clip(up_est @ up_true, -1, 1)))
+
+
+def test_tilt_from_specific_force_inverts_the_accelerometer_at_rest():
+    R = geo.rot_z(0.7) @ geo.rot_y(0.2) @ geo.rot_x(-0.3)
+    roll, pitch = tilt_from_specific_force(R.T @ np.array([0, 0, G]))
+    assert roll == pytest.approx(-0.3, abs=1e-12) and pitch == pytest.approx(0.2, abs=1e-12)
+
+
+@pytest.mark.slow
+def test_mahony_corrects_a_tilt_error_and_learns_the_gyro_bias():
+    """At rest tilted 10 deg with a biased gyroscope (2 mrad/s, twice the largest initial bias the
+    Mid-Air model draws), the estimate starts level and converges within 2 minutes."""
+    rng = np.random.default_rng(0)
+    R_true = geo.rot_z(0.4) @ geo.rot_x(np.deg2rad(10))
+    imu = OnboardImu(250, rng, ImuNoiseModel(2e-2, 1e-3, 0.0, 0.0))
+    imu.gyr_bias = np.array([0.001, -0.002, 0.0005])
+    imu.acc_bias = np.zeros(3)
+    ahrs = MahonyAhrs()
+    ahrs.reset(0.4)  # level: 10 deg off
+    assert _tilt_error_rad(ahrs.R_world_body, R_true) == pytest.approx(np.deg2rad(10), abs=1e-6)
+    for _ in range(250 * 120):
+        f, w = imu.sample(R_true, np.zeros(3), np.zeros(3))
+        ahrs.update(w, f, 1 / 250)
+    assert _tilt_error_rad(ahrs.R_world_body, R_true) < np.deg2rad(0.2)
+    np.testing.assert_allclose(ahrs.gyro_bias_rad_s[:2], imu.gyr_bias[:2], atol=2e-4)
+
+
+def test_mahony_follows_a_rotation_with_the_gyroscope():
+    ahrs = MahonyAhrs()
+    ahrs.reset(0.0)
+    w = np.array([0.0, 0.0, 0.5])  # yaw at 0.5 rad/s for 2 s, level
+    for _ in range(500):
+        ahrs.update(w, np.array([0, 0, G]), 1 / 250)
+    assert yaw_of(ahrs.R_world_body) == pytest.approx(1.0, abs=1e-9)
+
+
+DT = 1 / 250
+
+
+def _fly_constant_acceleration(kf, a, bias, seconds, rng, *, every=10, sigma=0.02):
+    """Predict with a biased acceleration at 250 Hz; every ``every`` steps a displacement measurement."""
+    for k in range(1, int(250 * seconds) + 1):
+        t = k * DT
+        kf.predict(a + bias, DT)
+        if k % every == 0:
+            t0 = t - every * DT
+            true_disp = 0.5 * a * (t * t - t0 * t0)
+            kf.update_displacement(true_disp + rng.normal(0, sigma, 3), sigma ** 2)
+            kf.clone()
+    return t
+
+
+def test_displacement_updates_track_a_constant_acceleration_with_a_biased_accelerometer():
+    rng = np.random.default_rng(1)
+    kf = InertialFilter()
+    kf.reset(np.zeros(3))
+    a, bias = np.array([0.5, -0.2, 0.1]), np.array([0.3, 0.0, -0.2])
+    t = _fly_constant_acceleration(kf, a, bias, 10.0, rng)
+    sd = np.sqrt(np.diag(kf.P))
+    # within the filter's own 3 sigma (it is consistent), and the 0.3 m/s^2 bias is learnt
+    assert np.all(np.abs(kf.velocity_xyz - a * t) <= 3 * sd[3:6]) and np.all(sd[3:6] < 0.15)
+    assert np.all(np.abs(kf.accel_bias_xyz - bias) <= 3 * sd[6:9]) and abs(kf.accel_bias_xyz[0] - 0.3) < 0.05
+    # relative measurements cannot observe the absolute position: it drifts, but within its 3 sigma
+    err = kf.position_xyz - 0.5 * a * t * t
+    assert np.all(np.abs(err) <= 3 * np.sqrt(np.diag(kf.position_cov_m2)))
+
+
+def test_the_gate_rejects_a_source_that_reports_motion_the_imu_denies():
+    """At rest, a VO reporting 3.5 m/s (0.14 m per 25 Hz frame) with a 0.05 m sigma: the old blind
+    filter went to 3.5 m/s; each 2.8-sigma innovation passes its own gate, but the sequence test finds
+    it inconsistent within the first second, before the velocity has followed."""
+    kf = InertialFilter()
+    kf.reset(np.zeros(3))
+    t_flag = None
+    for k in range(1, 250 * 3 + 1):
+        kf.predict(np.zeros(3), DT)
+        if k % 10 == 0:
+            r = kf.update_displacement([0.14, 0.0, 0.0], 0.05 ** 2)
+            kf.clone()
+            if kf.inconsistent and t_flag is None:
+                t_flag, v_flag = kf.t_s, kf.velocity_xyz
+    assert r.accepted and r.nis < 25  # no single gate catches it
+    assert t_flag is not None and t_flag <= 0.3 and np.linalg.norm(v_flag) < 0.2
+    # white errors of the claimed size do not trip it
+    rng = np.random.default_rng(5)
+    ok = InertialFilter()
+    ok.reset(np.zeros(3))
+    for k in range(1, 250 * 20 + 1):
+        ok.predict(np.zeros(3), DT)
+        if k % 10 == 0:
+            ok.update_displacement(rng.normal(0, 0.05, 3), 0.05 ** 2)
+            ok.clone()
+    assert not ok.inconsistent
+    # the gate's threshold is a 5-sigma tail: 25 for 1 dof, chi-square quantile of the same tail for 3
+    assert FilterNoise().gate(1) == pytest.approx(25.0, rel=1e-6)
+    assert FilterNoise().gate(3) == pytest.approx(31.81, abs=0.01)  # scipy chi2.ppf(1 - 5.7e-7, 3)
+
+
+def test_a_held_jump_is_rejected_not_flown():
+    kf = InertialFilter()
+    kf.reset(np.zeros(3))
+    for k in range(1, 250 * 2 + 1):
+        kf.predict(np.zeros(3), DT)
+        if k % 10 == 0:
+            kf.update_displacement(np.zeros(3), 0.01 ** 2)
+            kf.clone()
+    r = kf.update_displacement([1.0, 0.0, 0.0], 0.05 ** 2)
+    assert not r.accepted and r.nis > 100
+    assert np.linalg.norm(kf.velocity_xyz) < 0.05 and np.linalg.norm(kf.position_xyz) < 0.05
+
+
+def test_direction_updates_give_the_imu_scale_and_correct_the_cross_track_drift():
+    """Direction-only (monocular) measurements: with an accelerometer bias across the track the
+    cross-track velocity error is removed; the along-track speed stays the IMU's (scale)."""
+    rng = np.random.default_rng(4)
+    kf = InertialFilter()
+    kf.reset(np.zeros(3), velocity_xyz=[2.0, 0.0, 0.0])
+    bias = np.array([0.0, 0.1, 0.0])  # 0.1 m/s^2 across the track, unknown to the filter
+    p_true = np.zeros(3)
+    v_true = np.array([2.0, 0.0, 0.0])
+    for k in range(1, 250 * 10 + 1):
+        kf.predict(bias, DT)
+        p_true = p_true + v_true * DT
+        if k % 10 == 0:
+            d = v_true / np.linalg.norm(v_true) + rng.normal(0, 0.03, 3)
+            kf.update_direction(d, 0.03)
+            kf.clone()
+    assert abs(kf.velocity_xyz[1]) < 0.05
+    blind = InertialFilter()
+    blind.reset(np.zeros(3), velocity_xyz=[2.0, 0.0, 0.0])
+    for _ in range(250 * 10):
+        blind.predict(bias, DT)
+    assert abs(blind.velocity_xyz[1]) == pytest.approx(1.0, abs=1e-6)  # 0.1 m/s^2 for 10 s
+    assert abs(kf.position_xyz[1]) < 0.1 * abs(blind.position_xyz[1])
+
+
+def test_a_delayed_measurement_is_fused_at_its_own_time():
+    """Fusing a measurement 0.2 s late at its stamp equals fusing it on time (linear filter)."""
+    def run(delay_steps):
+        kf = InertialFilter()
+        kf.reset(np.zeros(3))
+        pending = []
+        for k in range(1, 251):
+            kf.predict(np.array([0.2, 0.0, 0.0]), DT)
+            if k == 100:
+                pending.append((k + delay_steps, kf.t_s))
+            for due, stamp in list(pending):
+                if k == due:
+                    kf.update_position([0.3, 0.0, 0.0], 0.01, t_meas_s=stamp)
+                    pending.remove((due, stamp))
+        return kf.x.copy(), kf.P.copy()
+
+    x0, P0 = run(0)
+    x1, P1 = run(50)
+    np.testing.assert_allclose(x1, x0, atol=1e-9)
+    np.testing.assert_allclose(P1, P0, atol=1e-12)
+    kf = InertialFilter()
+    kf.reset(np.zeros(3))
+    kf.predict(np.zeros(3), 1.0)
+    with pytest.raises(ConfigError, match="older than the filter's history"):
+        kf.update_position(np.zeros(3), 0.01, t_meas_s=-5.0)
+
+
+def test_noisy_odometry_drifts_while_hovering():
+    """The simulated odometry's bias walks in time: standing still, its composed position wanders."""
+    src = NoisyOdometrySource(trans_noise_frac=0.0, rot_noise_rad=0.0, bias_walk_mps_sqrt_s=0.05, trans_floor_m=1e-4)
+    T = np.eye(4)
+    src.reset(SourceInputs(0.0, None, T), np.random.default_rng(0))
+    pos = np.zeros(3)
+    for k in range(1, 25 * 20 + 1):
+        (m,) = src.update(SourceInputs(k / 25, None, T))
+        pos = pos + m.translation_ref
+    assert np.linalg.norm(pos) > 0.2  # a random walk of 0.05 m/s/sqrt(s) for 20 s: ~0.6 m expected
+    assert m.translation_cov[0, 0] == pytest.approx(1e-8)
+
+
+def test_faults_change_what_the_source_reports():
+    def measurements(fault, seconds=4.0):
+        src = NoisyOdometrySource(0.0, 0.0, 0.0, 1e-4)
+        src = FaultSpec(*fault).wrap(src) if fault else src
+        src.reset(SourceInputs(0.0, None, np.eye(4)), np.random.default_rng(0))
+        out = []
+        for k in range(1, int(25 * seconds) + 1):
+            T = geo.se3_from_rt(np.eye(3), [0.0, 0.0, 0.04 * k])  # 1 m/s forward (camera z)
+            out.append((k / 25, src.update(SourceInputs(k / 25, None, T))))
+        return out
+
+    base = measurements(None)
+    assert all(len(ms) == 1 for _, ms in base)
+    scaled = measurements(("scale", 2.0))
+    assert scaled[10][1][0].translation_ref[2] == pytest.approx(2 * base[10][1][0].translation_ref[2])
+    late = measurements(("latency", 0.2))
+    assert late[0][1] == [] and late[5][1][0].t_s == pytest.approx(base[0][1][0].t_s)  # 5 frames late, stamped
+    dropped = measurements(("dropout", 1.0))
+    assert [len(ms) for t, ms in dropped if 1.0 <= t < 2.0] == [0] * 25
+    assert all(len(ms) == 1 for t, ms in dropped if t < 1.0 or 2.0 <= t < 3.0)
+    jump = measurements(("jump", 1.0))
+    steps = [ms[0].translation_ref[0] for _, ms in jump]
+    assert max(steps) == pytest.approx(1.0, abs=1e-3) and sum(s > 0.5 for s in steps) == 1
+    frozen = measurements(("freeze", 0.0))
+    assert all(np.all(ms[0].translation_ref == 0) for t, ms in frozen if t >= 2.0)
+    diverge = measurements(("diverge", 0.2))
+    assert diverge[-1][1][0].translation_ref[0] > diverge[30][1][0].translation_ref[0] > 0
+
+
+def test_fault_specs_parse_and_bound_their_parameter():
+    assert parse_fault("latency:0.1") == FaultSpec("latency", 0.1)
+    assert parse_fault("scale") == FaultSpec("scale", 1.5)
+    for bad, what in (("warp", "unknown fault"), ("scale:x", "not a number"), ("latency:5", "outside"),
+                      ("scale:nan", "outside")):
+        with pytest.raises(ConfigError, match=what):
+            parse_fault(bad)
+
+
+def test_the_velocity_reference_is_acceleration_and_jerk_limited():
+    lim = ShaperLimits(accel_max_mps2=1.5, jerk_max_mps3=4.0)
+    shaper = VelocityShaper(250, lim)
+    vs, accs, jerks = [], [], []
+    for _ in range(250 * 4):
+        v, a, j, _ = shaper.step([2.5, 0.0, 0.0], 0.0)
+        vs.append(v[0]), accs.append(a[0]), jerks.append(j[0])
+    assert max(np.abs(accs)) <= 1.5 + 1e-9 and max(np.abs(jerks)) <= 4.0 + 1e-9
+    assert vs[24] < 0.05 and vs[-1] == pytest.approx(2.5, abs=0.02)  # 0.1 s in: still slow; 4 s: at speed
+    np.testing.assert_allclose(np.diff(vs) * 250, accs[1:], atol=1e-9)
+
+
+def test_onboard_imu_noise_keeps_the_midair_density_at_another_rate():
+    noise = ImuNoiseModel(0.02, 0.001, 0.0, 0.0)
+    rng = np.random.default_rng(3)
+    imu = OnboardImu(400, rng, noise)
+    imu.acc_bias[:] = 0.0
+    imu.gyr_bias[:] = 0.0
+    f = np.array([imu.sample(np.eye(3), np.zeros(3), np.zeros(3))[0] for _ in range(20000)])
+    assert np.std(f[:, 0]) == pytest.approx(0.02 * 2.0, rel=0.05)  # sqrt(400 / 100)
+    assert np.mean(f[:, 2]) == pytest.approx(G, abs=1e-3)
