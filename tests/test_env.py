@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from simvo import geometry as geo
+
 import simvo.envs  # noqa: F401  (registers simvo/VONav-v0)
 from simvo.errors import ConfigError
 from simvo.jobs.fly import fly_mission, waypoint_policy
@@ -170,38 +172,57 @@ def test_gps_free_mission_on_vo_ends_within_the_measured_radius():
     assert np.max(np.linalg.norm(report.true_xyz[:n] - reference.true_xyz[:n], axis=1)) > 5.0
 
 
-def test_tilt_aided_vo_takes_roll_and_pitch_from_the_attitude_estimate():
-    """With exact VO motions and an exact attitude estimate the tilt-aided source is the truth;
-    a tilt error of the estimate changes its attitude and nothing of the first step's translation."""
-    from simvo import geometry as geo
-    from simvo.envs.navigation import R_FLU_CAM, SourceInputs, VOTiltAidedSource
+class _ExactEngine:
+    """Camera-to-first-camera poses of a known camera path, as the streaming engine gives them."""
 
-    rng = np.random.default_rng(0)
-    poses = [geo.se3_from_rt(geo.so3_exp(rng.normal(0, 0.2, 3)), rng.normal(0, 5, 3)) for _ in range(6)]
+    def __init__(self, poses):
+        self.poses, self.i = poses, 0
 
-    class ExactEngine:  # camera-to-first-camera poses, as the streaming engine gives
-        def __init__(self):
-            self.i = 0
+    def push(self, frame):
+        self.i += 1
+        return geo.se3_relative(self.poses[0], self.poses[self.i - 1])
 
-        def push(self, frame):
-            self.i += 1
-            return geo.se3_relative(poses[0], poses[self.i - 1])
 
-    def inputs(T, tilt_error_rad=0.0):
-        """The frame's source inputs with an attitude estimate off by ``tilt_error_rad`` of roll."""
-        return SourceInputs(None, T[:3, :3] @ R_FLU_CAM.T @ geo.rot_x(tilt_error_rad))
+def _stack_on_poses(poses_cam, noise, *, dt=0.04, imu=None):
+    """A flight stack whose learned-VO source reads an exact engine along ``poses_cam`` while its IMU
+    reads ``imu(k)`` (specific force, gyro) per 250 Hz step (default: at rest, level)."""
+    from simvo.flight.sources import LearnedVOSource, SourceInputs
+    from simvo.flight.stack import FlightStack
+    from simvo.sim.drone import drone_from_model
+    from simvo.sim.scene import build_scene
 
-    assert VOTiltAidedSource.needs_truth is False
-    exact = VOTiltAidedSource(ExactEngine)
-    exact.reset(poses[0], inputs(poses[0]), np.random.default_rng(1))
-    for T in poses[1:]:
-        np.testing.assert_allclose(exact.update(inputs(T)), T, atol=1e-9)
-    tilted = VOTiltAidedSource(ExactEngine)
-    tilted.reset(poses[0], inputs(poses[0]), np.random.default_rng(1))
-    T = tilted.update(inputs(poses[1], 0.01))
-    np.testing.assert_allclose(T[:3, 3], poses[1][:3, 3], atol=1e-9)  # the first step's translation is VO's
-    angle = np.linalg.norm(geo.so3_log(T[:3, :3].T @ poses[1][:3, :3]))
-    assert 0.005 < angle < 0.02  # only the estimate's 0.01 rad roll error
+    drone = drone_from_model(build_scene("ci_small", render_size=(32, 32)).model)
+    stack = FlightStack(drone, 250, LearnedVOSource(lambda: _ExactEngine(poses_cam), noise))
+    stack.reset(np.zeros(3), 0.0, np.array([0, 0, 9.81]), SourceInputs(0.0, None), np.random.default_rng(0))
+    for k in range(1, len(poses_cam)):
+        for _ in range(int(round(dt * 250))):
+            f, w = imu(k) if imu else (np.array([0, 0, 9.81]), np.zeros(3))
+            stack.on_imu(f, w, 1 / 250)
+        stack.on_frame(SourceInputs(k * dt, None))
+    return stack
+
+
+def test_the_learned_vo_source_reports_the_motion_between_frames_and_the_stack_holds_still_on_it():
+    """An exact VO at rest: every motion is zero, accepted, and the estimate stays at take-off."""
+    from simvo.flight.sources import MotionNoise
+
+    poses = [np.eye(4)] * 51
+    stack = _stack_on_poses(poses, MotionNoise((0.01, 0.01, 0.01), 0.001))
+    assert stack.fault is None and stack.log.accepted["displacement"] == 50 and not stack.log.rejected
+    assert np.linalg.norm(stack.estimate().position_xyz) < 0.01 and np.linalg.norm(stack.estimate().velocity_xyz) < 0.02
+
+
+def test_a_vo_reporting_motion_the_imu_denies_is_a_fault_before_the_drone_follows():
+    """The blind filter of before: a VO reporting 3.5 m/s at rest drove the velocity to 3.5 m/s (90 % in
+    0.83 s) and the velocity loop flew the drone the other way. Now the stack declares a fault."""
+    from simvo.flight.sources import R_FLU_CAM, MotionNoise
+
+    # forward (camera z) at 3.5 m/s: 0.14 m per 25 Hz frame, with the CI VO's calibrated sigmas
+    poses = [geo.se3_from_rt(np.eye(3), [0.0, 0.0, 0.14 * k]) for k in range(51)]
+    stack = _stack_on_poses(poses, MotionNoise((0.0030, 0.0164, 0.0536), 0.0041))
+    assert stack.fault is not None and "inconsistent with the IMU" in stack.fault
+    assert np.linalg.norm(stack.estimate().velocity_xyz) < 1.0
+    assert np.allclose(R_FLU_CAM @ [0, 0, 1.0], [1, 0, 0])  # camera forward is body forward
 
 
 # --------------------------------------------------------------------------- the honest nav stack
@@ -281,13 +302,13 @@ def test_the_controller_closes_its_loops_on_the_estimate():
     env = make(nav_source="noisy", start_jitter_m=0.5)
     env.reset(seed=2)
     seen = []
-    compute = env.sim.controller.compute
+    compute = env.stack.controller.compute
 
     def spy(state, setpoint):
-        seen.append((state, env.onboard.estimate(), env.sim.state))
+        seen.append((state, env.stack.estimate(), env.sim.state))
         return compute(state, setpoint)
 
-    env.sim.controller.compute = spy
+    env.stack.controller.compute = spy
     for _ in range(3):
         env.step(np.array([0.3, 0.0, 0.1, 0.1]))
     assert len(seen) == 3 * env.frame_skip // env.steps_per_control
@@ -295,8 +316,9 @@ def test_the_controller_closes_its_loops_on_the_estimate():
         np.testing.assert_array_equal(state.position_xyz, est.position_xyz)
         np.testing.assert_array_equal(state.velocity_xyz, est.velocity_xyz)
         np.testing.assert_array_equal(state.quat_wxyz, est.quat_wxyz)
-        np.testing.assert_array_equal(state.angular_velocity_body_xyz, est.rate_body_rad_s)
+        np.testing.assert_array_equal(state.angular_velocity_body_xyz, est.angular_velocity_body_xyz)
         assert np.linalg.norm(state.position_xyz - true.position_xyz) > 0.05  # the unknown jitter
+    assert not hasattr(env.sim, "controller")  # the simulator owns physics only
     env.close()
 
 
@@ -331,7 +353,7 @@ def test_step_after_the_end_raises_and_the_spec_limits_the_episode():
 def test_recordings_at_other_camera_rates_map_each_frame_to_its_own_row(tmp_path, camera_rate_hz, control_rate_hz):
     """Frame j of a recording is the ground-truth row of the instant it was rendered."""
     from simvo import geometry as geo
-    from simvo.envs.navigation import camera_pose_from_body
+    from simvo.flight.sources import camera_pose_from_body
     from simvo.io import midair
 
     env = make(nav_source="groundtruth", camera_rate_hz=camera_rate_hz, control_rate_hz=control_rate_hz,

@@ -83,10 +83,19 @@ class MahonyAhrs:
         self.gyro_bias_rad_s = np.zeros(3)
         self.rate_body_rad_s = np.zeros(3)
 
-    def update(self, gyro_body_rad_s: np.ndarray, specific_force_body_mps2: np.ndarray, dt_s: float) -> None:
-        """One IMU sample: propagate with the gyroscope, correct tilt with the accelerometer."""
+    def update(self, gyro_body_rad_s: np.ndarray, specific_force_body_mps2: np.ndarray, dt_s: float,
+               acceleration_world_mps2: np.ndarray | None = None) -> None:
+        """One IMU sample: propagate with the gyroscope, correct tilt with the accelerometer.
+
+        ``acceleration_world_mps2``: the acceleration the body is expected to have (e.g. the flight
+        stack's own reference), removed from the specific force before it is taken for "up"
+        (accelerometer compensation); without it, a sustained 1.5 m/s^2 pulls the tilt towards
+        an 8.7 degree error with the filter's time constant.
+        """
         g = self.gains
         f = np.asarray(specific_force_body_mps2, float)
+        if acceleration_world_mps2 is not None:
+            f = f - self.R_world_body.T @ np.asarray(acceleration_world_mps2, float)
         w = np.asarray(gyro_body_rad_s, float)
         norm = float(np.linalg.norm(f))
         weight = 0.0

@@ -209,7 +209,8 @@ class InertialFilter:
 
     def _record(self, result: UpdateResult) -> UpdateResult:
         self.last_result = result
-        if result.kind in ("displacement", "direction", "position", "velocity") and np.isfinite(result.nis):
+        if result.accepted and result.kind in ("displacement", "direction", "position", "velocity"):
+            # accepted ones only: an outlier is the gate's; the sequence test is for what passes it
             w = self._nis_window
             w.append((self.t_s, result.nis, result.dof, result.kind, self._whitened))
             while w and w[0][0] < self.t_s - self.noise.consistency_window_s:

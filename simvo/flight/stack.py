@@ -150,7 +150,9 @@ class FlightStack:
         if self.privileged:
             return
         f = np.asarray(specific_force_body_mps2, float)
-        self.ahrs.update(gyro_body_rad_s, f, dt_s)
+        # the reference's acceleration (what the stack asked the controller for) compensates the
+        # accelerometer's "up" (zero in rate mode, where the stack commands no acceleration)
+        self.ahrs.update(gyro_body_rad_s, f, dt_s, acceleration_world_mps2=self.shaper.acceleration_xyz)
         self.filter.predict(self.ahrs.R_world_body @ f - self.drone.gravity_mps2 * E_Z, dt_s)
 
     def on_frame(self, inputs: SourceInputs) -> list[UpdateResult]:
@@ -163,8 +165,8 @@ class FlightStack:
         if self.source is None:
             return []
         measurements = self.source.update(inputs)
-        if self.privileged:
-            return []
+        if self.privileged or self.fault is not None:
+            return []  # after a fault the stack holds on the IMU alone
         results = []
         for m in measurements:
             results += self._fuse(m)
