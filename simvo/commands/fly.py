@@ -15,10 +15,14 @@ def add_arguments(p) -> None:
                    help="mission name under flights/missions/ or a YAML path (with --suite: ignored)")
     p.add_argument("--checkpoint", default=None,
                    help="VO checkpoint for --nav vo / vo_tilt (default: the shipped model/ci/selfattention_small.pt)")
-    p.add_argument("--nav", dest="nav_source", choices=("vo", "vo_tilt", "groundtruth", "noisy"), default="vo",
-                   help="navigation source fused by the onboard stack: the VO engine; VO with the attitude "
-                        "estimate's roll and pitch; ground truth (privileged, bypasses the stack); or simulated "
-                        "odometry with drift")
+    p.add_argument("--nav", dest="nav_source", choices=("vo", "vo_tilt", "vio", "groundtruth", "noisy"), default="vo",
+                   help="navigation source fused by the flight stack: the learned VO's motion (vo; vo_tilt is the "
+                        "same); the classical front end's directions with the IMU's scale (vio); ground truth "
+                        "(privileged, bypasses the stack); or simulated odometry that drifts in time (noisy)")
+    p.add_argument("--fault", default=None,
+                   help="inject faults into the nav source: NAME[:VALUE] (scale, latency, dropout, diverge, jump, "
+                        "freeze; simvo/flight/faults.py); with --suite a comma-separated list gives a table of "
+                        "success under each fault beside the fault-free suite (suite_faults.md)")
     p.add_argument("--resolution", type=positive_int, default=128, help="onboard camera size in pixels")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the jittered start and the sensor noise (one mission)")
     p.add_argument("--jitter", type=nonnegative_float, default=None,
@@ -43,17 +47,34 @@ def _run_suite(args) -> int:
 
     from simvo.jobs.fly import fly_suite, write_suite
 
+    from simvo.flight.faults import parse_fault
+    from simvo.io.atomic import atomic_write_text
+    from simvo.jobs.fly import fault_table_md
+
     jitter = 0.5 if args.jitter is None else args.jitter
     missions = [m for m in args.missions.split(",") if m] if args.missions else None
-    rows, reports = fly_suite(missions, seeds=args.seeds, start_jitter_m=jitter, nav_source=args.nav_source,
-                              checkpoint=args.checkpoint, show_progress=not args.quiet, measure_flow=args.flow,
-                              resolution_px=args.resolution, record_dir=args.record,
-                              record_depth=args.record_depth)
+    faults = [parse_fault(f) for f in args.fault.split(",") if f] if args.fault else []
+    kw = dict(seeds=args.seeds, start_jitter_m=jitter, nav_source=args.nav_source, checkpoint=args.checkpoint,
+              show_progress=not args.quiet, resolution_px=args.resolution)
+    rows, reports = fly_suite(missions, measure_flow=args.flow, record_dir=args.record,
+                              record_depth=args.record_depth, **kw)
     out = Path(args.out)
     table, _ = write_suite(out, rows, reports, nav_source=args.nav_source, checkpoint=args.checkpoint, seeds=args.seeds,
                            start_jitter_m=jitter, resolution_px=args.resolution)
     print(table, end="")
     print(f"wrote {out / 'suite.json'} and {out / 'suite.md'}")
+    if faults:
+        results = [("none", rows)]
+        for f in faults:
+            f_rows, f_reports = fly_suite(missions, fault=f, **kw)
+            write_suite(out / f"fault_{f.label.replace(':', '_')}", f_rows, f_reports, nav_source=args.nav_source,
+                        checkpoint=args.checkpoint, seeds=args.seeds, start_jitter_m=jitter,
+                        resolution_px=args.resolution)
+            results.append((f.label, f_rows))
+        ftable = fault_table_md(results, nav_source=args.nav_source)
+        atomic_write_text(out / "suite_faults.md", ftable)
+        print(ftable, end="")
+        print(f"wrote {out / 'suite_faults.md'}")
     return 0 if all(r.successes == r.runs for r in rows) else 1
 
 
@@ -75,7 +96,7 @@ def run(args) -> int:
 
     report = fly_mission(args.mission, nav_source=args.nav_source, checkpoint=args.checkpoint, seed=args.seed,
                          record_dir=args.record, record_depth=args.record_depth, rerun_path=args.rerun,
-                         show_progress=not args.quiet,
+                         show_progress=not args.quiet, fault=args.fault,
                          resolution_px=args.resolution, start_jitter_m=args.jitter or 0.0)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -198,6 +198,8 @@ class SuiteRow:
         flow_median_px, flow_translation_median_px: with ``measure_flow``, the mission's optical flow
             per frame pair (:func:`mission_flow`): median over pairs of the per-pair median flow and
             of its translational part, pixels at the onboard camera's width; else None.
+        graded: means over the flights of the graded figures (:meth:`FlightReport.graded`); a time to
+            the first 1 m / 3 m nav error that never came counts as the flight's duration.
     """
 
     mission: str
@@ -209,6 +211,7 @@ class SuiteRow:
     distance_flown_m: float
     flow_median_px: float | None = None
     flow_translation_median_px: float | None = None
+    graded: dict = field(default_factory=dict)
 
     @property
     def success_rate(self) -> float:
@@ -264,6 +267,7 @@ def fly_suite(missions: Sequence[str] | None = None, *, seeds: Sequence[int] = (
             flow = (mission_flow(name, resolution_px=int(env_kwargs.get("resolution_px", 128))) if measure_flow
                     else {"median_px": None, "translation_median_px": None})
             rows.append(SuiteRow(mission=mine[0].mission, runs=len(mine), successes=sum(r.success for r in mine),
+                                 graded=graded_means(mine),
                                  outcomes=outcomes,
                                  final_true_error_m=float(np.mean([r.final_true_error_m for r in mine])),
                                  nav_drift_frac=float(np.mean([r.nav_error_per_distance for r in mine])),
@@ -272,6 +276,29 @@ def fly_suite(missions: Sequence[str] | None = None, *, seeds: Sequence[int] = (
                                  flow_translation_median_px=flow["translation_median_px"]))
             reports += mine
     return rows, reports
+
+
+GRADED_KEYS = ("path_within_1m_frac", "path_within_3m_frac", "time_to_1m_nav_error_s", "time_to_3m_nav_error_s",
+               "mean_nees")
+
+
+def graded_means(reports: Sequence[FlightReport]) -> dict:
+    """Means of the graded figures over flights (a time to an error never reached: the flight's time)."""
+    out = {}
+    for k in GRADED_KEYS:
+        vals = []
+        for r in reports:
+            v = r.graded.get(k)
+            if v is None and k.startswith("time_to"):
+                v = r.time_s
+            if v is not None:
+                vals.append(float(v))
+        out[k] = float(np.mean(vals)) if vals else None
+    return out
+
+
+def _fmt(v, spec: str) -> str:
+    return "-" if v is None or not np.isfinite(v) else format(v, spec)
 
 
 def _px(v: float | None) -> str:
@@ -285,19 +312,40 @@ def suite_table_md(rows: Sequence[SuiteRow], *, nav_source: str, seeds: Sequence
              f"+-{start_jitter_m:g} m per axis (unknown to the drone). Success and errors are judged on the true state."
              + (" Flow: the mission's median optical flow per frame pair (all / translational part) at the camera's "
                 "width, measured on its ground-truth flight." if flow else ""),
-             "", "| mission | success | outcomes | final true error (m) | nav drift (% of distance) | flown (m) |"
+             " Graded: % of the distance flown within 1 m / 3 m of the planned path, seconds to the first 1 m / 3 m "
+             "navigation error (the flight's time when never), mean NEES per axis (1 when the filter's covariance is "
+             "honest).",
+             "", "| mission | success | outcomes | final true error (m) | nav drift (% of distance) | flown (m) | "
+             "within 1 / 3 m of plan (%) | to 1 / 3 m nav error (s) | NEES |"
              + (" flow (px) | translation flow (px) |" if flow else ""),
-             "|---|---|---|---|---|---|" + ("---|---|" if flow else "")]
+             "|---|---|---|---|---|---|---|---|---|" + ("---|---|" if flow else "")]
+
+    def graded_cells(g: dict) -> str:
+        return (f" {_fmt(100 * g['path_within_1m_frac'] if g.get('path_within_1m_frac') is not None else None, '.0f')} / "
+                f"{_fmt(100 * g['path_within_3m_frac'] if g.get('path_within_3m_frac') is not None else None, '.0f')} | "
+                f"{_fmt(g.get('time_to_1m_nav_error_s'), '.1f')} / {_fmt(g.get('time_to_3m_nav_error_s'), '.1f')} | "
+                f"{_fmt(g.get('mean_nees'), '.2f')} |")
+
     for r in rows:
         outcomes = ", ".join(f"{k} {v}" for k, v in sorted(r.outcomes.items()))
         cells = (f" {_px(r.flow_median_px)} | {_px(r.flow_translation_median_px)} |" if flow else "")
         lines.append(f"| {r.mission} | {r.successes}/{r.runs} | {outcomes} | {r.final_true_error_m:.2f} | "
-                     f"{100 * r.nav_drift_frac:.1f} | {r.distance_flown_m:.1f} |" + cells)
+                     f"{100 * r.nav_drift_frac:.1f} | {r.distance_flown_m:.1f} |" + graded_cells(r.graded) + cells)
     runs, wins = sum(r.runs for r in rows), sum(r.successes for r in rows)
     lines.append(f"| **all** | **{wins}/{runs} ({100 * wins / max(runs, 1):.0f}%)** | | "
                  f"{np.mean([r.final_true_error_m for r in rows]):.2f} | "
-                 f"{100 * np.mean([r.nav_drift_frac for r in rows]):.1f} | |" + (" | |" if flow else ""))
+                 f"{100 * np.mean([r.nav_drift_frac for r in rows]):.1f} | |" + graded_cells(suite_graded(rows))
+                 + (" | |" if flow else ""))
     return "\n".join(lines) + "\n"
+
+
+def suite_graded(rows: Sequence[SuiteRow]) -> dict:
+    """The graded figures over a whole suite (means of the missions' means, weighted by runs)."""
+    out = {}
+    for k in GRADED_KEYS:
+        pairs = [(r.graded.get(k), r.runs) for r in rows if r.graded.get(k) is not None]
+        out[k] = float(np.average([v for v, _ in pairs], weights=[w for _, w in pairs])) if pairs else None
+    return out
 
 
 def suite_document(rows: Sequence[SuiteRow], reports: Sequence[FlightReport], *, nav_source: str,
@@ -307,7 +355,8 @@ def suite_document(rows: Sequence[SuiteRow], reports: Sequence[FlightReport], *,
     from dataclasses import asdict
 
     return {"nav_source": nav_source, "checkpoint": checkpoint, "seeds": [int(s) for s in seeds],
-            "start_jitter_m": start_jitter_m, "resolution_px": resolution_px,
+            "start_jitter_m": start_jitter_m, "resolution_px": resolution_px, "graded": suite_graded(rows),
+            "fault": reports[0].fault if reports else None,
             "missions": [{**asdict(r), "success_rate": r.success_rate} for r in rows],
             "flights": [{**r.summary(), "seed": int(seed)} for r, seed in
                         zip(reports, [s for _ in rows for s in seeds])]}
@@ -330,3 +379,25 @@ def write_suite(out, rows: Sequence[SuiteRow], reports: Sequence[FlightReport], 
     atomic_write_text(out / "suite.json", json.dumps(doc, indent=2) + "\n")
     atomic_write_text(out / "suite.md", table)
     return table, doc
+
+
+# ----------------------------------------------------------------------------- fault table
+
+
+def fault_table_md(results: Sequence[tuple[str, Sequence[SuiteRow]]], *, nav_source: str) -> str:
+    """Success under each injected fault (``results``: (fault label or "none", suite rows)) as Markdown:
+    how many flights succeeded, how many the stack caught (``nav fault``: it held on the IMU), the
+    other outcomes, and the graded figures."""
+    lines = [f"Faults injected into `{nav_source}` (simvo/flight/faults.py). Caught: the flight stack declared a "
+             "navigation fault and held (a safe end).", "",
+             "| fault | success | caught (nav fault) | crash / geofence | final true error (m) | within 3 m of plan (%) |",
+             "|---|---|---|---|---|---|"]
+    for label, rows in results:
+        runs, wins = sum(r.runs for r in rows), sum(r.successes for r in rows)
+        caught = sum(r.outcomes.get("nav fault", 0) for r in rows)
+        bad = sum(r.outcomes.get("crash", 0) + r.outcomes.get("geofence", 0) for r in rows)
+        g = suite_graded(rows)
+        within = g.get("path_within_3m_frac")
+        lines.append(f"| {label} | {wins}/{runs} | {caught}/{runs} | {bad}/{runs} | "
+                     f"{np.mean([r.final_true_error_m for r in rows]):.2f} | {_fmt(None if within is None else 100 * within, '.0f')} |")
+    return "\n".join(lines) + "\n"
