@@ -330,12 +330,16 @@ def test_the_estimate_starts_at_the_nominal_take_off_point():
     env.close()
 
 
-def test_step_after_the_end_raises_and_the_spec_limits_the_episode():
+def test_step_after_the_end_raises_and_the_mission_limits_the_episode():
     env = make(nav_source="groundtruth", mission="ci_small_hop")
     assert env.max_steps == 500
     from simvo.envs import DEFAULT_MAX_EPISODE_STEPS
 
-    assert gym.spec("simvo/VONav-v0").max_episode_steps == DEFAULT_MAX_EPISODE_STEPS == env.max_steps
+    # no TimeLimit of the registry: each mission's own limit (high_survey's 875 steps were cut at 500)
+    assert gym.spec("simvo/VONav-v0").max_episode_steps is DEFAULT_MAX_EPISODE_STEPS is None
+    long = gym.make("simvo/VONav-v0", mission="high_survey", nav_source="groundtruth", **FAST)
+    assert long.unwrapped.max_steps == 875 and long.spec.max_episode_steps is None
+    long.close()
     env.reset(seed=0)
     for _ in range(450):
         *_, term, trunc, info = env.step(np.array([0.0, 0.0, -1.0, 0.0]))
@@ -346,6 +350,54 @@ def test_step_after_the_end_raises_and_the_spec_limits_the_episode():
         env.step(np.zeros(4))
     env.reset(seed=0)
     env.step(np.zeros(4))  # fine again after reset
+    env.close()
+
+
+def test_time_limit_truncates_at_the_missions_own_limit():
+    env = make(nav_source="groundtruth", mission="low_hover")
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        *_, term, trunc, info = env.step(np.zeros(4))  # hover at the start: never arrives
+        steps += 1
+        if term or trunc:
+            break
+    assert trunc and not term and info["outcome"] == "time limit" and steps == env.max_steps
+    assert env.max_steps == round(env.mission.time_limit_s * env.camera_rate_hz)
+    env.close()
+
+
+def test_async_vector_env_with_the_default_fork_start_method():
+    """AsyncVectorEnv forks after building a throwaway env in the parent; the GL context is made on
+    first use in each worker, so the workers no longer block in Mesa (they hung forever before)."""
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("simvo/VONav-v0", nav_source="groundtruth", **FAST)] * 2)
+    try:
+        obs, info = envs.reset(seed=[0, 1])
+        obs, r, term, trunc, info = envs.step(np.zeros((2, 4), dtype=np.float32))
+        assert obs["position"].shape == (2, 3) and np.all(np.isfinite(r))
+    finally:
+        envs.close(terminate=True)
+
+
+def test_an_env_used_before_a_fork_says_so_in_the_child():
+    import multiprocessing as mp
+
+    env = make(nav_source="groundtruth")
+    env.reset(seed=0)  # the GL context now exists in this process
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+
+    def child():
+        try:
+            env.reset(seed=1)
+            q.put("no error")
+        except ConfigError as exc:
+            q.put(str(exc))
+
+    p = ctx.Process(target=child)
+    p.start()
+    p.join(60)
+    assert p.exitcode == 0 and "made in another process" in q.get(timeout=5)
     env.close()
 
 

@@ -1,4 +1,4 @@
-"""Gymnasium environments (layer: above ``stream`` and ``nav``; below the jobs).
+"""Gymnasium environments (layer: above ``stream`` and ``flight``; below the jobs).
 
 ``import simvo`` (or any simvo module) registers them, so ``gymnasium.make("simvo/VONav-v0")``
 works after it; Gymnasium 1.x reads no entry points, hence the registration at import.
@@ -9,9 +9,10 @@ Layer 3 of the package (README "Layout"): imports only its own layer and layers 
 
 from __future__ import annotations
 
-#: Steps of the default mission (ci_small_hop: 20 s at the default 25 Hz camera): the registered
-#: ``max_episode_steps`` (a test checks it against the mission file).
-DEFAULT_MAX_EPISODE_STEPS = 500
+#: The registered ``max_episode_steps``: none. Each mission has its own time limit, and the env
+#: truncates at it (``env.max_steps`` = time limit x camera rate: 500 steps for ci_small_hop, 875 for
+#: high_survey at 25 Hz), so a fixed TimeLimit would cut the longer missions (it cut high_survey at 500).
+DEFAULT_MAX_EPISODE_STEPS = None
 
 
 def register_envs() -> None:
