@@ -9,7 +9,9 @@ HELP = "render synthetic flights into a Mid-Air-format dataset (default: a short
 DESCRIPTION = (
     "Fly planned flights with the physically simulated quadrotor, render them off-screen and write "
     "<out>/<Scene>/<climate>/sensor_records.hdf5 plus image folders in the Mid-Air layout. Re-running "
-    "skips trajectories that are complete; a killed run leaves nothing half-written. A folder keeps the "
+    "skips trajectories that are complete (their image files all there: count and size) and re-renders "
+    "the others, saying why; a killed run leaves nothing half-written. When a run completes each "
+    "sensor_records.hdf5 is self-contained (every trajectory inline, as Mid-Air's). A folder keeps the "
     "settings it was written with: adding other settings (resolution, views, quality, flight) is an error."
 )
 
@@ -34,7 +36,8 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default="data", help="dataset root")
     p.add_argument("--jobs", type=positive_int, default=1, help="parallel processes (one trajectory each)")
     deprecated_alias(p, "--workers", "--jobs", dest="jobs", type=positive_int)
-    p.add_argument("--shard", default=None, help="i/N: only this share of the job list (cluster job arrays)")
+    p.add_argument("--shard", default=None, help="i/N: only this share of the job list, for N hosts each writing its own --out (e.g. a Slurm "
+                        "job array); join them with 'simvo merge OUT SHARD...'")
     p.add_argument("--recipe", default=None,
                    help="a dataset recipe YAML (e.g. model/ci/recipe.yaml): its splits replace the flight options")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -43,24 +46,30 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import sys
 
-    from simvo.jobs.generate import generate, parse_shard, plan_jobs, plan_recipe
+    from simvo.jobs.generate import generate, parse_shard, plan_jobs, plan_recipe, write_shard_manifest
     from simvo.io.output_policy import check_dataset_root
 
     climates = [c for c in args.climates.split(",") if c] + [s for s in args.seasons.split(",") if s]
+    shard = parse_shard(args.shard)
     if args.recipe:
-        jobs = plan_recipe(args.recipe, args.out, shard=parse_shard(args.shard))
+        all_jobs = plan_recipe(args.recipe, args.out)
     else:
-        jobs = plan_jobs(scene=args.scene, flights=args.flights, climates=climates,
-                         count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
-                         out_root=args.out, shard=parse_shard(args.shard), quality=args.quality)
+        all_jobs = plan_jobs(scene=args.scene, flights=args.flights, climates=climates,
+                             count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
+                             out_root=args.out, quality=args.quality)
+    jobs = all_jobs[shard[0]::shard[1]]
     for root in sorted({j.out_root for j in jobs}):
         check_dataset_root(root)
+    if args.shard:
+        check_dataset_root(args.out)
+        write_shard_manifest(args.out, shard, all_jobs)
     results = generate(jobs, workers=args.jobs, show_progress=not args.quiet)
     failed = [r for r in results if r.status == "failed"]
     for r in results:
         where = f"{r.job.climate_dir}/{r.job.trajectory}"
         if r.status == "written":
-            print(f"wrote {where}: {r.frames} frames in {r.seconds:.1f} s ({r.frames / max(r.seconds, 1e-9):.1f} fps)")
+            note = f" ({r.message})" if r.message else ""
+            print(f"wrote {where}: {r.frames} frames in {r.seconds:.1f} s ({r.frames / max(r.seconds, 1e-9):.1f} fps){note}")
         elif r.status == "skipped":
             print(f"skipped {where}: {r.message}")
         else:

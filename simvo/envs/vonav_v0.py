@@ -252,7 +252,7 @@ class VONavEnv(gym.Env):
         adr = self.sim.drone.qvel_adr
         acc_world = self.sim.data.qacc[adr:adr + 3]
         self._imu_reading = self.imu.sample(s.rotation, acc_world, s.angular_velocity_body_xyz,
-                                            self.sim.drone.gravity_mps2)
+                                            self.sim.drone.gravity_mps2, time_s=self.sim.time_s)  # logged
         return self._imu_reading
 
     def _control_state(self):
@@ -453,13 +453,17 @@ class VONavEnv(gym.Env):
 
         Ground truth is written at 100 Hz and frame j is row ``j * 100 / camera_rate_hz`` (4j at
         Mid-Air's 25 Hz; at other camera rates the file records the rate, see
-        :mod:`simvo.io.midair`). Closed-loop recordings take the first free number from
+        :mod:`simvo.io.midair`). The IMU rows hold the readings the drone flew on (logged at the
+        control rate; row r is the latest reading at or before t = r / 100 s:
+        :func:`simvo.sensors.records.imu_record_from_readings`). Written through the one Mid-Air
+        writer (:func:`simvo.io.midair.commit_trajectory`, the settings record of ``simvo
+        generate``) and left self-contained (:func:`simvo.io.midair.finish_climate`). Closed-loop recordings take the first free number from
         ``CLIMATE_DIGIT * 1000 + 900`` on, so they never clash with generated flights (numbered
         from 0 in each climate's block).
         """
         from simvo.io import images, midair
         from simvo.io.staging import ImageFolders
-        from simvo.sensors.records import build_trajectory_record, sensors_for_flight
+        from simvo.sensors.records import build_trajectory_record, recording_sensors
         from simvo.sim.cameras import camera_local_positions
 
         climate = self.condition if self.season == "summer" else self.season
@@ -471,9 +475,12 @@ class VONavEnv(gym.Env):
         pos = np.array(self._log["gt_pos"][:g_rows])
         quat = np.array(self._log["gt_quat"][:g_rows])
         seed = int(self.np_random.integers(1 << 31))
-        gt, imu_r, gps_r = sensors_for_flight(pos, quat, seed)
+        # the IMU rows are the readings the drone flew on (sample-and-hold at 100 Hz, see recording_sensors)
+        gt, imu_r, gps_r = recording_sensors(pos, quat, self.imu, seed)
         local = camera_local_positions(self.bundle.model)
-        # number, image folders and HDF5 group under the climate lock, as simvo generate commits
+        baseline_m = float(np.linalg.norm(local.get("color_right", np.array([0.0, 1.0, 0.0])) - local["color_left"]))
+        settings = self.recording_settings(climate)
+        # number, image folders and HDF5 group under the climate lock, through the one commit path
         with midair.climate_lock(climate_dir):
             number = midair.CLIMATE_DIGIT[climate] * 1000 + 900
             while midair.has_trajectory(climate_dir, midair.trajectory_name(number)):
@@ -492,23 +499,26 @@ class VONavEnv(gym.Env):
                 if "depth" in self.record_views:
                     for i, range_m in enumerate(self._depth_log[:n_frames]):
                         images.write_depth_png(tmp["depth"] / f"{i:06d}.PNG", range_m)
-                settings = {"mission": self.mission.name, "nav_source": self.nav_source,
-                            "checkpoint": self.checkpoint, "episode_seed": seed}
-                folders.commit_and_write(lambda: midair.write_trajectory(
-                    climate_dir, name, rec, lock=False, dataset_settings=self.recording_settings(climate),
-                    trajectory_settings=settings))
+                flight = {"mission": self.mission.name, "nav_source": self.nav_source,
+                          "checkpoint": self.checkpoint, "episode_seed": seed}
+                midair.commit_trajectory(
+                    climate_dir, name, rec, folders, dataset_settings=settings, trajectory_settings=flight,
+                    sidecar=midair.scene_sidecar(settings, class_names=self.bundle.class_names,
+                                                 stereo_baseline_m=baseline_m, generator=settings["source"]))
+            midair.finish_climate(climate_dir, lock=False)  # the recording is complete: a self-contained file
         return climate_dir / name
 
     def recording_settings(self, climate: str) -> dict:
         """What every closed-loop recording of one climate folder shares (see :mod:`simvo.io.midair`):
         a folder of generated flights, or of recordings made with another camera, refuses them."""
         from simvo import __version__
+        from simvo.io.midair import settings_record
         from simvo.sim.cameras import FOV_DEG
 
-        return {"scene": self.scene_name, "climate": climate, "resolution_px": self.resolution_px,
-                "views": list(self.record_views), "quality": "full", "simvo_version": __version__, "fov_deg": FOV_DEG,
-                "camera_rate_hz": float(self.camera_rate_hz), "groundtruth_rate_hz": MIDAIR_GT_RATE_HZ,
-                "source": "simvo/VONav-v0 closed-loop recording"}
+        return settings_record(scene=self.scene_name, climate=climate, resolution_px=self.resolution_px,
+                               views=self.record_views, quality="full", fov_deg=FOV_DEG,
+                               camera_rate_hz=self.camera_rate_hz, simvo_version=__version__,
+                               source="simvo/VONav-v0 closed-loop recording")
 
     def close(self):
         if getattr(self, "renderer", None) is not None:

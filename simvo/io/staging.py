@@ -20,10 +20,13 @@ class ImageFolders:
     writes a journal (``.simvo-commit-trajectory_XXXX.json``) naming the folders it is about to
     rename, and :meth:`done` removes it once the HDF5 group is written. A final folder that
     exists is replaced only when it is empty or a journal shows a killed commit left it;
-    any other folder there was not written by simvo and is never touched.
+    any other folder there was not written by simvo and is never touched. ``replace_listed``:
+    the trajectory's HDF5 group lists the final folders already (a re-render of a trajectory whose
+    images are incomplete, ``simvo generate`` on resume), so they are simvo's and are replaced.
     """
 
-    def __init__(self, climate_dir: Path, traj_name: str, views: Sequence[str]):
+    def __init__(self, climate_dir: Path, traj_name: str, views: Sequence[str], *, replace_listed: bool = False):
+        self.replace_listed = replace_listed
         self.climate_dir = Path(climate_dir)
         self.traj_name = traj_name
         self.final = {v: Path(climate_dir) / v / traj_name for v in views}
@@ -62,7 +65,7 @@ class ImageFolders:
         from simvo.errors import FormatError
         from simvo.io.atomic import atomic_write_text
 
-        left = self._journal_folders()
+        left = self._journal_folders() | (set(self.final.values()) if self.replace_listed else set())
         for d in self.final.values():
             if d.exists() and not (d in left or (d.is_dir() and not any(d.iterdir()))):
                 raise FormatError(f"{d} exists but no HDF5 group lists it and simvo did not leave it; refusing to "

@@ -34,6 +34,7 @@ import numpy as np
 
 from simvo import __version__
 from simvo.errors import ConfigError, FormatError, SimulationError, SimvoError
+from simvo.io import midair
 from simvo.io.midair import CLIMATE_DIGIT
 from simvo.io.staging import ImageFolders
 from simvo.rates import MIDAIR_CAMERA_RATE_HZ, MIDAIR_GT_RATE_HZ
@@ -52,10 +53,8 @@ DEFAULT_SCENE = "ci_small"
 #: The flight flown when no --flight is given, per scene.
 DEFAULT_FLIGHTS: dict[str, str] = {"ci_small": "ci_small_short", "outdoor": "outdoor_survey", "urban": "urban_canyon"}
 #: How the depth and disparity files are defined (recorded with every dataset, see dataset_settings).
-DEPTH_DEFINITION = "Euclidean range from the focal point, metres (float16 bits in a 16-bit PNG)"
-DISPARITY_DEFINITION = ("f B / z in pixels of 1024 px images whatever the image size: f = 512 px, "
-                        "B = color_right local_position (1 m); z = 512 B / disparity")
-
+DEPTH_DEFINITION = midair.DEPTH_DEFINITION
+DISPARITY_DEFINITION = midair.DISPARITY_DEFINITION
 
 def resolve_scene(scene: str | None, flights: Sequence[str]) -> str:
     """The scene to fly ``flights`` in: ``scene``, or the one their specs name when ``scene`` is None.
@@ -350,11 +349,11 @@ def _write_frame_views(renderer, bundle, data, view_dirs: dict[str, Path], frame
 
 
 def dataset_settings(job: Job) -> dict:
-    """What every trajectory of one climate folder shares; recorded in its HDF5 file and sidecar."""
-    return {"scene": job.scene, "climate": job.climate, "resolution_px": job.resolution_px,
-            "views": list(job.views), "quality": job.quality, "simvo_version": __version__,
-            "fov_deg": FOV_DEG, "camera_rate_hz": CAMERA_RATE_HZ, "groundtruth_rate_hz": GT_RATE_HZ,
-            "depth": DEPTH_DEFINITION, "stereo_disparity": DISPARITY_DEFINITION}
+    """What every trajectory of one climate folder shares; recorded in its HDF5 file and sidecar
+    (:func:`simvo.io.midair.settings_record`, the same record as the env's recordings)."""
+    return midair.settings_record(scene=job.scene, climate=job.climate, resolution_px=job.resolution_px,
+                                  views=job.views, quality=job.quality, fov_deg=FOV_DEG,
+                                  camera_rate_hz=CAMERA_RATE_HZ, simvo_version=__version__)
 
 
 #: The keys of trajectory_settings that decide whether a trajectory is the one asked for.
@@ -422,8 +421,11 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
 
     t0 = time.perf_counter()
     climate_dir = job.climate_dir
+    rerender = None
     if check_existing(job):
-        return JobResult(job, "skipped", message="already complete")
+        rerender = incomplete_files(job)
+        if rerender is None:
+            return JobResult(job, "skipped", message="already complete")
     bundle, flight = fly(job)
     model = bundle.model
     data = new_data(model)
@@ -432,7 +434,7 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
     local = camera_local_positions(model)
     baseline_m = float(np.linalg.norm(local.get("color_right", np.array([0.0, 1.0, 0.0])) - local["color_left"]))
 
-    folders = ImageFolders(climate_dir, job.trajectory, job.views)
+    folders = ImageFolders(climate_dir, job.trajectory, job.views, replace_listed=rerender is not None)
     with folders as tmp_dirs, OffscreenRenderer(model, W, W) as renderer:
         with AsyncWriter() as writer:
             for frame, row in enumerate(flight.frame_rows):
@@ -447,40 +449,24 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
         # HDF5 file: a second run into the same folder waits here, then finds the group and stops.
         with midair.climate_lock(climate_dir):
             # another run may have written meanwhile: the same flight is skipped, anything else refused
-            if check_existing(job):
+            if check_existing(job) and (rerender is None or incomplete_files(job) is None):
                 folders.done()
                 return JobResult(job, "skipped", message="written meanwhile by another run")
+            settings = dataset_settings(job)
+            midair.commit_trajectory(
+                climate_dir, job.trajectory, rec, folders, dataset_settings=settings,
+                trajectory_settings=trajectory_settings(job), overwrite=rerender is not None,
+                sidecar=midair.scene_sidecar(settings, class_names=bundle.class_names, stereo_baseline_m=baseline_m,
+                                             generator="simvo generate"))
+    message = f"re-rendered: {rerender}" if rerender is not None else ""
+    return JobResult(job, "written", n_frames, time.perf_counter() - t0, message)
 
-            def write() -> None:
-                midair.write_trajectory(climate_dir, job.trajectory, rec, overwrite=False, lock=False,
-                                        dataset_settings=dataset_settings(job),
-                                        trajectory_settings=trajectory_settings(job))
-                _write_scene_sidecar(climate_dir, job, bundle, baseline_m)
 
-            folders.commit_and_write(write)
-    return JobResult(job, "written", n_frames, time.perf_counter() - t0)
-
-
-def _write_scene_sidecar(climate_dir: Path, job: Job, bundle, baseline_m: float) -> None:
-    """``simvo_scene.json`` beside the HDF5 file: what produced it (the recorded settings, classes, camera).
-
-    Every trajectory of the folder shares these settings (``write_trajectory`` refuses others),
-    so rewriting the file for each trajectory keeps it true for all of them.
-    """
-    import json
-
-    from simvo.io import midair
-    from simvo.io.atomic import atomic_write_text
-
-    meta = {
-        **dataset_settings(job),
-        "disparity_focal_px": midair.DISPARITY_FOCAL_PX,
-        "disparity_reference_width_px": midair.DISPARITY_REFERENCE_WIDTH_PX,
-        "stereo_baseline_m": baseline_m,
-        "segmentation_classes": {name: i for i, name in enumerate(bundle.class_names)},
-        "generator": "simvo generate",
-    }
-    atomic_write_text(climate_dir / "simvo_scene.json", json.dumps(meta, indent=2) + "\n")
+def incomplete_files(job: Job) -> str | None:
+    """Why ``job``'s listed trajectory must be re-rendered (its image files are not all there:
+    count, empty files, the bytes recorded at commit), or None when it is whole."""
+    _, flights = midair.read_settings(job.climate_dir)
+    return midair.image_files_problem(job.climate_dir, job.trajectory, job.views, flights.get(job.trajectory))
 
 
 def _run_job_safely(job: Job, progress: Callable[[int], None] | None = None) -> JobResult:
@@ -498,6 +484,10 @@ def _run_job_safely(job: Job, progress: Callable[[int], None] | None = None) -> 
 def generate(jobs: Iterable[Job], workers: int = 1, show_progress: bool = True) -> list[JobResult]:
     """Run jobs, in ``workers`` processes when more than one; failures are collected, not raised.
 
+    When the jobs have run, each climate folder they write is made self-contained
+    (:func:`simvo.io.midair.finish_climate`: its ``sensor_records.hdf5`` holds every trajectory
+    inline, as Mid-Air's does), also when some jobs failed (what was written is whole).
+
     Raises:
         FormatError: before anything is rendered, when a job's climate folder was written with
             other settings or holds another flight under its trajectory number (:func:`check_jobs`).
@@ -512,12 +502,78 @@ def generate(jobs: Iterable[Job], workers: int = 1, show_progress: bool = True) 
             desc = f"{job.scene}/{job.climate}/{job.trajectory}"
             with tqdm(desc=desc, unit="frame", disable=not show_progress, leave=True) as bar:
                 results.append(_run_job_safely(job, progress=bar.update))
-        return results
-    import multiprocessing as mp
+    else:
+        import multiprocessing as mp
 
-    ctx = mp.get_context("spawn")  # a fresh GL context per process
-    with ctx.Pool(processes=workers) as pool, tqdm(total=len(jobs), unit="traj", disable=not show_progress) as bar:
-        for res in pool.imap_unordered(_run_job_safely, jobs):
-            results.append(res)
-            bar.update(1)
+        ctx = mp.get_context("spawn")  # a fresh GL context per process
+        with ctx.Pool(processes=workers) as pool, tqdm(total=len(jobs), unit="traj", disable=not show_progress) as bar:
+            for res in pool.imap_unordered(_run_job_safely, jobs):
+                results.append(res)
+                bar.update(1)
+    finish_folders(jobs)
     return results
+
+
+def finish_folders(jobs: Sequence[Job]) -> list[Path]:
+    """Make every climate folder of ``jobs`` that exists self-contained (the run is complete);
+    returns those rewritten."""
+    from simvo.io.output_policy import os_errors
+
+    done = []
+    for climate_dir in sorted({j.climate_dir for j in jobs}):
+        if (climate_dir / midair.SENSOR_RECORDS).is_file():
+            with os_errors(f"--out {climate_dir}"):
+                if midair.finish_climate(climate_dir):
+                    done.append(climate_dir)
+    return done
+
+
+#: Written into each shard's --out by ``generate --shard i/N`` (read by ``simvo merge``).
+SHARD_MANIFEST = "simvo_shard.json"
+
+
+def _job_rows(jobs: Sequence[Job], out_root) -> list[list]:
+    """What identifies each job whatever --out is: climate folder relative to ``out_root``, trajectory,
+    the flight spec's digest (not its path, which differs between hosts), seed and image settings."""
+    from simvo.sim.flight_spec import flight_spec_digest
+
+    digests: dict[str, str] = {}
+    rows = []
+    for j in jobs:
+        if j.flight not in digests:
+            digests[j.flight] = flight_spec_digest(j.flight)
+        rel = Path(j.climate_dir).resolve().relative_to(Path(out_root).resolve()).as_posix()
+        rows.append([rel, j.trajectory, digests[j.flight], j.seed, j.resolution_px, list(j.views), j.quality])
+    return rows
+
+
+def write_shard_manifest(out_root, shard: tuple[int, int], all_jobs: Sequence[Job]) -> Path:
+    """Write ``<out_root>/simvo_shard.json`` for ``generate --shard i/N`` (what ``simvo merge`` checks).
+
+    It holds the shard ``[i, N]`` (1-based i), the SHA-256 of the whole plan (every shard's jobs,
+    independent of --out: the shards of one job agree on it) and this shard's trajectories
+    (climate folder relative to ``out_root``, name). Refuses a folder holding another plan's manifest.
+    """
+    import hashlib
+    import json
+
+    from simvo.io.atomic import atomic_write_text
+
+    i, n = shard
+    rows = _job_rows(all_jobs, out_root)
+    doc = {"format": "simvo-shard", "version": 1, "shard": [i + 1, n],
+           "plan_sha256": hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest(),
+           "trajectories": [[r[0], r[1]] for r in rows[i::n]]}
+    path = Path(out_root) / SHARD_MANIFEST
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            old = None
+        if not isinstance(old, dict) or old.get("format") != "simvo-shard":
+            raise ConfigError(f"{path} exists and is not simvo's shard manifest; refusing to replace it")
+        if (old.get("shard"), old.get("plan_sha256")) != (doc["shard"], doc["plan_sha256"]):
+            raise ConfigError(f"{out_root} holds shard {old.get('shard')} of another plan or shard; "
+                              f"give each shard its own --out")
+    atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
+    return path

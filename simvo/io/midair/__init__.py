@@ -26,16 +26,25 @@ trajectory of the file shares (scene, resolution, views, quality, simvo version,
 disparity conventions) and each group's attribute :data:`TRAJECTORY_SETTINGS_ATTR` the flight
 it holds, both as JSON text; :func:`write_trajectory` refuses a group written with other settings.
 
-Storage (simvo's writer): ``sensor_records.hdf5`` is the *index*: the file's attributes and one
-entry per trajectory, an HDF5 external link to ``.sensor_records/trajectory_XXXX.hdf5`` beside it,
-which holds that trajectory's group. h5py clients follow the links when they open a path
-(``f["trajectory_0000/groundtruth/position"]``), so Mid-Air readers read it as the real file (tools
-that walk a file without following links, ``h5ls -r`` or ``visititems``, see only the links); simvo's
-own reader resolves them itself, inside the climate folder only (:func:`~simvo.io.midair.reader.linked_group});
-adding a trajectory writes its own file and a new index of a few KiB (no O(N) copy of the data),
-and a killed write leaves the old index intact (:func:`~simvo.io.midair.writer.write_trajectory`).
-:func:`~simvo.io.midair.writer.consolidate` writes one self-contained file where a tool is given
-the file alone. Real Mid-Air files (groups inline) are read the same way.
+Storage (simvo's writer): while a run appends, ``sensor_records.hdf5`` is an *index*: the file's
+attributes and one entry per trajectory, an HDF5 external link to
+``.sensor_records/trajectory_XXXX.hdf5`` beside it, which holds that trajectory's group. Adding a
+trajectory writes its own file and a new index of a few KiB (no O(N) copy of the data), and a
+killed write leaves the old index intact (:func:`~simvo.io.midair.writer.write_trajectory`); h5py
+clients follow the links when they open a path, simvo's own reader resolves them itself, inside
+the climate folder only (:func:`~simvo.io.midair.reader.linked_group`). The links are an
+implementation detail of these concurrent, crash-safe appends: **when a run completes**
+(``simvo generate``, each env recording) :func:`~simvo.io.midair.writer.finish_climate` rewrites
+the file self-contained, groups inline as on the real file, so tools that walk a file
+(``visititems``, ``h5ls -r``, ``f.copy("/")``, ``h5repack``) or are given the file alone see every
+trajectory; ``simvo consolidate`` does it for folders written before. A later append keeps the
+self-contained file's data where it is (hard-linked into the store) and links to it.
+:func:`~simvo.io.midair.writer.consolidate` writes a self-contained copy elsewhere.
+
+``camera_data`` lists all 8 views (:data:`VIEW_EXTENSIONS`) with Mid-Air's paths and
+``local_position`` whichever images were written, as the real file does (its views whose images
+are not downloaded are listed all the same); simvo's settings record says which views have
+images (``views``), and :attr:`~simvo.io.midair.reader.MidAirTrajectory.views` reports those.
 
 Modules: :mod:`~simvo.io.midair.format` (constants, records, path rules), :mod:`~simvo.io.midair.reader`
 and :mod:`~simvo.io.midair.writer`; every public name is re-exported here.
@@ -47,6 +56,8 @@ from simvo.io.midair.format import (  # noqa: F401
     CAMERA_RATE_HZ,
     CLIMATE_DIGIT,
     DATASET_SETTINGS_ATTR,
+    DEPTH_DEFINITION,
+    DISPARITY_DEFINITION,
     DISPARITY_FOCAL_PX,
     DISPARITY_REFERENCE_WIDTH_PX,
     GPS_RATE_HZ,
@@ -75,6 +86,7 @@ from simvo.io.midair.format import (  # noqa: F401
     refuse_foreign_index,
     safe_relpath,
     settings_differences,
+    settings_record,
     trajectory_name,
 )
 from simvo.io.midair.reader import (  # noqa: F401
@@ -95,8 +107,16 @@ from simvo.io.midair.writer import (  # noqa: F401
     _set_attrs,
     _write_group,
     check_dataset_settings,
+    IMAGE_FILES_KEY,
+    SCENE_SIDECAR,
     climate_lock,
+    commit_trajectory,
     consolidate,
+    finish_climate,
+    folder_files,
+    image_files_problem,
+    is_self_contained,
+    scene_sidecar,
     trajectory_store,
     write_trajectory,
 )

@@ -35,6 +35,10 @@ MAX_ABS_POSITION_M = 1e6
 #: HDF5 attributes (JSON text) recording what wrote a file / a trajectory group (module docstring).
 DATASET_SETTINGS_ATTR = "simvo_dataset"
 TRAJECTORY_SETTINGS_ATTR = "simvo_flight"
+#: How simvo's depth and disparity files are defined (recorded with every dataset: :func:`settings_record`).
+DEPTH_DEFINITION = "Euclidean range from the focal point, metres (float16 bits in a 16-bit PNG)"
+DISPARITY_DEFINITION = ("f B / z in pixels of 1024 px images whatever the image size: f = 512 px, "
+                        "B = color_right local_position (1 m); z = 512 B / disparity")
 
 #: Views of the real file, in its order, with the image extension each uses.
 VIEW_EXTENSIONS: dict[str, str] = {
@@ -133,6 +137,25 @@ class TrajectoryRecord:
     @property
     def gt_rows_per_frame(self) -> int:
         return gt_rows_per_frame(self.camera_rate_hz)
+
+
+def settings_record(*, scene: str, climate: str, resolution_px: int, views, quality: str, fov_deg: float,
+                    camera_rate_hz: float, simvo_version: str, source: str | None = None) -> dict:
+    """The settings record every trajectory of one simvo climate folder shares (root attribute
+    :data:`DATASET_SETTINGS_ATTR`), the same for ``simvo generate`` and the env's recordings.
+
+    ``views``: the views whose images were written (``camera_data`` lists all 8, as Mid-Air does).
+    ``source``: what wrote it when not ``simvo generate`` (absent for generate, so folders it wrote
+    before this record gained the key still take its trajectories); folders of different sources
+    never mix.
+    """
+    out = {"scene": scene, "climate": climate, "resolution_px": int(resolution_px), "views": list(views),
+           "quality": quality, "simvo_version": simvo_version, "fov_deg": fov_deg,
+           "camera_rate_hz": float(camera_rate_hz), "groundtruth_rate_hz": GT_RATE_HZ,
+           "depth": DEPTH_DEFINITION, "stereo_disparity": DISPARITY_DEFINITION}
+    if source is not None:
+        out["source"] = source
+    return out
 
 
 def refuse_foreign_index(f: h5py.File, path) -> None:

@@ -89,9 +89,27 @@ class MidAirTrajectory:
         return linked_group(self.climate._file(), self.climate.root, self.name, self.climate._store_files)
 
     @property
-    def views(self) -> list[str]:
+    def listed_views(self) -> list[str]:
+        """Every view ``camera_data`` lists (all 8 on Mid-Air's files and simvo's, images present or not)."""
         g = self._group()
         return sorted(g["camera_data"].keys()) if "camera_data" in g else []
+
+    @property
+    def views(self) -> list[str]:
+        """The listed views whose images the dataset holds: those simvo's settings record says were
+        written (``views``), else (a file without the record, e.g. Mid-Air's own, where a view whose
+        images were not downloaded is listed all the same) those whose first image exists."""
+        listed = self.listed_views
+        rec = self.climate.settings
+        if rec is not None and isinstance(rec.get("views"), list):
+            return [v for v in listed if v in rec["views"]]
+        g = self._group()
+        out = []
+        for v in listed:
+            ds = g["camera_data"][v]
+            if ds.ndim == 1 and ds.shape[0] and safe_relpath(self.climate.root, ds[0], self._where).is_file():
+                out.append(v)
+        return out
 
     @property
     def num_frames(self) -> int:
@@ -232,6 +250,12 @@ class MidAirClimate:
         if bad:
             raise FormatError(f"{self.hdf5_path}: unexpected top-level entries {bad[:3]}")
         self.trajectory_names: list[str] = sorted(names)
+        self._settings = _settings_of(self._file().attrs, self.hdf5_path)
+
+    @property
+    def settings(self) -> dict | None:
+        """simvo's settings record of the folder (:data:`~simvo.io.midair.DATASET_SETTINGS_ATTR`), None on other files."""
+        return self._settings
 
     def _file(self) -> h5py.File:
         if self._h5 is None:

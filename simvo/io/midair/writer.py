@@ -5,7 +5,9 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import re
 import shutil
+import time
 from pathlib import Path
 
 import h5py
@@ -107,7 +109,7 @@ def trajectory_store(climate_dir) -> Path:
     return Path(climate_dir) / TRAJECTORY_STORE
 
 
-def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: bool = False, *,
+def write_trajectory(climate_dir, name: str, rec: "TrajectoryRecord | h5py.Group", overwrite: bool = False, *,
                      lock: bool = True, dataset_settings: dict | None = None,
                      trajectory_settings: dict | None = None) -> Path:
     """Add one trajectory to ``<climate_dir>/sensor_records.hdf5`` without rewriting the others.
@@ -121,7 +123,9 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
     unlisted file that the next write of that name replaces, and temporaries of dead writers are
     removed by the next writer. A lock serialises parallel writers; ``lock=False``: the caller
     holds :func:`climate_lock` already. Image files are the caller's to write first (the group
-    only lists their paths).
+    only lists their paths). An index that :func:`finish_climate` made self-contained keeps its
+    data where it is: it is hard-linked (O(1); copied where the file system has no hard links)
+    into the store as ``base-<ns>.hdf5`` and the new index links to its groups there.
 
     ``dataset_settings`` (JSON-able): the settings the file's trajectories share, recorded in the
     index's root attribute :data:`DATASET_SETTINGS_ATTR` by the first writer and checked (under the
@@ -159,20 +163,16 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
             # 2. the trajectory's own file
             store.mkdir(parents=True, exist_ok=True)
             with h5py.File(tmp_data, "w") as f:
-                _write_group(f, name, rec)
+                if isinstance(rec, h5py.Group):  # a group of another simvo file, copied as it is (simvo merge)
+                    f.copy(rec, f, name=name)
+                else:
+                    _write_group(f, name, rec)
                 if trajectory_settings is not None:
                     _set_settings(f[name].attrs, TRAJECTORY_SETTINGS_ATTR, trajectory_settings)
             _fsync(tmp_data)
             os.replace(tmp_data, data_file)
-            # 3. the index, with one more link, replaces the old one
-            if path.exists():
-                shutil.copyfile(path, tmp_index)
-            with h5py.File(tmp_index, "a") as f:
-                if dataset_settings is not None:
-                    _set_settings(f.attrs, DATASET_SETTINGS_ATTR, dataset_settings)
-                if name in f:
-                    del f[name]
-                f[name] = h5py.ExternalLink(f"{TRAJECTORY_STORE}/{data_file.name}", f"/{name}")
+            # 3. a new index (a few KiB: attributes and links), with one more link, replaces the old one
+            _write_index(path, tmp_index, name, dataset_settings)
             _fsync(tmp_index)
             os.replace(tmp_index, path)
         finally:
@@ -180,6 +180,209 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
                 if t.exists():
                     t.unlink()
     return path
+
+
+_STORE_FILE_RE = re.compile(r"^(?:trajectory_\d{4}|base-\d+)\.hdf5$")
+
+
+def _write_index(path: Path, tmp_index: Path, name: str, dataset_settings: dict | None) -> None:
+    """Write at ``tmp_index`` the index ``path`` holds (its attributes and one link per trajectory)
+    plus the link of ``name`` into the store. Inline groups of ``path`` (a self-contained file)
+    stay in that file: it is hard-linked into the store first and linked to from there."""
+    store = trajectory_store(path.parent)
+    links: dict[str, tuple[str, str]] = {}
+    attrs: dict = {}
+    if path.exists():
+        with h5py.File(path, "r") as f:
+            attrs = {k: (v, f.attrs.get_id(k).dtype) for k, v in f.attrs.items()}
+            inline = []
+            for k in f:
+                link = f.get(k, getlink=True)
+                if isinstance(link, h5py.ExternalLink):
+                    links[k] = (link.filename, link.path)
+                else:
+                    inline.append(k)
+        if inline:
+            base = store / f"base-{time.time_ns()}.hdf5"
+            try:
+                os.link(path, base)
+            except OSError:  # no hard links here (some network file systems): a copy, then
+                tmp = store / f".{base.name}.tmp-{os.getpid()}"
+                shutil.copyfile(path, tmp)
+                _fsync(tmp)
+                os.replace(tmp, base)
+            for k in inline:
+                links[k] = (f"{TRAJECTORY_STORE}/{base.name}", f"/{k}")
+    links[name] = (f"{TRAJECTORY_STORE}/{name}.hdf5", f"/{name}")
+    with h5py.File(tmp_index, "w") as out:
+        for k, (v, dtype) in attrs.items():
+            out.attrs.create(k, v, dtype=dtype)
+        if dataset_settings is not None:
+            _set_settings(out.attrs, DATASET_SETTINGS_ATTR, dataset_settings)
+        for k in sorted(links):
+            out[k] = h5py.ExternalLink(*links[k])
+
+
+def is_self_contained(climate_dir) -> bool:
+    """True when ``<climate_dir>/sensor_records.hdf5`` holds every trajectory inline (no external
+    links: what :func:`finish_climate` writes and Mid-Air's own files are); False when it links."""
+    path = Path(climate_dir) / SENSOR_RECORDS
+    try:
+        with h5py.File(path, "r") as f:
+            return not any(isinstance(f.get(k, getlink=True), h5py.ExternalLink) for k in f)
+    except OSError:
+        raise FormatError(f"{path}: not a readable HDF5 file") from None
+
+
+def finish_climate(climate_dir, *, lock: bool = True) -> bool:
+    """Make ``<climate_dir>/sensor_records.hdf5`` self-contained (called when a run completes, and by
+    ``simvo consolidate``): every trajectory's group copied in from the store, so ``visititems``,
+    ``f.copy("/")``, ``h5repack`` and a copy of the file alone see the whole dataset.
+
+    Atomic: the new file is written under a temporary name, flushed and renamed over the index
+    (a kill leaves the linked index, which still reads); then the store's files (simvo's names,
+    ``trajectory_XXXX.hdf5`` and ``base-*.hdf5``, none of them referenced any more) are removed and
+    the store folder too when that empties it. Holds the climate lock (``lock=False``: the caller does).
+
+    Returns:
+        True when the file was rewritten, False when it was self-contained already (or absent).
+
+    Raises:
+        FormatError: a file that is not a Mid-Air one, a link outside the store, or a missing
+            store file (nothing is changed).
+    """
+    from simvo.io.atomic import remove_stale_temps
+    from simvo.io.midair.reader import linked_group
+
+    climate_dir = Path(climate_dir)
+    path = climate_dir / SENSOR_RECORDS
+    tmp = path.with_name(f".{SENSOR_RECORDS}.tmp-{os.getpid()}")
+    store = trajectory_store(climate_dir)
+    with _FileLock(path) if lock else contextlib.nullcontext():
+        if not path.is_file() or is_self_contained(climate_dir):
+            return False
+        remove_stale_temps(climate_dir, SENSOR_RECORDS)
+        files: dict = {}
+        try:
+            with h5py.File(path, "r") as f:
+                refuse_foreign_index(f, path)
+                with h5py.File(tmp, "w") as out:
+                    for k, v in f.attrs.items():
+                        out.attrs.create(k, v, dtype=f.attrs.get_id(k).dtype)
+                    for name in sorted(f):
+                        g = linked_group(f, climate_dir, name, files)
+                        g.file.copy(g, out, name=name)
+            for h in files.values():
+                h.close()
+            files = {}
+            _fsync(tmp)
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise FormatError(f"{path}: cannot make it self-contained ({exc.strerror or exc})") from None
+        finally:
+            for h in files.values():
+                h.close()
+            if tmp.exists():
+                tmp.unlink()
+        if store.is_dir():
+            for p in store.iterdir():
+                if _STORE_FILE_RE.match(p.name) and p.is_file() and not p.is_symlink():
+                    p.unlink()
+            remove_stale_temps(store)
+            with contextlib.suppress(OSError):
+                store.rmdir()  # only when empty: anything else there stays
+    return True
+
+
+def commit_trajectory(climate_dir, name: str, rec, folders, *, dataset_settings: dict,
+                      trajectory_settings: dict, sidecar: dict | None = None, overwrite: bool = False) -> None:
+    """The one commit path of a Mid-Air trajectory (``simvo generate`` and the env's recordings).
+
+    Under the climate lock, which the caller holds (:func:`climate_lock`): rename the trajectory's
+    staged image folders into place (``folders``: a :class:`simvo.io.staging.ImageFolders` whose
+    images are written), add its HDF5 group with the settings records (:func:`write_trajectory`),
+    then rewrite the ``simvo_scene.json`` sidecar (``sidecar``: its JSON object, None for none).
+    A failure before the group is listed removes the folders again (nothing half-written).
+    ``rec``: a :class:`TrajectoryRecord`, or a simvo trajectory group copied as it is (merge).
+
+    The group's flight record gains :data:`IMAGE_FILES_KEY`: per written view, the number of
+    image files and their total bytes, which a resume checks (:func:`image_files_problem`).
+    ``overwrite``: replace the trajectory's group and its listed folders (a re-render).
+    """
+    import json
+
+    from simvo.io.atomic import atomic_write_text
+
+    climate_dir = Path(climate_dir)
+
+    trajectory_settings = {**trajectory_settings, IMAGE_FILES_KEY: folder_files(folders.tmp)}
+
+    def write() -> None:
+        write_trajectory(climate_dir, name, rec, overwrite=overwrite, lock=False, dataset_settings=dataset_settings,
+                         trajectory_settings=trajectory_settings)
+        if sidecar is not None:
+            atomic_write_text(climate_dir / SCENE_SIDECAR, json.dumps(sidecar, indent=2) + "\n")
+
+    folders.commit_and_write(write)
+
+
+#: Key of a trajectory's flight record: view -> [number of image files, their total bytes].
+IMAGE_FILES_KEY = "image_files"
+
+
+def folder_files(view_dirs: dict) -> dict[str, list[int]]:
+    """view -> [number of files, total bytes] of each view's image folder."""
+    out = {}
+    for view, d in sorted(view_dirs.items()):
+        files = [p for p in Path(d).iterdir() if p.is_file()]
+        out[view] = [len(files), int(sum(p.stat().st_size for p in files))]
+    return out
+
+
+def image_files_problem(climate_dir, name: str, views, flight: dict | None) -> str | None:
+    """Why trajectory ``name``'s image files are not whole, or None when they are.
+
+    For each written view, its folder must hold every file ``camera_data`` lists (the count), each
+    non-empty, and, when the flight record holds :data:`IMAGE_FILES_KEY` (simvo since it was added),
+    the number and total bytes recorded at commit. ``views``: the views written (the settings record).
+    """
+    from simvo.io.midair.reader import open_climate
+
+    recorded = (flight or {}).get(IMAGE_FILES_KEY) or {}
+    with open_climate(climate_dir) as climate:
+        traj = climate.trajectory(name)
+        for view in views:
+            if view not in traj.listed_views:
+                return f"camera_data lists no {view}"
+            paths = traj.image_paths(view)
+            folder = Path(climate_dir) / view / name
+            missing = [p for p in paths if not p.is_file()]
+            if missing:
+                return f"{view}/{name} misses {len(missing)} of {len(paths)} images (first {missing[0].name})"
+            empty = [p for p in paths if p.stat().st_size == 0]
+            if empty:
+                return f"{view}/{name}/{empty[0].name} is empty"
+            want = recorded.get(view)
+            if want is not None:
+                have = folder_files({view: folder})[view]
+                if list(have) != list(want):
+                    return (f"{view}/{name} holds {have[0]} files of {have[1]} bytes, "
+                            f"{want[0]} of {want[1]} were written")
+    return None
+
+
+#: JSON beside ``sensor_records.hdf5``: the settings record plus the scene's classes and camera.
+SCENE_SIDECAR = "simvo_scene.json"
+
+
+def scene_sidecar(dataset_settings: dict, *, class_names, stereo_baseline_m: float, generator: str) -> dict:
+    """The ``simvo_scene.json`` object: the settings record, the disparity scale, the stereo baseline,
+    the segmentation classes (name -> label) and what wrote the folder."""
+    from simvo.io.midair.format import DISPARITY_FOCAL_PX, DISPARITY_REFERENCE_WIDTH_PX
+
+    return {**dataset_settings, "disparity_focal_px": DISPARITY_FOCAL_PX,
+            "disparity_reference_width_px": DISPARITY_REFERENCE_WIDTH_PX, "stereo_baseline_m": float(stereo_baseline_m),
+            "segmentation_classes": {n: i for i, n in enumerate(class_names)}, "generator": generator}
 
 
 def _fsync(path: Path) -> None:
