@@ -11,6 +11,8 @@ Layer 6 of the package (README "Layout"): imports only its own layer and every l
 #: Modules under ``simvo.commands``, in the order ``simvo --help`` lists them (each must exist).
 COMMAND_MODULES: tuple[str, ...] = (
     "generate",
+    "merge",
+    "consolidate",
     "view",
     "stats",
     "train",

@@ -36,6 +36,7 @@ from simvo import __version__
 from simvo.errors import ConfigError, FormatError, SimulationError, SimvoError
 from simvo.io import midair
 from simvo.io.midair import CLIMATE_DIGIT
+from simvo.io.midair import merge as _merge
 from simvo.io.staging import ImageFolders
 from simvo.rates import MIDAIR_CAMERA_RATE_HZ, MIDAIR_GT_RATE_HZ
 from simvo.sensors.records import build_trajectory_record, sensors_for_flight
@@ -529,7 +530,7 @@ def finish_folders(jobs: Sequence[Job]) -> list[Path]:
 
 
 #: Written into each shard's --out by ``generate --shard i/N`` (read by ``simvo merge``).
-SHARD_MANIFEST = "simvo_shard.json"
+SHARD_MANIFEST = _merge.SHARD_MANIFEST
 
 
 def _job_rows(jobs: Sequence[Job], out_root) -> list[list]:
