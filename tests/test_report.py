@@ -69,6 +69,14 @@ def test_trajectory_metrics_match_the_metric_functions(rng):
     # is the truth's spread about its centroid
     zero = trajectory_metrics(gt.as_matrices(), np.broadcast_to(np.eye(4), (80, 4, 4)), rate_hz=25.0, lengths_m=LENGTHS)
     assert zero["ate_align"] == "se3"
+    # ... and the report says how each was aligned: the zero-motion one by its centroid, which evo cannot redo
+    assert m["ate_alignment"] == "se3" and zero["ate_alignment"] == "centroid"
+    from simvo.report.report_md import _ate_alignment_lines
+
+    doc = {"estimators": {"model": {"trajectories": {"t0": m}}, "zero motion": {"trajectories": {"t0": zero}}}}
+    lines = _ate_alignment_lines(doc)
+    assert lines[0] == "  - ATE of model: SE(3) Umeyama on positions (evo_ape --align) (1 trajectories)"
+    assert "ATE of zero motion: centroids matched" in lines[1] and "evo cannot reproduce it" in lines[1]
     p = gt.positions_xyz
     np.testing.assert_allclose(zero["ate_trans_m"], np.sqrt(np.mean(np.sum((p - p.mean(0)) ** 2, 1))), rtol=1e-12)
     # shorter than every length: no drift figure, but ATE/RPE still there

@@ -126,6 +126,35 @@ def test_midair_trajectory_streams_the_offline_poses(tmp_path, tiny):
         assert all(r["latency_s"] >= 0 for r in lines)
 
 
+def test_tum_and_kitti_outputs_read_back_as_the_offline_poses(tmp_path, tiny, capsys):
+    """--format tum|kitti: simvo.io.poses (and evo's file_interface when installed) read the files back
+    as simvo evaluate's poses; provisional poses are not written; UDP takes JSON lines only."""
+    from simvo.io.poses import read_kitti_matrices, read_tum_trajectory
+
+    climate, ckpt = tiny
+    T_off, _ = offline(ckpt, [read_color(p) for p in images_of(climate)])
+    src = [str(climate), "--trajectory", "trajectory_0000", "--checkpoint", str(ckpt), *COMMON, "--emit", "provisional"]
+    assert main(["stream", *src, "--format", "tum", "--out", str(tmp_path / "p.tum")]) == 0
+    assert main(["stream", *src, "--format", "kitti", "--out", str(tmp_path / "p.kitti")]) == 0
+    tum = read_tum_trajectory(tmp_path / "p.tum")
+    np.testing.assert_allclose(tum.timestamps_s, np.arange(N_FRAMES) / 25.0, atol=1e-9)
+    assert np.abs(tum.as_matrices() - T_off).max() < 1e-5
+    kitti = read_kitti_matrices(tmp_path / "p.kitti")
+    assert kitti.shape == (N_FRAMES, 4, 4) and np.abs(kitti - T_off).max() < 1e-5
+    try:
+        from evo.tools import file_interface
+    except ImportError:
+        pass
+    else:
+        e_tum = file_interface.read_tum_trajectory_file(str(tmp_path / "p.tum"))
+        e_kitti = file_interface.read_kitti_poses_file(str(tmp_path / "p.kitti"))
+        assert np.abs(np.array(e_tum.poses_se3) - T_off).max() < 1e-5
+        assert np.abs(np.array(e_kitti.poses_se3) - T_off).max() < 1e-5
+    capsys.readouterr()
+    assert main(["stream", *src, "--format", "tum", "--out", "udp://127.0.0.1:9"]) == 2
+    assert "UDP sends JSON lines" in capsys.readouterr().err
+
+
 def test_default_precision_is_auto_and_says_what_it_picked(tmp_path, tiny, capsys):
     from simvo.stream.precision import auto_precision
 

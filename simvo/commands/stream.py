@@ -43,6 +43,10 @@ def add_arguments(parser) -> None:
                         help="Mid-Air trajectory inside a climate folder (trajectory_0000)")
     parser.add_argument("--out", default="-", metavar="FILE|udp://HOST:PORT|-",
                         help="where the JSON lines go: a file, a UDP address or - for stdout")
+    parser.add_argument("--format", dest="pose_format", choices=("jsonl", "tum", "kitti"), default="jsonl",
+                        help="--out file format: jsonl (every field, one JSON object per pose), tum (t tx ty tz qx qy qz "
+                             "qw per final pose) or kitti (12 numbers per final pose): the files evo reads "
+                             "(evo_ape tum / kitti)")
     parser.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd", help="also write a rerun recording")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing --out / --rerun file that simvo did not write (never an input)")
@@ -126,7 +130,7 @@ def run(args) -> int:
         inputs_rerun = inputs + ((args.out,) if str(args.out) != "-" and "://" not in str(args.out) else ())
         check_output(args.rerun, kind=RECORDING_KIND, folder=False, inputs=inputs_rerun, overwrite=args.overwrite,
                      what="--rerun")  # both outputs are checked before either is opened
-    sinks = [open_pose_sink(args.out, inputs=inputs, overwrite=args.overwrite, log=log)]
+    sinks = [open_pose_sink(args.out, inputs=inputs, overwrite=args.overwrite, log=log, pose_format=args.pose_format)]
     if args.rerun is not None:
         try:
             sinks.append(RerunSink(args.rerun, recording_name=source.description, inputs=inputs_rerun,

@@ -86,6 +86,18 @@ def format_kitti_poses(T_w_cam) -> str:
     return "".join(" ".join(f"{v:.9e}" for v in row) + "\n" for row in rows)
 
 
+def format_kitti_row(T_w_cam) -> str:
+    """One KITTI line (the top 3 x 4 of a (4, 4) pose, row-major, ``%.9e``), newline included."""
+    return format_kitti_poses(np.asarray(T_w_cam, dtype=np.float64)[None])
+
+
+def format_tum_row(timestamp_s: float, position_xyz, quat_wxyz) -> str:
+    """One TUM line ``t tx ty tz qx qy qz qw`` (as :func:`format_tum_trajectory`), newline included."""
+    p, q = np.asarray(position_xyz, float), np.asarray(quat_wxyz, float)
+    vals = [float(timestamp_s), p[0], p[1], p[2], q[1], q[2], q[3], q[0]]
+    return " ".join(f"{v:.9f}" if i == 0 else f"{v:.9e}" for i, v in enumerate(vals)) + "\n"
+
+
 def write_kitti_poses(path, traj_or_matrices) -> Path:
     """Write a :class:`Trajectory` or an (N, 4, 4) stack as a KITTI pose file (atomically)."""
     T = traj_or_matrices.as_matrices() if isinstance(traj_or_matrices, Trajectory) else traj_or_matrices
@@ -123,12 +135,7 @@ def read_tum_trajectory(path) -> Trajectory:
 
 def format_tum_trajectory(traj: Trajectory) -> str:
     """TUM text of a trajectory (quaternions written x, y, z, w)."""
-    q = traj.quats_wxyz
-    lines = []
-    for t, p, qq in zip(traj.timestamps_s, traj.positions_xyz, q):
-        vals = [t, p[0], p[1], p[2], qq[1], qq[2], qq[3], qq[0]]
-        lines.append(" ".join(f"{v:.9f}" if i == 0 else f"{v:.9e}" for i, v in enumerate(vals)) + "\n")
-    return "".join(lines)
+    return "".join(format_tum_row(t, p, q) for t, p, q in zip(traj.timestamps_s, traj.positions_xyz, traj.quats_wxyz))
 
 
 def write_tum_trajectory(path, traj: Trajectory) -> Path:

@@ -167,7 +167,8 @@ def trajectory_metrics(T_gt, T_est, *, rate_hz: float, lengths_m=KITTI_LENGTHS_M
 
     Returns:
         {t_rel_percent, r_rel_deg_per_100m, num_segments, step_frames, per_length {"100": {...} | None},
-        ate_trans_m, ate_rot_deg, ate_align, ate_scale, rpe {delta_frames, num_pairs, trans_rmse_m, rot_rmse_deg}}
+        ate_trans_m, ate_rot_deg, ate_align, ate_alignment (how the ATE was aligned, in words:
+        :func:`ate_alignment_label`), ate_scale, rpe {delta_frames, num_pairs, trans_rmse_m, rot_rmse_deg}}
     """
     step = step_frames or default_step_frames(rate_hz)
     drift = kitti_drift(T_gt, T_est, lengths_m=lengths_m, step_frames=step, rate_hz=rate_hz)
@@ -197,9 +198,28 @@ def trajectory_metrics(T_gt, T_est, *, rate_hz: float, lengths_m=KITTI_LENGTHS_M
         "ate_trans_m": _finite(abs_err.trans_rmse_m),
         "ate_rot_deg": _finite(abs_err.rot_rmse_deg),
         "ate_align": align_used,
+        "ate_alignment": ate_alignment_label(align_used, T_gt, T_est),
         "ate_scale": float(abs_err.transform.scale),
         "rpe": rpe_doc,
     }
+
+
+def ate_alignment_label(align_used: str, T_gt, T_est) -> str:
+    """The key of :data:`simvo.report.report_md.ATE_ALIGNMENT_LABELS` saying how :func:`simvo.metrics.ate` aligned ``T_est``:
+    ``centroid`` where rigid alignment met constant positions (the zero-motion baseline), else ``align_used``."""
+    from simvo.metrics.alignment import DEGENERACY_RTOL
+
+    def positions(T):
+        T = T.as_matrices() if hasattr(T, "as_matrices") else np.asarray(T, float)
+        return T[:, :3, 3]
+
+    if align_used == "se3":
+        pe, pg = positions(T_est), positions(T_gt)
+        var_e = float(np.sum((pe - pe.mean(0)) ** 2)) / len(pe)
+        var_g = float(np.sum((pg - pg.mean(0)) ** 2)) / len(pg)
+        if var_e <= DEGENERACY_RTOL * max(var_g, 1e-300):
+            return "centroid"
+    return align_used
 
 
 def summarize_estimator(per_traj: dict[str, dict], lengths_m) -> tuple[dict, dict, dict]:

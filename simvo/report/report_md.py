@@ -42,10 +42,36 @@ def _settings_section(doc: dict) -> list[str]:
         "(devkit). A trajectory shorter than the shortest length has no drift figure (`-`); its mean leaves it out",
         f"- ATE: RMSE after {s['align']} Umeyama alignment of positions; RPE: consecutive pairs, delta "
         f"{s['rpe_delta_frames']} frame(s), RMSE",
+        *_ate_alignment_lines(doc),
         "- Table 1 pools the segments of all trajectories per length (devkit style); Table 2 and the summary "
         "average per-trajectory figures (plain mean over trajectories)",
         f"- device: {s.get('device', 'cpu')}",
     ]
+    return lines
+
+
+#: How each ATE was aligned (an evaluation's ``ate_alignment``), as the report says it, with what
+#: reproduces it in evo's ``evo_ape``.
+ATE_ALIGNMENT_LABELS = {
+    "se3": "SE(3) Umeyama on positions (evo_ape --align)",
+    "sim3": "Sim(3) Umeyama on positions (evo_ape --align --correct_scale)",
+    "none": "none: the positions are collinear, so no rotation is determined; scored unaligned (evo_ape without --align)",
+    "centroid": ("centroids matched, rotation identity: the positions are constant (zero motion), so every rotation "
+                 "fits equally; evo cannot reproduce it (its Umeyama stops with 'Degenerate covariance rank')"),
+}
+
+
+def _ate_alignment_lines(doc: dict) -> list[str]:
+    """One bullet per estimator: how its ATEs were aligned (``ate_alignment``), with the trajectory count."""
+    lines = []
+    for name, est in doc.get("estimators", {}).items():
+        counts: dict[str, int] = {}
+        for m in (est.get("trajectories") or {}).values():
+            if isinstance(m, dict) and m.get("ate_alignment"):
+                counts[m["ate_alignment"]] = counts.get(m["ate_alignment"], 0) + 1
+        if counts:
+            how = "; ".join(f"{ATE_ALIGNMENT_LABELS.get(k, k)} ({n} trajectories)" for k, n in counts.items())
+            lines.append(f"  - ATE of {name}: {how}")
     return lines
 
 

@@ -65,10 +65,26 @@ class PoseSink(Protocol):
     def close(self) -> None: ...
 
 
-class JsonLinesSink:
-    """JSON lines to a text stream (stdout) or a file, flushed per line."""
+#: ``--format`` choices: JSON lines (every field), or a pose file evo and the KITTI tools read.
+POSE_FORMATS = ("jsonl", "tum", "kitti")
 
-    def __init__(self, target: str | Path | TextIO, *, inputs=(), overwrite: bool = False, log=None):
+
+class JsonLinesSink:
+    """JSON lines to a text stream (stdout) or a file, flushed per line.
+
+    ``pose_format`` (:data:`POSE_FORMATS`): ``jsonl`` writes :func:`pose_record` lines; ``tum``
+    and ``kitti`` write one line per **final** pose (provisional ones are skipped), the same
+    camera-to-world pose: TUM ``t tx ty tz qx qy qz qw`` (``timestamp_s``; evo's ``evo_ape tum``),
+    KITTI the 12 numbers of the pose's top 3 x 4 rows (no times: a KITTI file is one line per
+    processed frame, in order; with frames dropped use ``tum``, whose times say which). Both are
+    written by :mod:`simvo.io.poses`, the formats ``simvo evaluate`` writes.
+    """
+
+    def __init__(self, target: str | Path | TextIO, *, inputs=(), overwrite: bool = False, log=None,
+                 pose_format: str = "jsonl"):
+        if pose_format not in POSE_FORMATS:
+            raise ConfigError(f"--format must be one of {', '.join(POSE_FORMATS)}, not {pose_format!r}")
+        self.pose_format = pose_format
         self.path: Path | None = None
         if hasattr(target, "write"):
             self._f, self._own = target, False
@@ -88,7 +104,20 @@ class JsonLinesSink:
         self.lines = 0
 
     def write(self, record: dict, pose: FramePose | None = None) -> None:
-        self._f.write(json.dumps(record, separators=(",", ":")) + "\n")
+        if self.pose_format == "jsonl":
+            line = json.dumps(record, separators=(",", ":")) + "\n"
+        elif not record.get("final", True):
+            return
+        elif self.pose_format == "tum":
+            from simvo.io.poses import format_tum_row
+
+            line = format_tum_row(record["timestamp_s"], record["position_xyz"], record["quat_wxyz"])
+        else:
+            from simvo.io.poses import format_kitti_row
+
+            T = pose.T_world_cam if pose is not None else geo.se3_from_quat_pos(record["quat_wxyz"], record["position_xyz"])
+            line = format_kitti_row(T)
+        self._f.write(line)
         self._f.flush()
         self.lines += 1
 
@@ -196,10 +225,13 @@ class RerunSink:
             write_file_marker(self.path, RECORDING_KIND)
 
 
-def open_pose_sink(out: str | Path, *, inputs=(), overwrite: bool = False, log=None) -> JsonLinesSink | UdpJsonSink:
+def open_pose_sink(out: str | Path, *, inputs=(), overwrite: bool = False, log=None,
+                   pose_format: str = "jsonl") -> JsonLinesSink | UdpJsonSink:
     """``-`` (stdout), ``udp://host:port`` or a file path (``inputs``, ``overwrite``: the output
-    policy, see the module docstring)."""
+    policy, see the module docstring); ``pose_format``: see :class:`JsonLinesSink` (UDP: jsonl only)."""
     text = str(out)
     if text.lower().startswith("udp://"):
+        if pose_format != "jsonl":
+            raise ConfigError(f"--format {pose_format} is a file format; UDP sends JSON lines (--format jsonl)")
         return UdpJsonSink(text)
-    return JsonLinesSink(text, inputs=inputs, overwrite=overwrite, log=log)
+    return JsonLinesSink(text, inputs=inputs, overwrite=overwrite, log=log, pose_format=pose_format)
