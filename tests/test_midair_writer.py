@@ -200,3 +200,149 @@ def test_a_missing_store_file_is_never_read_from_another_folder(tmp_path, rng, m
     with midair.open_climate(b) as c:
         with pytest.raises(FormatError, match="links to"):
             c.trajectory(0).read_record()
+
+
+# --------------------------------------------------------------------------- a file every client can walk
+
+
+def _walk(path):
+    names = []
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda n, o: names.append(n))
+    return names
+
+
+def test_a_finished_climate_is_one_self_contained_file_every_walker_sees(tmp_path, rng):
+    import shutil
+
+    climate = tmp_path / "climate"
+    recs = {midair.trajectory_name(i): random_record(rng, name=midair.trajectory_name(i)) for i in range(2)}
+    for name, rec in recs.items():
+        midair.write_trajectory(climate, name, rec)
+    index = climate / midair.SENSOR_RECORDS
+    # while appending: links, which walkers do not follow (what public scripts tripped over)
+    assert "trajectory_0000/groundtruth/position" not in _walk(index) and not midair.is_self_contained(climate)
+    assert midair.finish_climate(climate) is True
+    assert midair.is_self_contained(climate) and not midair.trajectory_store(climate).exists()
+    assert {"trajectory_0000/groundtruth/position", "trajectory_0001/groundtruth/position"} <= set(_walk(index))
+    # f.copy of the root, and the file copied alone, are whole datasets
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copyfile(index, alone / midair.SENSOR_RECORDS)
+    with h5py.File(index, "r") as f, h5py.File(tmp_path / "rootcopy.hdf5", "w") as g:
+        f.copy("/", g, name="root")
+    with h5py.File(tmp_path / "rootcopy.hdf5", "r") as g:
+        np.testing.assert_array_equal(g["root/trajectory_0001/groundtruth/position"][()], recs["trajectory_0001"].position)
+    with midair.open_climate(alone) as c:
+        for name, rec in recs.items():
+            assert_records_equal(c.trajectory(name).read_record(), rec)
+    assert midair.finish_climate(climate) is False  # self-contained already: left as it is
+
+
+def test_appending_to_a_finished_file_moves_no_data_and_a_killed_append_keeps_it(tmp_path, rng, monkeypatch):
+    import simvo.io.midair.writer as writer
+
+    recs = {midair.trajectory_name(i): random_record(rng, frames=200, name=midair.trajectory_name(i)) for i in range(3)}
+    for name in ("trajectory_0000", "trajectory_0001"):
+        midair.write_trajectory(tmp_path, name, recs[name])
+    midair.finish_climate(tmp_path)
+    index = tmp_path / midair.SENSOR_RECORDS
+    ino, old_bytes = index.stat().st_ino, index.read_bytes()
+    real_replace = writer.os.replace
+
+    def die_on_index(src, dst):
+        if str(dst) == str(index):
+            raise KeyboardInterrupt("killed")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(writer.os, "replace", die_on_index)
+    with pytest.raises(KeyboardInterrupt):
+        midair.write_trajectory(tmp_path, "trajectory_0002", recs["trajectory_0002"])
+    monkeypatch.setattr(writer.os, "replace", real_replace)
+    assert index.read_bytes() == old_bytes and midair.is_self_contained(tmp_path)
+    midair.write_trajectory(tmp_path, "trajectory_0002", recs["trajectory_0002"])
+    bases = list(midair.trajectory_store(tmp_path).glob("base-*.hdf5"))
+    assert any(b.stat().st_ino == ino for b in bases)  # the finished file's data stays put (hard link)
+    assert index.stat().st_size < 32 * 1024
+    with midair.open_climate(tmp_path) as c:
+        assert c.trajectory_names == sorted(recs)
+        for name, rec in recs.items():
+            assert_records_equal(c.trajectory(name).read_record(), rec)
+    midair.finish_climate(tmp_path)
+    assert midair.is_self_contained(tmp_path) and not midair.trajectory_store(tmp_path).exists()
+    assert "trajectory_0002/imu/gyroscope" in _walk(index)
+
+
+def test_consolidate_command_on_folders_written_before(tmp_path, rng, capsys):
+    from simvo.cli import main
+
+    root = tmp_path / "data"
+    for sub in ("Synth/sunny", "Synth/foggy"):
+        midair.write_trajectory(root / sub, "trajectory_0000", random_record(rng))
+    assert main(["consolidate", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("consolidated") == 2 and "1 trajectories inline" in out
+    assert all(midair.is_self_contained(root / sub) for sub in ("Synth/sunny", "Synth/foggy"))
+    assert main(["consolidate", str(root / "Synth/sunny")]) == 0
+    assert "self-contained already" in capsys.readouterr().out
+
+
+def test_consolidate_leaves_the_real_file_untouched(capsys, midair_fixture):
+    """The real file is self-contained: nothing is written into its folder (not even a lock file);
+    it lists all 8 views, and `views` finds the one whose images are there."""
+    from simvo.cli import main
+
+    before = sorted(p.name for p in midair_fixture.iterdir())
+    assert main(["consolidate", str(midair_fixture)]) == 0 and "self-contained already" in capsys.readouterr().out
+    assert sorted(p.name for p in midair_fixture.iterdir()) == before
+    with midair.open_climate(midair_fixture) as c:
+        t = c.trajectory("trajectory_3000")
+        assert t.listed_views == sorted(midair.VIEW_EXTENSIONS) and t.views == ["color_left"]
+
+
+def test_consolidate_never_replaces_a_file_simvo_did_not_write(tmp_path, rng, capsys):
+    from simvo.cli import main
+
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    with h5py.File(theirs / midair.SENSOR_RECORDS, "w") as f:
+        f["results"] = np.arange(3)
+        f["trajectory_0000"] = h5py.ExternalLink("elsewhere.hdf5", "/x")
+    before = (theirs / midair.SENSOR_RECORDS).read_bytes()
+    assert main(["consolidate", str(theirs)]) == 2
+    assert "not a Mid-Air sensor_records file" in capsys.readouterr().err
+    assert (theirs / midair.SENSOR_RECORDS).read_bytes() == before
+    # a simvo index whose store file is gone: one line, nothing replaced
+    ours = tmp_path / "ours"
+    midair.write_trajectory(ours, "trajectory_0000", random_record(rng))
+    (midair.trajectory_store(ours) / "trajectory_0000.hdf5").unlink()
+    before = (ours / midair.SENSOR_RECORDS).read_bytes()
+    assert main(["consolidate", str(ours)]) == 2 and "is missing" in capsys.readouterr().err
+    assert (ours / midair.SENSOR_RECORDS).read_bytes() == before
+
+
+def test_camera_data_lists_all_eight_views_and_views_says_which_have_images(tmp_path, rng):
+    """As on the real file: every view listed (a class-based loader indexes camera_data/color_right),
+    with Mid-Air's paths and local_position; `views` says which were written."""
+    from simvo.sensors.records import build_trajectory_record, sensors_for_flight
+
+    t = np.arange(0, 1.0 + 1e-9, 0.01)
+    pos = np.column_stack([t, 0 * t, 2 + 0 * t])
+    quats = np.tile([1.0, 0, 0, 0], (len(t), 1))
+    gt, imu_r, gps_r = sensors_for_flight(pos, quats, seed=1)
+    rec = build_trajectory_record(gt, imu_r, gps_r, name="trajectory_0000", views=("color_left",), n_frames=26,
+                                  local_positions={"color_right": np.array([0.0, 1.0, 0.0])})
+    settings = midair.settings_record(scene="s", climate="sunny", resolution_px=64, views=["color_left"],
+                                      quality="full", fov_deg=90.0, camera_rate_hz=25.0, simvo_version="x")
+    midair.write_trajectory(tmp_path, "trajectory_0000", rec, dataset_settings=settings)
+    midair.finish_climate(tmp_path)
+    with h5py.File(tmp_path / midair.SENSOR_RECORDS, "r") as f:
+        cams = f["trajectory_0000/camera_data"]
+        assert sorted(cams) == sorted(midair.VIEW_EXTENSIONS)
+        assert cams["color_right"][3] == b"color_right/trajectory_0000/000003.JPEG"
+        assert cams["stereo_disparity"][0] == b"stereo_disparity/trajectory_0000/000000.PNG"
+        np.testing.assert_array_equal(cams["color_right"].attrs["local_position"], [0, 1, 0])
+        assert all(cams[v].shape == (26,) for v in cams)
+    with midair.open_climate(tmp_path) as c:
+        assert c.trajectory(0).views == ["color_left"] and len(c.trajectory(0).listed_views) == 8
+    assert settings["depth"] == midair.DEPTH_DEFINITION

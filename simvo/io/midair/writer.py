@@ -258,6 +258,8 @@ def finish_climate(climate_dir, *, lock: bool = True) -> bool:
     path = climate_dir / SENSOR_RECORDS
     tmp = path.with_name(f".{SENSOR_RECORDS}.tmp-{os.getpid()}")
     store = trajectory_store(climate_dir)
+    if not path.is_file() or is_self_contained(climate_dir):
+        return False  # nothing to do, nothing written (not even the lock file: a real, read-only dataset)
     with _FileLock(path) if lock else contextlib.nullcontext():
         if not path.is_file() or is_self_contained(climate_dir):
             return False
