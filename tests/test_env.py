@@ -457,3 +457,43 @@ def test_fly_suite_cli_writes_the_table_with_each_missions_flow(tmp_path, capsys
     assert md in capsys.readouterr().out
     assert cli_main(["fly", "--flow"]) == 2 and "--flow is a --suite option" in capsys.readouterr().err
     assert cli_main(["fly", "--record-depth"]) == 2 and "--record-depth needs --record" in capsys.readouterr().err
+
+
+def test_a_recording_holds_the_imu_readings_the_drone_flew_on(tmp_path):
+    """The IMU rows of a recording are the readings the flight stack read (logged at the control rate,
+    the latest at or before each 100 Hz row, in Mid-Air's axes), not a fresh IMU from the truth; the
+    settings record is generate's (with the depth definition) and the file is self-contained."""
+    import h5py
+
+    from simvo.io import midair
+
+    env = make(nav_source="noisy", control_rate_hz=250, physics_rate_hz=500, record_dir=str(tmp_path))
+    env.reset(seed=3)
+    flown = []
+    for _ in range(10):
+        env.step(np.array([0.5, 0.1, 0.3, 0.2]))
+        flown.append(env._imu_reading)
+    log = list(env.imu.log)
+    path = env.write_recording(tmp_path)
+    env.close()
+    with midair.open_climate(path.parent) as c:
+        traj = c.trajectory(path.name)
+        rec = traj.read_record()
+        settings = c.settings
+    t = np.array([r[0] for r in log])
+    f_flu = np.array([r[1] for r in log])
+    w_flu = np.array([r[2] for r in log])
+    assert any(np.array_equal(flown[-1][0], f) for f in f_flu)  # the log holds what the stack read
+    R = traj.groundtruth("imu").trajectory.rotmats
+    flip = np.diag([1.0, -1.0, -1.0])
+    for r in (0, 1, 7, len(rec.position) - 1):
+        k = np.searchsorted(t, r / 100 + 1e-9, side="right") - 1
+        np.testing.assert_array_equal(rec.imu.accelerometer[r], f_flu[k] @ flip)
+        np.testing.assert_allclose(rec.imu.gyroscope[r], R[r] @ (flip @ w_flu[k]), atol=1e-12)
+    assert settings["depth"] == midair.DEPTH_DEFINITION and settings["source"].startswith("simvo/VONav-v0")
+    assert midair.is_self_contained(path.parent)
+    with h5py.File(path.parent / midair.SENSOR_RECORDS, "r") as f:
+        names = []
+        f.visititems(lambda n, o: names.append(n))
+        assert f"{path.name}/groundtruth/position" in names
+        assert sorted(f[path.name]["camera_data"]) == sorted(midair.VIEW_EXTENSIONS)

@@ -321,6 +321,33 @@ def test_rerun_skips_complete_and_cleans_leftovers(tmp_path, flight_yaml):
     assert len(list((climate / "color_left" / "trajectory_0000").iterdir())) == t.num_frames
 
 
+@pytest.mark.slow
+def test_rerun_re_renders_trajectories_whose_images_are_incomplete(tmp_path, flight_yaml):
+    """Integrity on resume: a listed trajectory is skipped only with every image file there (count,
+    size); else it is re-rendered, saying why, to the same bytes. The finished file is self-contained."""
+    import h5py
+
+    jobs = plan_jobs(scene="ci_small", flights=[str(flight_yaml / "short.yaml")], climates=["sunny"], count=2, seed=0,
+                     resolution_px=32, views="color_left,depth", out_root=tmp_path)
+    generate(jobs, show_progress=False)
+    climate = tmp_path / "ci_small" / "sunny"
+    with h5py.File(climate / midair.SENSOR_RECORDS, "r") as f:
+        names = []
+        f.visititems(lambda n, o: names.append(n))
+    assert {"trajectory_0000/groundtruth/position", "trajectory_0001/groundtruth/position"} <= set(names)
+    good = {p: p.read_bytes() for p in sorted(climate.rglob("*.*G"))}
+    (climate / "color_left" / "trajectory_0000" / "000004.JPEG").unlink()
+    depth = climate / "depth" / "trajectory_0001" / "000002.PNG"
+    depth.write_bytes(depth.read_bytes()[:-10])  # truncated: same count, fewer bytes
+    results = generate(jobs, show_progress=False)
+    assert [r.status for r in results] == ["written", "written"]
+    assert "color_left/trajectory_0000 misses 1 of" in results[0].message
+    assert "depth/trajectory_0001 holds" in results[1].message and "bytes" in results[1].message
+    assert {p: p.read_bytes() for p in sorted(climate.rglob("*.*G"))} == good
+    assert [r.status for r in generate(jobs, show_progress=False)] == ["skipped", "skipped"]
+    assert midair.is_self_contained(climate)
+
+
 def test_collision_is_reported_and_nothing_written(tmp_path):
     spec = tmp_path / "crash.yaml"
     spec.write_text(SHORT_FLIGHT.replace("[-5.0, -7.0, 3.0]", "[-5.0, -7.0, -2.0]").replace("test_short", "crash"))
