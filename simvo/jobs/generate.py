@@ -10,8 +10,13 @@ Mid-Air; the same physical flight is rendered once per climate.
 
 Robustness: every trajectory's images go to hidden temporary folders that are renamed when the
 trajectory is whole, and its HDF5 group is added last (atomically, see
-:func:`simvo.io.midair.write_trajectory`). Re-running skips trajectories whose group exists, so a
-killed run resumes where it stopped and leaves nothing half-written.
+:func:`simvo.io.midair.write_trajectory`; the one commit path
+:func:`simvo.io.midair.commit_trajectory`, shared with the env's recordings). Re-running skips
+trajectories whose group exists and whose image files are all there (count and bytes:
+:func:`incomplete_files`) and re-renders the others, so a killed run resumes where it stopped and
+leaves nothing half-written. When the jobs have run, each climate's ``sensor_records.hdf5`` is
+made self-contained (:func:`simvo.io.midair.finish_climate`). ``--shard i/N`` runs a share of the
+job list and records it (:func:`write_shard_manifest`) for ``simvo merge``.
 
 A dataset is what was asked or an error: a flight spec's ``scene:`` must be the scene flown
 (:func:`resolve_scene`); a flight whose planned path leaves the scene's flyable box fails before

@@ -46,8 +46,9 @@ self-contained file's data where it is (hard-linked into the store) and links to
 are not downloaded are listed all the same); simvo's settings record says which views have
 images (``views``), and :attr:`~simvo.io.midair.reader.MidAirTrajectory.views` reports those.
 
-Modules: :mod:`~simvo.io.midair.format` (constants, records, path rules), :mod:`~simvo.io.midair.reader`
-and :mod:`~simvo.io.midair.writer`; every public name is re-exported here.
+Modules: :mod:`~simvo.io.midair.format` (constants, records, path rules, the settings record),
+:mod:`~simvo.io.midair.reader`, :mod:`~simvo.io.midair.writer` (every public name re-exported here)
+and :mod:`~simvo.io.midair.merge` (``simvo merge``: shards of ``generate --shard`` joined into one).
 """
 
 from __future__ import annotations

@@ -84,7 +84,7 @@ def plan_merge(shards: Sequence) -> list[tuple[Path, str, str, dict]]:
     """
     from simvo.io.midair.reader import find_climates, read_settings
     from simvo.io.midair.format import settings_differences
-    from simvo.io.midair.writer import image_files_problem, is_self_contained  # noqa: F401
+    from simvo.io.midair.writer import image_files_problem
 
     roots = [Path(s) for s in shards]
     if not roots:
