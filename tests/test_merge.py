@@ -209,3 +209,12 @@ def test_merge_never_replaces_what_simvo_did_not_write(tmp_path, two_shards, cap
     assert main(["merge", str(out), str(a), str(b)]) == 2
     assert "refusing to replace it" in capsys.readouterr().err and (out / "mine.txt").read_text() == "precious"
     assert main(["merge", str(a / "inside"), str(a), str(b)]) == 2  # never into a shard
+
+
+def test_merge_link_hard_links_the_images(tmp_path, two_shards):
+    a, b = two_shards
+    out = tmp_path / "out"
+    assert main(["merge", "--link", str(out), str(a), str(b)]) == 0
+    src = a / "ci_small/sunny/color_left/trajectory_0000/000002.JPEG"
+    dst = out / "ci_small/sunny/color_left/trajectory_0000/000002.JPEG"
+    assert dst.read_bytes() == src.read_bytes() and dst.stat().st_ino == src.stat().st_ino
