@@ -100,6 +100,12 @@ def test_metrics_agree_with_the_written_pose_files_and_the_dataset(tmp_path, tin
     assert m["t_rel_percent"] == pytest.approx(d.t_rel_percent, rel=1e-6)
     assert m["ate_trans_m"] == pytest.approx(ate(gt.as_matrices(), est, align="se3").trans_rmse_m, rel=1e-6)
     assert doc["estimators"]["zero motion"]["trajectories"][t["name"]]["ate_align"] == "se3"  # one rule for all
+    # ... and the report says how each ATE was aligned (the zero-motion centroid one, which evo cannot redo)
+    assert doc["estimators"]["zero motion"]["trajectories"][t["name"]]["ate_alignment"] == "centroid"
+    assert m["ate_alignment"] == "se3"
+    report = (out / "report.md").read_text()
+    assert "ATE of DeepVO: SE(3) Umeyama on positions (evo_ape --align) (2 trajectories)" in report
+    assert "ATE of zero motion: centroids matched" in report and "evo cannot reproduce it" in report
     assert not (out / "plots").exists()
 
 
