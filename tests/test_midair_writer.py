@@ -346,3 +346,46 @@ def test_camera_data_lists_all_eight_views_and_views_says_which_have_images(tmp_
     with midair.open_climate(tmp_path) as c:
         assert c.trajectory(0).views == ["color_left"] and len(c.trajectory(0).listed_views) == 8
     assert settings["depth"] == midair.DEPTH_DEFINITION
+
+
+def test_image_files_problem_names_missing_empty_and_changed_files(tmp_path, rng):
+    """What a resume checks before it skips a listed trajectory: every listed file, none empty, and the
+    count and bytes the commit recorded."""
+    from simvo.io.staging import ImageFolders
+
+    rec = random_record(rng, frames=4)
+    settings = midair.settings_record(scene="s", climate="sunny", resolution_px=8, views=["color_left", "depth"],
+                                      quality="full", fov_deg=90.0, camera_rate_hz=25.0, simvo_version="x")
+    with midair.climate_lock(tmp_path):
+        folders = ImageFolders(tmp_path, "trajectory_0000", ("color_left", "depth"))
+        with folders as tmp:
+            for k in range(4):
+                (tmp["color_left"] / f"{k:06d}.JPEG").write_bytes(b"j" * (10 + k))
+                (tmp["depth"] / f"{k:06d}.PNG").write_bytes(b"p" * 20)
+            midair.commit_trajectory(tmp_path, "trajectory_0000", rec, folders, dataset_settings=settings,
+                                     trajectory_settings={"seed": 0})
+    _, flights = midair.read_settings(tmp_path)
+    assert flights["trajectory_0000"][midair.IMAGE_FILES_KEY] == {"color_left": [4, 46], "depth": [4, 80]}
+
+    def problem():
+        _, fl = midair.read_settings(tmp_path)
+        return midair.image_files_problem(tmp_path, "trajectory_0000", ["color_left", "depth"], fl["trajectory_0000"])
+
+    assert problem() is None
+    d = tmp_path / "depth" / "trajectory_0000"
+    (d / "000001.PNG").write_bytes(b"p" * 19)
+    assert problem() == "depth/trajectory_0000 holds 4 files of 79 bytes, 4 of 80 were written"
+    (d / "000001.PNG").write_bytes(b"")
+    assert problem() == "depth/trajectory_0000/000001.PNG is empty"
+    (tmp_path / "color_left" / "trajectory_0000" / "000003.JPEG").unlink()
+    assert problem() == "color_left/trajectory_0000 misses 1 of 4 images (first 000003.JPEG)"
+    # a re-render replaces the folders the group lists (they are simvo's), and the group
+    with midair.climate_lock(tmp_path):
+        folders = ImageFolders(tmp_path, "trajectory_0000", ("color_left", "depth"), replace_listed=True)
+        with folders as tmp:
+            for k in range(4):
+                (tmp["color_left"] / f"{k:06d}.JPEG").write_bytes(b"j" * (10 + k))
+                (tmp["depth"] / f"{k:06d}.PNG").write_bytes(b"p" * 20)
+            midair.commit_trajectory(tmp_path, "trajectory_0000", rec, folders, dataset_settings=settings,
+                                     trajectory_settings={"seed": 0}, overwrite=True)
+    assert problem() is None
