@@ -322,7 +322,7 @@ def test_rerun_skips_complete_and_cleans_leftovers(tmp_path, flight_yaml):
 
 
 @pytest.mark.slow
-def test_rerun_re_renders_trajectories_whose_images_are_incomplete(tmp_path, flight_yaml):
+def test_rerun_re_renders_trajectories_whose_images_are_incomplete(tmp_path, flight_yaml, capsys):
     """Integrity on resume: a listed trajectory is skipped only with every image file there (count,
     size); else it is re-rendered, saying why, to the same bytes. The finished file is self-contained."""
     import h5py
@@ -339,10 +339,14 @@ def test_rerun_re_renders_trajectories_whose_images_are_incomplete(tmp_path, fli
     (climate / "color_left" / "trajectory_0000" / "000004.JPEG").unlink()
     depth = climate / "depth" / "trajectory_0001" / "000002.PNG"
     depth.write_bytes(depth.read_bytes()[:-10])  # truncated: same count, fewer bytes
-    results = generate(jobs, show_progress=False)
-    assert [r.status for r in results] == ["written", "written"]
-    assert "color_left/trajectory_0000 misses 1 of" in results[0].message
-    assert "depth/trajectory_0001 holds" in results[1].message and "bytes" in results[1].message
+    from simvo.cli import main
+
+    assert main(["generate", "--flight", str(flight_yaml / "short.yaml"), "--count", "2", "--climates", "sunny",
+                 "--resolution", "32", "--views", "color_left,depth", "--out", str(tmp_path), "--quiet"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("re-rendering") and "color_left/trajectory_0000 misses 1 of" in out[0]
+    assert "depth/trajectory_0001 holds" in out[1] and "bytes" in out[1]
+    assert sum(line.startswith("wrote") and "re-rendered" in line for line in out) == 2
     assert {p: p.read_bytes() for p in sorted(climate.rglob("*.*G"))} == good
     assert [r.status for r in generate(jobs, show_progress=False)] == ["skipped", "skipped"]
     assert midair.is_self_contained(climate)

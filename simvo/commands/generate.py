@@ -46,7 +46,8 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import sys
 
-    from simvo.jobs.generate import generate, parse_shard, plan_jobs, plan_recipe, write_shard_manifest
+    from simvo.jobs.generate import (check_jobs, generate, parse_shard, plan_jobs, plan_recipe, planned_rerenders,
+                                     write_shard_manifest)
     from simvo.io.output_policy import check_dataset_root
 
     climates = [c for c in args.climates.split(",") if c] + [s for s in args.seasons.split(",") if s]
@@ -63,6 +64,9 @@ def run(args) -> int:
     if args.shard:
         check_dataset_root(args.out)
         write_shard_manifest(args.out, shard, all_jobs)
+    check_jobs(jobs)
+    for job, why in planned_rerenders(jobs):
+        print(f"re-rendering {job.climate_dir}/{job.trajectory}: {why}")
     results = generate(jobs, workers=args.jobs, show_progress=not args.quiet)
     failed = [r for r in results if r.status == "failed"]
     for r in results:

@@ -468,6 +468,21 @@ def run_job(job: Job, progress: Callable[[int], None] | None = None) -> JobResul
     return JobResult(job, "written", n_frames, time.perf_counter() - t0, message)
 
 
+def planned_rerenders(jobs: Sequence[Job]) -> list[tuple[Job, str]]:
+    """The jobs whose trajectory is listed but whose image files are not whole, with why (what a run
+    re-renders; :func:`incomplete_files`). Call after :func:`check_jobs`."""
+    out = []
+    cache: dict[Path, tuple] = {}
+    for job in jobs:
+        if job.climate_dir not in cache:
+            cache[job.climate_dir] = midair.read_settings(job.climate_dir)
+        if check_existing(job, cache[job.climate_dir]):
+            why = incomplete_files(job)
+            if why is not None:
+                out.append((job, why))
+    return out
+
+
 def incomplete_files(job: Job) -> str | None:
     """Why ``job``'s listed trajectory must be re-rendered (its image files are not all there:
     count, empty files, the bytes recorded at commit), or None when it is whole."""
