@@ -345,6 +345,8 @@ def test_camera_data_lists_all_eight_views_and_views_says_which_have_images(tmp_
         assert all(cams[v].shape == (26,) for v in cams)
     with midair.open_climate(tmp_path) as c:
         assert c.trajectory(0).views == ["color_left"] and len(c.trajectory(0).listed_views) == 8
+        with pytest.raises(FormatError, match="'color_right' \\(listed, as Mid-Air lists every view, but its images"):
+            c.trajectory(0).image_paths("color_right")
     assert settings["depth"] == midair.DEPTH_DEFINITION
 
 

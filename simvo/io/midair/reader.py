@@ -99,17 +99,14 @@ class MidAirTrajectory:
         """The listed views whose images the dataset holds: those simvo's settings record says were
         written (``views``), else (a file without the record, e.g. Mid-Air's own, where a view whose
         images were not downloaded is listed all the same) those whose first image exists."""
-        listed = self.listed_views
+        return [v for v in self.listed_views if self._has_images(v)]
+
+    def _has_images(self, view: str) -> bool:
         rec = self.climate.settings
         if rec is not None and isinstance(rec.get("views"), list):
-            return [v for v in listed if v in rec["views"]]
-        g = self._group()
-        out = []
-        for v in listed:
-            ds = g["camera_data"][v]
-            if ds.ndim == 1 and ds.shape[0] and safe_relpath(self.climate.root, ds[0], self._where).is_file():
-                out.append(v)
-        return out
+            return view in rec["views"]
+        ds = self._group()["camera_data"][view]
+        return bool(ds.ndim == 1 and ds.shape[0] and safe_relpath(self.climate.root, ds[0], self._where).is_file())
 
     @property
     def num_frames(self) -> int:
@@ -213,10 +210,16 @@ class MidAirTrajectory:
         return self.read_record().gps
 
     def image_paths(self, view: str = "color_left") -> list[Path]:
-        """Absolute paths of one view's images, resolved safely under the climate folder."""
+        """Absolute paths of one view's images, resolved safely under the climate folder.
+
+        Raises:
+            FormatError: the view is not listed, or listed without its images (:attr:`views`).
+        """
         g = self._group()
-        if "camera_data" not in g or view not in g["camera_data"]:
-            raise FormatError(f"{self._where}: no camera view '{view}' (have: {', '.join(self.views) or 'none'})")
+        if "camera_data" not in g or view not in g["camera_data"] or not self._has_images(view):
+            listed = " (listed, as Mid-Air lists every view, but its images were not written)" \
+                if "camera_data" in g and view in g["camera_data"] else ""
+            raise FormatError(f"{self._where}: no camera view '{view}'{listed} (have: {', '.join(self.views) or 'none'})")
         return [safe_relpath(self.climate.root, p, self._where) for p in g["camera_data"][view][()]]
 
     def camera_local_position(self, view: str = "color_left") -> np.ndarray:
