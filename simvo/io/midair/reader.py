@@ -89,9 +89,24 @@ class MidAirTrajectory:
         return linked_group(self.climate._file(), self.climate.root, self.name, self.climate._store_files)
 
     @property
-    def views(self) -> list[str]:
+    def listed_views(self) -> list[str]:
+        """Every view ``camera_data`` lists (all 8 on Mid-Air's files and simvo's, images present or not)."""
         g = self._group()
         return sorted(g["camera_data"].keys()) if "camera_data" in g else []
+
+    @property
+    def views(self) -> list[str]:
+        """The listed views whose images the dataset holds: those simvo's settings record says were
+        written (``views``), else (a file without the record, e.g. Mid-Air's own, where a view whose
+        images were not downloaded is listed all the same) those whose first image exists."""
+        return [v for v in self.listed_views if self._has_images(v)]
+
+    def _has_images(self, view: str) -> bool:
+        rec = self.climate.settings
+        if rec is not None and isinstance(rec.get("views"), list):
+            return view in rec["views"]
+        ds = self._group()["camera_data"][view]
+        return bool(ds.ndim == 1 and ds.shape[0] and safe_relpath(self.climate.root, ds[0], self._where).is_file())
 
     @property
     def num_frames(self) -> int:
@@ -195,10 +210,16 @@ class MidAirTrajectory:
         return self.read_record().gps
 
     def image_paths(self, view: str = "color_left") -> list[Path]:
-        """Absolute paths of one view's images, resolved safely under the climate folder."""
+        """Absolute paths of one view's images, resolved safely under the climate folder.
+
+        Raises:
+            FormatError: the view is not listed, or listed without its images (:attr:`views`).
+        """
         g = self._group()
-        if "camera_data" not in g or view not in g["camera_data"]:
-            raise FormatError(f"{self._where}: no camera view '{view}' (have: {', '.join(self.views) or 'none'})")
+        if "camera_data" not in g or view not in g["camera_data"] or not self._has_images(view):
+            listed = " (listed, as Mid-Air lists every view, but its images were not written)" \
+                if "camera_data" in g and view in g["camera_data"] else ""
+            raise FormatError(f"{self._where}: no camera view '{view}'{listed} (have: {', '.join(self.views) or 'none'})")
         return [safe_relpath(self.climate.root, p, self._where) for p in g["camera_data"][view][()]]
 
     def camera_local_position(self, view: str = "color_left") -> np.ndarray:
@@ -232,6 +253,12 @@ class MidAirClimate:
         if bad:
             raise FormatError(f"{self.hdf5_path}: unexpected top-level entries {bad[:3]}")
         self.trajectory_names: list[str] = sorted(names)
+        self._settings = _settings_of(self._file().attrs, self.hdf5_path)
+
+    @property
+    def settings(self) -> dict | None:
+        """simvo's settings record of the folder (:data:`~simvo.io.midair.DATASET_SETTINGS_ATTR`), None on other files."""
+        return self._settings
 
     def _file(self) -> h5py.File:
         if self._h5 is None:
