@@ -533,19 +533,33 @@ def test_train_resume_from_an_exported_checkpoint_is_one_line(tmp_path, tiny, ca
 
 
 def test_stale_temporaries_of_dead_processes_are_removed_at_the_next_run(tmp_path, tiny, capsys):
+    """What a killed run left is recognised by simvo's temp marker (the dead writer's pid in it), not by
+    its name: a user's look-alike (``.holiday.tmp-<dead pid>``) is never touched (issue 25)."""
+    from simvo.io.atomic import make_temp_dir, write_temp_marker
+
     data, _, _ = tiny
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()  # its pid is no longer running
-    stale_dir = tmp_path / f".e.tmp-{dead.pid}-abc123"
-    stale_dir.mkdir()
+    stale_dir = make_temp_dir(tmp_path, "e")
     (stale_dir / "metrics.json").write_text("{}")
-    stale_file = tmp_path / f".v.rrd.tmp-{dead.pid}"
-    stale_file.write_bytes(b"half")
-    live = tmp_path / f".e.tmp-{os.getpid()}-live"  # a running writer's temporary is left alone
-    live.mkdir()
+    write_temp_marker(stale_dir, "e", pid=dead.pid)
+    stale_file = make_temp_dir(tmp_path, "v.rrd")
+    (stale_file / "v.rrd").write_bytes(b"half")
+    write_temp_marker(stale_file, "v.rrd", pid=dead.pid)
+    live = make_temp_dir(tmp_path, "e")  # a running writer's temporary (this process) is left alone
+    mine = {tmp_path / f".e.tmp-{dead.pid}-abc123": "dir", tmp_path / f".v.rrd.tmp-{dead.pid}": b"holiday",
+            tmp_path / ".holiday.tmp-999999": b"photos"}
+    for path, content in mine.items():
+        if content == "dir":
+            path.mkdir()
+            (path / "metrics.json").write_text("my own")
+        else:
+            path.write_bytes(content)
     assert cli(capsys, "evaluate", "--data", data, "--out", tmp_path / "e", *EVAL)[0] == 0
     assert cli(capsys, "view", data, "--out", tmp_path / "v.rrd", "--max-frames", "1")[0] == 0
     assert not stale_dir.exists() and not stale_file.exists() and live.is_dir()
+    for path, content in mine.items():
+        assert (path / "metrics.json").read_text() == "my own" if content == "dir" else path.read_bytes() == content
 
 
 # ----------------------------------------------------------------------------- concurrent writers

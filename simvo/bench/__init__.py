@@ -63,17 +63,63 @@ def markdown_table(rows: list[dict], columns: list[str] | None = None) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_section(name: str, title: str, body_md: str, path: Path | str = "BENCHMARKS.md",
-                  command: str | None = None) -> Path:
-    """Replace (or append) the section ``name`` of BENCHMARKS.md with a dated, machine-stamped body."""
-    from simvo.io.atomic import atomic_write_text
+#: First line of a benchmarks file simvo began (its marker: ``simvo bench`` updates only such a file).
+BENCHMARKS_HEADER = "# Benchmarks\n\nWritten by `simvo bench ...`; each section is one run.\n"
+#: Largest benchmarks file read (the repository's is ~60 kB).
+MAX_BENCHMARKS_BYTES = 16 << 20
 
+
+def check_benchmarks_file(path, overwrite: bool = False, what: str = "--out") -> Path:
+    """The output policy for ``simvo bench --out``, before the benchmark runs: a new file, or a UTF-8
+    Markdown file simvo began (it starts with :data:`BENCHMARKS_HEADER`), whose sections simvo replaces;
+    anything else (the user's file, a folder, a binary file) is refused unless ``overwrite`` (then the
+    file is started anew). Returns the resolved path.
+
+    Raises:
+        ConfigError: one line naming the path and why.
+    """
+    from simvo.errors import ConfigError
+    from simvo.io.output_policy import check_output, probe_writable
+
+    given = str(path)
+    check = check_output(path, kind="benchmarks", folder=False, overwrite=True, what=what)  # root, parent, folder
+    out = check.path
+    probe_writable(out.parent, f"{what} {given}")
+    if not out.exists() or overwrite:
+        return out
+    try:
+        if out.stat().st_size > MAX_BENCHMARKS_BYTES:
+            raise ConfigError(f"{what} {given} is larger than {MAX_BENCHMARKS_BYTES >> 20} MiB; not a benchmarks file")
+        text = out.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {given} is not a text file; refusing to replace it - choose a new --out or pass "
+                          "--overwrite") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} {given}: cannot read it ({exc.strerror})") from None
+    if not text.startswith(BENCHMARKS_HEADER.splitlines()[0] + "\n") or "simvo bench" not in text[:200]:
+        raise ConfigError(f"{what} {given} exists and simvo did not begin it (it does not start with the "
+                          f"'{BENCHMARKS_HEADER.splitlines()[0]}' header simvo writes); refusing to change it - choose "
+                          "a new --out or pass --overwrite")
+    return out
+
+
+def write_section(name: str, title: str, body_md: str, path: Path | str = "BENCHMARKS.md",
+                  command: str | None = None, overwrite: bool = False) -> Path:
+    """Replace (or append) the section ``name`` of BENCHMARKS.md with a dated, machine-stamped body
+    (only in a file simvo began, :func:`check_benchmarks_file`; with ``overwrite`` another file is
+    started anew)."""
+    from simvo.io.atomic import atomic_write_text
+    from simvo.io.output_policy import os_errors
+
+    check_benchmarks_file(path, overwrite=overwrite)
     path = Path(path)
     command = command or "simvo " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     section = (f"<!-- bench:{name} -->\n## {title}\n\n- machine: {machine_info()}\n- command: `{command}`\n"
                f"- measured: {stamp}\n\n{body_md.rstrip()}\n<!-- /bench:{name} -->\n")
-    text = path.read_text() if path.exists() else "# Benchmarks\n\nWritten by `simvo bench ...`; each section is one run.\n\n"
+    fresh = not path.exists() or (overwrite and not path.read_bytes().startswith(BENCHMARKS_HEADER.encode()))
+    text = BENCHMARKS_HEADER + "\n" if fresh else path.read_text(encoding="utf-8")
     pattern = re.compile(rf"<!-- bench:{re.escape(name)} -->.*?<!-- /bench:{re.escape(name)} -->\n?", re.S)
     text = pattern.sub(lambda _: section, text) if pattern.search(text) else text.rstrip() + "\n\n" + section
-    return atomic_write_text(path, text)
+    with os_errors(f"--out {path}"):
+        return atomic_write_text(path, text)

@@ -21,5 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "fly",
     "dagger",
     "bench",
+    "regression",
+    "motion_breakdown",
     "info",
 )

@@ -105,3 +105,62 @@ def deprecated_alias(parser, old: str, replacement: str, *, dest: str, flag: boo
         kwargs.update(nargs=0, const=True)
     parser.add_argument(old, dest=dest, action=_DeprecatedAlias, replacement=replacement, help=argparse.SUPPRESS,
                         default=argparse.SUPPRESS, **kwargs)
+
+
+from simvo.io.output_policy import OUTPUT_ATTR, output_option  # noqa: E402,F401  (re-exported for the commands)
+
+
+#: Threads a command may ask for, per CPU this process may use (a little oversubscription can help I/O).
+MAX_THREADS_PER_CPU = 4
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask), at least 1."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def check_threads(value: int | None, what: str) -> None:
+    """A thread or process count is at most :data:`MAX_THREADS_PER_CPU` x the usable CPUs.
+
+    Raises:
+        ConfigError: above it (the message names the limit).
+    """
+    from simvo.errors import ConfigError
+
+    if value is None:
+        return
+    limit = MAX_THREADS_PER_CPU * usable_cpus()
+    if value > limit:
+        raise ConfigError(f"{what} {value} is above the limit of {limit} ({MAX_THREADS_PER_CPU} x the "
+                          f"{usable_cpus()} CPUs this process may use)")
+
+
+#: Image sizes a command renders or reads at, pixels (both ends: a 1-pixel camera sees nothing, and
+#: MuJoCo's offscreen framebuffer and memory end well below 100,000 pixels a side).
+MIN_RESOLUTION_PX = 16
+MAX_RESOLUTION_PX = 4096
+
+
+def resolution_px(text: str) -> int:
+    """A square image size in pixels, :data:`MIN_RESOLUTION_PX` .. :data:`MAX_RESOLUTION_PX`."""
+    value = _number(text, int)
+    if not MIN_RESOLUTION_PX <= value <= MAX_RESOLUTION_PX:
+        raise argparse.ArgumentTypeError(f"{value} px is outside the limits {MIN_RESOLUTION_PX}..{MAX_RESOLUTION_PX} px")
+    return value
+
+
+#: Highest frame rate accepted, Hz (drift segments step round(rate) frames; cameras here run at 25 Hz).
+MAX_RATE_HZ = 10_000.0
+
+
+def rate_hz(text: str) -> float:
+    """A frame rate in Hz: > 0 and at most :data:`MAX_RATE_HZ`."""
+    value = positive_float(text)
+    if value > MAX_RATE_HZ:
+        raise argparse.ArgumentTypeError(f"{value:g} Hz is above the limit of {MAX_RATE_HZ:g} Hz")
+    return value

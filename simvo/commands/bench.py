@@ -16,8 +16,13 @@ BENCHES = {
 
 
 def add_arguments(p) -> None:
+    from simvo.commands.argtypes import output_option
+
     p.add_argument("what", choices=sorted(BENCHES), help="which benchmark")
-    p.add_argument("--out", default="BENCHMARKS.md", help="the markdown file to update")
+    output_option(p, "--out", kind="benchmarks", folder=False, policy="sections", default="BENCHMARKS.md",
+                  help="the markdown file to update (a new file or one simvo bench began)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start --out anew when it is a file simvo did not begin")
     p.add_argument("--quick", action="store_true", help="fewer frames/iterations (a smoke run; figures are noisier)")
 
 
@@ -27,6 +32,9 @@ def run(args) -> int:
     from simvo.bench import markdown_table, write_section
     from simvo.errors import ConfigError
 
+    from simvo.bench import check_benchmarks_file
+
+    check_benchmarks_file(args.out, overwrite=args.overwrite)  # before the benchmark runs
     mod_name, fn_name, title = BENCHES[args.what]
     try:
         mod = importlib.import_module(f"simvo.bench.{mod_name}")
@@ -41,7 +49,7 @@ def run(args) -> int:
     if summary is not None:
         body += "\n" + summary(rows)
     body += "\n" + "\n".join(f"> {line}" if line else ">" for line in notes.strip().splitlines()) + "\n"
-    path = write_section(args.what, title, body, path=args.out)
+    path = write_section(args.what, title, body, path=args.out, overwrite=args.overwrite)
     print(body)
     print(f"updated {path}")
     return 0

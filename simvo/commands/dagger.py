@@ -3,8 +3,8 @@ fine-tune on the recordings plus the recipe's data, repeat; keep the best round)
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import (nonnegative_float, nonnegative_int, positive_float, positive_int, probability,
-                                     seed_list)
+from simvo.commands.argtypes import (nonnegative_float, nonnegative_int, output_option, positive_float, positive_int,
+                                     probability, resolution_px, seed_list)
 
 NAME = "dagger"
 HELP = ("closed-loop fine-tuning (DAgger-style): fly the mission suite on the model, record the flights, "
@@ -25,13 +25,16 @@ def add_arguments(p) -> None:
     p.add_argument("--data", nargs="+", required=True, metavar="ROOT",
                    help="training data root(s) mixed into every round (e.g. the recipe's train splits)")
     p.add_argument("--val", required=True, help="validation data root of the fine-tuning runs")
-    p.add_argument("--out", default="runs/dagger", help="run folder (rounds, recordings, summary, best.pt)")
+    output_option(p, "--out", kind="dagger-run", folder=True, default="runs/dagger",
+                  help="run folder (rounds, recordings, summary, best.pt): new, empty or a simvo DAgger run (resumed)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="use an existing --out folder that simvo did not write (never the data)")
     p.add_argument("--rounds", type=positive_int, default=3, help="fine-tuning rounds")
     p.add_argument("--missions", default=None, help="comma-separated suite missions (default: all)")
     p.add_argument("--seeds", type=seed_list, default=(0, 1, 2), help="seeds of the jittered starts (every round)")
     p.add_argument("--jitter", type=nonnegative_float, default=0.5,
                    help="true start displaced up to this many metres per axis, unknown to the drone")
-    p.add_argument("--resolution", type=positive_int, default=128, help="onboard camera size in pixels")
+    p.add_argument("--resolution", type=resolution_px, default=128, help="onboard camera size in pixels (16..4096)")
     p.add_argument("--epochs", type=positive_int, default=3, help="fine-tuning epochs per round")
     p.add_argument("--lr", type=positive_float, default=1e-4, help="fine-tuning learning rate")
     p.add_argument("--optimizer", choices=("adam", "adagrad"), default="adam")
@@ -47,6 +50,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    from simvo.commands.argtypes import check_threads
+
+    check_threads(args.loader_workers, "--loader-workers")
     from simvo.jobs.dagger import DaggerConfig, run_dagger
     from simvo.resources import data_dir
 
@@ -56,7 +62,8 @@ def run(args) -> int:
                        missions=missions, seeds=args.seeds, start_jitter_m=args.jitter, resolution_px=args.resolution,
                        epochs=args.epochs, lr=args.lr, optimizer=args.optimizer, batch_size=args.batch_size,
                        seed=args.seed, workers=args.loader_workers, reverse_probability=args.reverse_prob,
-                       static_probability=args.static_prob, max_stride=args.max_stride, progress=not args.quiet)
+                       static_probability=args.static_prob, max_stride=args.max_stride, progress=not args.quiet,
+                       overwrite=args.overwrite)
     result = run_dagger(cfg)
     print(f"wrote {cfg.out / 'summary.md'} and {cfg.out / 'summary.json'}")
     return 0 if result.rounds else 1

@@ -58,13 +58,15 @@ def _clip_frames(text: str) -> int | None:
 
 
 def add_arguments(parser) -> None:
+    from simvo.io.output_policy import output_option
+
     parser.add_argument("--checkpoint", type=Path, action="append", default=argparse.SUPPRESS, metavar="CKPT",
                         help="simvo checkpoint to evaluate; repeat for several models side by side (none: baselines only)")
     parser.add_argument("--data", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
                         help="Mid-Air-format root (every climate and trajectory) or KITTI sequence folder")
-    parser.add_argument("--out", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
-                        help="output folder (written atomically at the end; must be new, empty or an earlier simvo "
-                             "evaluation that nothing was added to)")
+    output_option(parser, "--out", kind="evaluation", folder=True, type=Path, required=True, default=argparse.SUPPRESS,
+                  metavar="DIR", help="output folder (written atomically at the end; must be new, empty or an earlier "
+                                      "simvo evaluation that nothing was added to)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing --out folder that simvo did not write (never the data)")
     parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")

@@ -31,7 +31,10 @@ def add_arguments(p) -> None:
                    help="comma-separated views, or 'all' (adds color_right, color_down, normals, stereo_disparity, stereo_occlusion)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of flight i is seed + i (random flights, sensor noise)")
     p.add_argument("--count", type=positive_int, default=1, help="flights per flight spec (random specs draw a new path each)")
-    p.add_argument("--out", default="data", help="dataset root")
+    from simvo.io.output_policy import output_option
+
+    output_option(p, "--out", kind="dataset", folder=True, policy="dataset", default="data",
+                  help="dataset root (added to; nothing simvo did not write is replaced)")
     p.add_argument("--jobs", type=positive_int, default=1, help="parallel processes (one trajectory each)")
     deprecated_alias(p, "--workers", "--jobs", dest="jobs", type=positive_int)
     p.add_argument("--shard", default=None, help="i/N: only this share of the job list (cluster job arrays)")
@@ -46,15 +49,24 @@ def run(args) -> int:
     from simvo.jobs.generate import generate, parse_shard, plan_jobs, plan_recipe
     from simvo.io.output_policy import check_dataset_root
 
-    climates = [c for c in args.climates.split(",") if c] + [s for s in args.seasons.split(",") if s]
+    from simvo.errors import ConfigError
+
+    climates = [c.strip() for c in args.climates.split(",") if c.strip()] + [
+        s.strip() for s in args.seasons.split(",") if s.strip()]
+    if not climates and not args.recipe:
+        raise ConfigError(f"--climates {args.climates!r} names no climate; give e.g. sunny or sunny,foggy")
     if args.recipe:
         jobs = plan_recipe(args.recipe, args.out, shard=parse_shard(args.shard))
     else:
         jobs = plan_jobs(scene=args.scene, flights=args.flights, climates=climates,
                          count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
                          out_root=args.out, shard=parse_shard(args.shard), quality=args.quality)
+    from simvo.commands.argtypes import check_threads
+
+    check_threads(args.jobs, "--jobs")
+    specs = [f for f in (args.flights or []) if str(f).endswith((".yaml", ".yml"))] + ([args.recipe] if args.recipe else [])
     for root in sorted({j.out_root for j in jobs}):
-        check_dataset_root(root)
+        check_dataset_root(root, inputs=specs)  # never /, above the working folder, or holding a spec it reads
     results = generate(jobs, workers=args.jobs, show_progress=not args.quiet)
     failed = [r for r in results if r.status == "failed"]
     for r in results:

@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-from simvo.commands.argtypes import lengths_m, positive_float, positive_int
+from simvo.commands.argtypes import lengths_m, positive_float, positive_int, rate_hz
 
 NAME = "metrics"
 HELP = "KITTI drift (t_rel, r_rel), ATE and RPE of an estimated trajectory against ground truth"
@@ -25,6 +25,9 @@ DESCRIPTION = (
 )
 
 _FORMAT_BY_COLUMNS = {12: "kitti", 8: "tum"}
+#: Largest ground-truth translation accepted, metres (10,000 km: far beyond any scene - Mid-Air flights
+#: are 4-6 km, KITTI sequences under 5 km). An estimate may diverge further: its figures become null.
+MAX_GT_TRANSLATION_M = 1e7
 
 
 def _max_length(text: str) -> float | None:
@@ -48,7 +51,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--step", type=positive_int, default=argparse.SUPPRESS,
                         help="KITTI drift: frames between segment starts (default: one second of frames, "
                              "round(rate), i.e. 10 at 10 Hz like the devkit, 25 at 25 Hz)")
-    parser.add_argument("--rate", type=positive_float, default=argparse.SUPPRESS,
+    parser.add_argument("--rate", type=rate_hz, default=argparse.SUPPRESS,
                         help="frame rate in Hz (default: KITTI files: from times.txt beside GT, as simvo "
                              "evaluate writes it, else 10; TUM: 1 / median time step)")
     parser.add_argument("--lengths", type=lengths_m, default="100,200,300,400,500,600,700,800", metavar="M,M,...",
@@ -125,12 +128,13 @@ def _load_pair(args):
         raise FormatError(f"GT {args.gt} is a {fmt_gt.upper()} file but EST {args.est} is {fmt_est.upper()}")
     if fmt_gt == "kitti":
         # raw matrices, as the devkit reads them (no re-orthonormalisation)
-        T_gt = as_pose_stack(read_kitti_matrices(args.gt), str(args.gt))
+        T_gt = _bounded_gt(as_pose_stack(read_kitti_matrices(args.gt), str(args.gt)), args.gt)
         T_est = as_pose_stack(read_kitti_matrices(args.est), str(args.est))
         check_same_length(T_gt, T_est)
         rate_hz, note = _kitti_rate(args, len(T_gt))
         return T_gt, T_est, "kitti", rate_hz, note
     traj_gt = read_tum_trajectory(args.gt)
+    _bounded_gt(traj_gt.as_matrices(), args.gt)
     traj_est = read_tum_trajectory(args.est)
     idx_gt, idx_est = associate_timestamps(traj_gt.timestamps_s, traj_est.timestamps_s,
                                            max_diff_s=args.max_time_diff)
@@ -141,6 +145,21 @@ def _load_pair(args):
     note = (f"{idx_gt.size} poses paired by timestamp (of {len(traj_gt)} GT, {len(traj_est)} EST; "
             f"within {args.max_time_diff} s)")
     return traj_gt.as_matrices()[idx_gt], traj_est.as_matrices()[idx_est], "tum", rate_hz, note
+
+
+def _bounded_gt(T_gt, path):
+    """``T_gt`` when every translation is within :data:`MAX_GT_TRANSLATION_M`, else one line naming the frame."""
+    import numpy as np
+
+    from simvo.errors import FormatError
+
+    norms = np.abs(np.asarray(T_gt)[:, :3, 3]).max(axis=1)
+    bad = np.flatnonzero(~(norms <= MAX_GT_TRANSLATION_M))
+    if bad.size:
+        i = int(bad[0])
+        raise FormatError(f"GT {path}: pose {i} has a translation of {norms[i]:.3g} m, beyond the limit of "
+                          f"{MAX_GT_TRANSLATION_M:g} m (no scene is that large; is it the right file?)")
+    return T_gt
 
 
 def _finite_or_none(x):

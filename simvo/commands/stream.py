@@ -9,7 +9,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from simvo.commands.argtypes import deprecated_alias, nonnegative_float, nonnegative_int, positive_float, positive_int
+from simvo.commands.argtypes import (check_threads, deprecated_alias, nonnegative_float, nonnegative_int, positive_float,
+                                     positive_int, rate_hz)
 from simvo.rates import MIDAIR_CAMERA_RATE_HZ
 
 NAME = "stream"
@@ -41,9 +42,12 @@ def add_arguments(parser) -> None:
                         help="simvo checkpoint (simvo train)")
     parser.add_argument("--trajectory", default=None, metavar="NAME",
                         help="Mid-Air trajectory inside a climate folder (trajectory_0000)")
-    parser.add_argument("--out", default="-", metavar="FILE|udp://HOST:PORT|-",
+    from simvo.io.output_policy import output_option
+
+    output_option(parser, "--out", kind="stream-poses", folder=False, default="-", metavar="FILE|udp://HOST:PORT|-",
                         help="where the JSON lines go: a file, a UDP address or - for stdout")
-    parser.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd", help="also write a rerun recording")
+    output_option(parser, "--rerun", kind="stream-recording", folder=False, type=Path, default=None, metavar="FILE.rrd",
+                  help="also write a rerun recording")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing --out / --rerun file that simvo did not write (never an input)")
     parser.add_argument("--window", type=positive_int, default=30, metavar="FRAMES", help="sliding-window length")
@@ -78,9 +82,9 @@ def add_arguments(parser) -> None:
                         help="network/camera: seconds without a frame before the stream counts as stalled")
     parser.add_argument("--retries", type=nonnegative_int, default=3, metavar="N",
                         help="network/camera: reconnect attempts after a stall before the run ends")
-    parser.add_argument("--rate", type=positive_float, default=MIDAIR_CAMERA_RATE_HZ, metavar="HZ",
+    parser.add_argument("--rate", type=rate_hz, default=MIDAIR_CAMERA_RATE_HZ, metavar="HZ",
                         help="frame rate of an image folder (timestamps); videos and streams carry their own")
-    deprecated_alias(parser, "--fps", "--rate", dest="rate", type=positive_float, metavar="HZ")
+    deprecated_alias(parser, "--fps", "--rate", dest="rate", type=rate_hz, metavar="HZ")
     parser.add_argument("--stats-interval", type=nonnegative_float, default=2.0, metavar="S",
                         help="seconds between live fps/latency lines on stderr (0: none)")
     parser.add_argument("--threads", type=positive_int, default=None, metavar="N",
@@ -93,6 +97,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from simvo.stream.threads import bounded_openmp_spin, default_threads
 
+    check_threads(args.threads, "--threads")  # before anything starts: 100,000 threads crash torch
     bounded_openmp_spin()
     import torch
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import deprecated_alias, nonnegative_int, positive_float, positive_int, probability
+from simvo.commands.argtypes import (deprecated_alias, nonnegative_int, output_option, positive_float, positive_int,
+                                     probability)
 
 NAME = "train"
 HELP = "train SelfAttentionVO or DeepVO (paper procedure: eq. 3 loss, Adagrad, early stopping)"
@@ -23,7 +24,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--model", choices=("selfattention", "deepvo"), default="selfattention")
     parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")
     parser.add_argument("--epochs", type=positive_int, default=100, help="maximum epochs")
-    parser.add_argument("--out", default="runs/train", help="run folder (checkpoints, log, plots)")
+    output_option(parser, "--out", kind="train-run", folder=True, default="runs/train",
+                  help="run folder (checkpoints, log, plots): new, empty or a simvo run folder")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="use an existing --out / --cache-dir folder that simvo did not write (never the data)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     parser.add_argument("--init", default=None,
                         help="initial weights: a simvo checkpoint, FlowNetS (flownets_bn_EPE2.459.pth.tar), "
@@ -31,13 +35,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--freeze-encoder", action="store_true", help="do not train the FlowNetS encoder")
     parser.add_argument("--seed", type=nonnegative_int, default=0)
     parser.add_argument("--batch-size", type=positive_int, default=15, help="segments per (global) batch")
-    parser.add_argument("--lr", type=positive_float, default=0.0005, help="learning rate")
+    parser.add_argument("--lr", type=positive_float, default=0.0005,
+                        help="learning rate (at most 1: MAX_LR in simvo/training/trainer.py)")
     parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
                         help="adagrad: the paper's; adam: a deviation for experiments")
     parser.add_argument("--patience", type=positive_int, default=15, help="early stopping: epochs without improvement")
     parser.add_argument("--loader-workers", type=nonnegative_int, default=2, help="DataLoader worker processes")
     deprecated_alias(parser, "--workers", "--loader-workers", dest="loader_workers", type=nonnegative_int)
-    parser.add_argument("--cache-dir", default=None, help="resized-frame cache (default: RUNDIR/cache)")
+    output_option(parser, "--cache-dir", kind="frame-cache", folder=True, default=None,
+                  help="resized-frame cache, may be shared by runs (default: RUNDIR/cache)")
     parser.add_argument("--no-augment", action="store_true",
                         help="train without the photometric augmentation (brightness, contrast, saturation, holes)")
     # the suggested values are simvo.data.motion_augment's SUGGESTED_* (not imported here: it pulls in torch)
@@ -68,14 +74,16 @@ def _motion_options(args) -> dict:
 
 
 def run(args) -> int:
+    from simvo.commands.argtypes import check_threads
     from simvo.training.trainer import TrainConfig, train
 
+    check_threads(args.loader_workers, "--loader-workers")
     cfg = TrainConfig(data=args.data, val=args.val, model=args.model, preset=args.preset, epochs=args.epochs,
                       out=args.out, resume=args.resume, init=args.init, freeze_encoder=args.freeze_encoder,
                       seed=args.seed, batch_size=args.batch_size, lr=args.lr, optimizer=args.optimizer,
                       patience=args.patience,
                       workers=args.loader_workers, cache_dir=args.cache_dir, augment=not args.no_augment,
-                      device=args.device, progress=not args.quiet, **_motion_options(args))
+                      device=args.device, progress=not args.quiet, overwrite=args.overwrite, **_motion_options(args))
     result = train(cfg)
     if int(__import__("os").environ.get("RANK", "0")) == 0:
         how = "stopped early" if result.stopped_early else "finished"

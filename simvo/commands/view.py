@@ -10,7 +10,9 @@ HELP = "write a rerun recording (.rrd) of a Mid-Air-format dataset: images, dept
 
 def add_arguments(p) -> None:
     p.add_argument("path", help="dataset root or one <Scene>/<climate> folder")
-    p.add_argument("--out", default=None,
+    from simvo.io.output_policy import output_option
+
+    output_option(p, "--out", kind="view-recording", folder=False, default=None,
                    help="output .rrd (default: <path>/view.rrd, or <climate>_view.rrd beside a climate folder); "
                         "open it with `rerun FILE`")
     p.add_argument("--overwrite", action="store_true",

@@ -12,6 +12,7 @@ a small JSON of our own: ``{"format": "simvo-stats", "version": 1, "mean_rgb": [
 from __future__ import annotations
 
 import json
+import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,9 +114,35 @@ def stats_path(root) -> Path:
     return Path(root) / STATS_FILENAME
 
 
+def check_stats_file(root, overwrite: bool = False) -> None:
+    """The output policy for ``<root>/simvo_stats.json``: an existing file is replaced only when it is a
+    simvo stats file (its own ``format`` header is the marker), or with ``overwrite``; never a folder.
+
+    Raises:
+        ConfigError: the path is a folder, or a file simvo did not write and ``overwrite`` is False.
+    """
+    from simvo.errors import ConfigError
+
+    path = stats_path(root)
+    if path.is_dir():
+        raise ConfigError(f"{path} is a folder; refusing to replace it with the stats file")
+    if not os.path.lexists(path) or overwrite:
+        return
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        ours = isinstance(doc, dict) and doc.get("format") == STATS_FORMAT and not path.is_symlink()
+    except (OSError, ValueError):
+        ours = False
+    if not ours:
+        raise ConfigError(f"{path} exists and is not a simvo stats file (no \"format\": \"{STATS_FORMAT}\"); refusing to "
+                          "replace it - move it away or pass --overwrite")
+
+
 def save_stats(root, norm: Normalization, num_frames: int, num_pixels: int, frame_stride: int = 1,
-               sequences: int | None = None) -> Path:
-    """Write ``<root>/simvo_stats.json`` atomically."""
+               sequences: int | None = None, overwrite: bool = False) -> Path:
+    """Write ``<root>/simvo_stats.json`` atomically (only over a simvo stats file, unless ``overwrite``:
+    :func:`check_stats_file`)."""
+    check_stats_file(root, overwrite=overwrite)
     doc = {"format": STATS_FORMAT, "version": 1, **norm.to_dict(), "num_frames": int(num_frames),
            "num_pixels": int(num_pixels), "frame_stride": int(frame_stride), "sequences": sequences}
     return atomic_write_text(stats_path(root), json.dumps(doc, indent=2) + "\n")

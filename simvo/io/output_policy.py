@@ -104,15 +104,27 @@ def _read_marker(path: Path, kind: str) -> dict | None:
 
 
 def _files_under(folder: Path) -> set[str]:
+    """Every file under ``folder`` (relative, POSIX), without simvo's marked temporaries (a running or
+    killed writer's, :mod:`simvo.io.atomic`): those are simvo's own and removed by the next run."""
+    from simvo.io.atomic import TEMP_MARKER, is_marked_temp
+
     out = set()
     for dirpath, dirnames, filenames in os.walk(folder):
         rel = Path(dirpath).relative_to(folder)
         for name in filenames:
-            out.add((rel / name).as_posix())
-        for name in dirnames:  # symlinked folders are not walked: list them as entries
+            if name != TEMP_MARKER:
+                out.add((rel / name).as_posix())
+        for name in list(dirnames):  # symlinked folders are not walked: list them as entries
             if (Path(dirpath) / name).is_symlink():
                 out.add((rel / name).as_posix())
+            elif is_marked_temp(Path(dirpath) / name):
+                dirnames.remove(name)
     return out
+
+
+def _owned(rel: str, files: set[str], trees: Iterable[str]) -> bool:
+    """``rel`` is a listed file or lies under one of the marker's owned sub-folders."""
+    return rel in files or any(t in (".", "") or rel == t or rel.startswith(t.rstrip("/") + "/") for t in trees)
 
 
 def _sha256(path: Path) -> str:
@@ -133,6 +145,22 @@ def write_folder_marker(folder, kind: str) -> Path:
     return path
 
 
+def claim_folder(folder, kind: str, *, files: Iterable[str] = (), trees: Iterable[str] = ()) -> Path:
+    """Mark a folder output that a command fills over time (a training run, a fly report, a DAgger run)
+    *before* writing into it: the marker lists the files it will write (``files``, relative) and the
+    sub-folders that are wholly its own (``trees``: checkpoints of rounds, a frame cache), merged with
+    what an earlier marker of the same kind listed. Call it after :func:`check_output` allowed the
+    folder. Returns the marker's path."""
+    from simvo.io.atomic import atomic_write_text
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    old = _read_marker(folder / FOLDER_MARKER, kind) or {}
+    listed = set(map(str, old.get("files") or ())) | {str(f) for f in files}
+    owned = set(map(str, old.get("trees") or ())) | {str(t) for t in trees}
+    return atomic_write_text(folder / FOLDER_MARKER, _marker(kind, files=sorted(listed), trees=sorted(owned)))
+
+
 def write_file_marker(path, kind: str, *, complete: bool = True) -> Path:
     """Write the sidecar marker of a file output. ``complete=False`` marks a file being written
     line by line (a killed writer leaves it so; it still counts as simvo's)."""
@@ -151,7 +179,11 @@ def _simvo_wrote_folder(folder: Path, kind: str) -> tuple[bool, str]:
     listed = doc.get("files")
     if not isinstance(listed, list):
         return False, f"its marker {FOLDER_MARKER} is damaged"
-    extra = sorted(_files_under(folder) - set(map(str, listed)) - {FOLDER_MARKER})
+    trees = doc.get("trees") or []
+    if not isinstance(trees, list):
+        return False, f"its marker {FOLDER_MARKER} is damaged"
+    listed_set = set(map(str, listed))
+    extra = sorted(f for f in _files_under(folder) - {FOLDER_MARKER} if not _owned(f, listed_set, map(str, trees)))
     if extra:
         more = f" and {len(extra) - 1} more" if len(extra) > 1 else ""
         return False, f"it holds {extra[0]!r}{more}, which simvo did not write"
@@ -212,16 +244,7 @@ def check_output(path, *, kind: str, folder: bool, inputs: Iterable = (), overwr
     label = f"{what} {given}"
     if out == Path(out.anchor):
         raise ConfigError(f"{label}: refusing to write to the file-system root")
-    for item in inputs:
-        if item is None:
-            continue
-        src = resolved(item)
-        if is_within(out, src):
-            raise ConfigError(f"{label} is {'the input' if out == src else 'inside the input'} {item}; "
-                              "choose an output outside what simvo reads")
-        if is_within(src, out):
-            raise ConfigError(f"{label} holds the input {item}; writing it would replace what simvo reads - "
-                              "choose another output")
+    _check_inputs(out, label, inputs)
     cwd = resolved(os.getcwd())
     if folder and is_within(cwd, out) and out.exists():
         raise ConfigError(f"{label} is the working folder or above it; choose a new folder for the output")
@@ -240,6 +263,20 @@ def check_output(path, *, kind: str, folder: bool, inputs: Iterable = (), overwr
     if overwrite:
         return OutputCheck(out, True, f"replacing {given} (--overwrite; {why})")
     raise ConfigError(f"{label} exists and {why}; refusing to replace it - choose a new {what} or pass --overwrite")
+
+
+def _check_inputs(out: Path, label: str, inputs: Iterable) -> None:
+    """Rule 1: the output is no input, not inside one and does not hold one."""
+    for item in inputs:
+        if item is None:
+            continue
+        src = resolved(item)
+        if is_within(out, src):
+            raise ConfigError(f"{label} is {'the input' if out == src else 'inside the input'} {item}; "
+                              "choose an output outside what simvo reads")
+        if is_within(src, out):
+            raise ConfigError(f"{label} holds the input {item}; writing it would replace what simvo reads - "
+                              "choose another output")
 
 
 def _check_parent(out: Path, label: str) -> None:
@@ -286,13 +323,34 @@ def safe_name(text, what: str) -> str:
     return text
 
 
-def check_dataset_root(path, what: str = "--out") -> Path:
-    """A dataset root that ``simvo generate`` adds to: create it and make sure files can be written
-    in it (a file there, ``/proc``, a read-only disk fail here, in one line). Returns it resolved."""
+def probe_writable(folder, label: str) -> None:
+    """Create ``folder`` (and its parents) and a throw-away file in it, so an output that cannot be
+    written (``/proc``, a read-only disk, a file on the way) fails before the work, in one line."""
+    import tempfile
+
+    folder = Path(folder)
+    _check_parent(folder / "x", label)
+    with os_errors(label):
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder, prefix=".simvo-probe-"):
+            pass
+
+
+def check_dataset_root(path, what: str = "--out", inputs: Iterable = ()) -> Path:
+    """A dataset root that ``simvo generate`` (or ``fly --record``) adds to: never an input, inside one or
+    holding one (a flight spec, a checkpoint), never ``/`` or the working folder's ancestors; create it and
+    make sure files can be written in it (a file there, ``/proc``, a read-only disk fail here, in one line).
+    Returns it resolved. (Adding to a dataset replaces nothing: the Mid-Air writer refuses a trajectory,
+    folder or index that is there already and that simvo did not write.)"""
     import tempfile
 
     root = resolved(path)
     label = f"{what} {os.fspath(path)}"
+    if root == Path(root.anchor):
+        raise ConfigError(f"{label}: refusing to write to the file-system root")
+    if is_within(resolved(os.getcwd()), root) and root != resolved(os.getcwd()):
+        raise ConfigError(f"{label} is above the working folder; choose a folder for the dataset")
+    _check_inputs(root, label, inputs)
     if root.exists() and not root.is_dir():
         raise ConfigError(f"{label} exists and is not a folder")
     _check_parent(root, label)
@@ -301,3 +359,21 @@ def check_dataset_root(path, what: str = "--out") -> Path:
         with tempfile.TemporaryFile(dir=root, prefix=".simvo-probe-"):
             pass
     return root
+
+
+#: Attribute set on every argparse action that names something a command writes (see :func:`output_option`).
+OUTPUT_ATTR = "simvo_output"
+
+
+def output_option(parser, *flags, kind: str, folder: bool, policy: str = "marker", **kwargs):
+    """Add an option that names an output, tagged for this policy: the command checks it with
+    :func:`check_output` (or the ``policy`` named) before any work starts. ``kind`` is the kind of output
+    simvo writes there; ``folder`` whether it is a folder; ``policy``: ``marker`` (replaced only when
+    simvo's marker says it wrote it, else ``--overwrite``), ``dataset`` (a dataset root added to, by
+    :func:`check_dataset_root`: never an input; the Mid-Air writer replaces nothing), ``sections`` (a
+    Markdown file whose sections simvo updates: only a file simvo began). ``tests/test_reliability.py``
+    enumerates every parser, fails for an output option that is not tagged, and tries each tagged one on
+    a user's file. Returns the argparse action."""
+    action = parser.add_argument(*flags, **kwargs)
+    setattr(action, OUTPUT_ATTR, {"kind": kind, "folder": folder, "policy": policy})
+    return action

@@ -14,8 +14,9 @@ from typing import Callable, Sequence
 class ImageFolders:
     """Hidden temporary image folders of one trajectory, renamed into place by :meth:`commit`.
 
-    The temporary folders are ``<view>/.trajectory_XXXX.tmp-<pid>``; entering removes those that
-    a killed run (a process no longer running) left. :meth:`commit` runs under the climate's
+    The temporary folders are ``<view>/.trajectory_XXXX.tmp-<pid>``, each marked as simvo's
+    (:data:`simvo.io.atomic.TEMP_MARKER`); entering removes the marked ones that a killed run (a
+    process no longer running) left - a user's folder of a similar name carries no marker and stays. :meth:`commit` runs under the climate's
     HDF5 lock (:func:`simvo.io.midair.climate_lock`), so two runs into one folder never mix: it
     writes a journal (``.simvo-commit-trajectory_XXXX.json``) naming the folders it is about to
     rename, and :meth:`done` removes it once the HDF5 group is written. A final folder that
@@ -31,13 +32,23 @@ class ImageFolders:
         self.journal = Path(climate_dir) / f".simvo-commit-{traj_name}.json"
 
     def __enter__(self) -> dict[str, Path]:
-        from simvo.io.atomic import remove_stale_temps
+        from simvo.errors import FormatError
+        from simvo.io.atomic import is_marked_temp, remove_stale_temps, write_temp_marker
 
-        for d in self.tmp.values():
-            d.parent.mkdir(parents=True, exist_ok=True)
-            remove_stale_temps(d.parent)  # what killed runs (processes no longer running) left
-            shutil.rmtree(d, ignore_errors=True)
-            d.mkdir(parents=True)
+        try:
+            for d in self.tmp.values():
+                d.parent.mkdir(parents=True, exist_ok=True)
+                remove_stale_temps(d.parent)  # what killed runs (processes no longer running) left
+                if os.path.lexists(d):
+                    if not is_marked_temp(d):
+                        raise FormatError(f"{d} exists and simvo did not make it; refusing to replace it - "
+                                          "move it away")
+                    shutil.rmtree(d)
+                d.mkdir(parents=True)
+                write_temp_marker(d, d.name)
+        except BaseException:
+            self.__exit__()
+            raise
         return self.tmp
 
     def _journal_folders(self) -> set[Path]:
@@ -69,9 +80,12 @@ class ImageFolders:
                                   "replace it - move it away or choose another --out")
         rel = [d.relative_to(self.climate_dir).as_posix() for d in self.final.values()]
         atomic_write_text(self.journal, json.dumps({"folders": rel}) + "\n")
+        from simvo.io.atomic import unmark_temp_dir
+
         for v, d in self.final.items():
             if d.exists():
                 shutil.rmtree(d)  # empty, or left by a commit killed before its HDF5 group was written
+            unmark_temp_dir(self.tmp[v])
             os.replace(self.tmp[v], d)
 
     def commit_and_write(self, write: Callable[[], object]) -> None:
@@ -104,5 +118,8 @@ class ImageFolders:
             pass
 
     def __exit__(self, *exc) -> None:
+        from simvo.io.atomic import is_marked_temp
+
         for d in self.tmp.values():
-            shutil.rmtree(d, ignore_errors=True)
+            if is_marked_temp(d):  # still ours (a committed one was renamed away)
+                shutil.rmtree(d, ignore_errors=True)

@@ -74,6 +74,7 @@ class DaggerConfig:
     static_probability: float = SUGGESTED_STATIC_PROBABILITY
     max_stride: int = SUGGESTED_MAX_STRIDE
     progress: bool = True
+    overwrite: bool = False  # use an --out folder simvo did not write (never an input)
 
     def __post_init__(self) -> None:
         self.checkpoint, self.val, self.out = Path(self.checkpoint), Path(self.val), Path(self.out)
@@ -89,6 +90,12 @@ class DaggerConfig:
         for what, root in [*(("--data", d) for d in self.data), ("--val", self.val)]:
             if not root.is_dir():  # found before the first suite is flown, not after it
                 raise ConfigError(f"{what} {root}: no such folder")
+        from simvo.training.trainer import MAX_LR
+
+        if not (0 < self.lr <= MAX_LR):
+            raise ConfigError(f"--lr {self.lr:g} is outside (0, {MAX_LR:g}] (the limit of simvo train)")
+        if any(self.val.resolve() == d.resolve() for d in self.data):
+            raise ConfigError(f"--val {self.val} is one of the --data roots; validate on other trajectories")
         if not (self.start_jitter_m >= 0 and math.isfinite(self.start_jitter_m)):
             raise ConfigError(f"--jitter must be a finite number >= 0, got {self.start_jitter_m}")
 
@@ -127,6 +134,10 @@ class DaggerResult:
     best_checkpoint: Path | None = None
 
 
+#: Output-policy kind of a DAgger run folder (simvo.io.output_policy).
+RUN_KIND = "dagger-run"
+
+
 def _round_model(cfg: DaggerConfig, k: int) -> Path:
     return cfg.checkpoint if k == 0 else cfg.out / f"round_{k}" / "train" / "best.pt"
 
@@ -142,13 +153,20 @@ def _fly_round(cfg: DaggerConfig, k: int, model: Path) -> dict:
     if done.exists():  # recordings without the suite that made them: not replaced (they may not be ours)
         raise ConfigError(f"{done} exists but {suite_dir / 'suite.json'} does not: remove {done} to fly round {k} "
                           "again, or use another --out")
+    from simvo.io.atomic import is_marked_temp, unmark_temp_dir, write_temp_marker
+
     partial = cfg.out / "recordings" / f".round_{k}.partial"
-    if partial.exists():  # an interrupted suite of ours: fly it again from scratch
+    if partial.exists():  # an interrupted suite of ours (it carries simvo's temp marker): fly it again
+        if not is_marked_temp(partial):
+            raise ConfigError(f"{partial} exists and simvo did not make it (no temp marker); refusing to delete it - "
+                              "move it away or use another --out")
         shutil.rmtree(partial)
     partial.mkdir(parents=True)
+    write_temp_marker(partial, f"round_{k}")
     rows, reports = fly_suite(cfg.missions, seeds=cfg.seeds, start_jitter_m=cfg.start_jitter_m, nav_source="vo",
                               checkpoint=str(model), show_progress=cfg.progress, resolution_px=cfg.resolution_px,
                               record_dir=str(partial))
+    unmark_temp_dir(partial)
     partial.rename(done)
     for r in reports:  # the reports name where each flight now lies
         if r.recorded:
@@ -238,8 +256,14 @@ def run_dagger(cfg: DaggerConfig, echo=print) -> DaggerResult:
     from simvo.io.output_policy import os_errors
     from simvo.training.checkpoints import export_checkpoint
 
+    from simvo.io.output_policy import check_output, claim_folder
+
+    legacy = (cfg.out / "round_0" / "suite" / "suite.json").is_file()  # a run of simvo before the marker
+    check_output(cfg.out, kind=RUN_KIND, folder=True, inputs=[cfg.checkpoint, *cfg.data, cfg.val],
+                 overwrite=cfg.overwrite or legacy)
     with os_errors(f"--out {cfg.out}"):
-        cfg.out.mkdir(parents=True, exist_ok=True)
+        claim_folder(cfg.out, RUN_KIND, files=("summary.json", "summary.md", "best.pt"),
+                     trees=("recordings", "cache", *(f"round_{j}" for j in range(cfg.rounds + 1))))
     result = DaggerResult()
     best_rate = -1.0
     val_loss: float | None = None

@@ -1,6 +1,6 @@
 """Which motions a VO model gets right, on motion flights (issue 14: "which motions fail").
 
-    python -m simvo.jobs.motion_breakdown EVAL_DIR DATA [--json FILE]
+    simvo motion-breakdown EVAL_DIR DATA [--json FILE]     (or python -m simvo.jobs.motion_breakdown ...)
 
 ``EVAL_DIR`` is a ``simvo evaluate`` output (``poses/<slug>/<Estimator>.kitti.txt`` beside
 ``groundtruth.kitti.txt``) of the Mid-Air-format ``DATA``. Every trajectory of ``DATA`` flown as a
@@ -15,7 +15,6 @@ is labelled ``rest``. The estimators' per-pair motions are then scored per primi
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -107,29 +106,63 @@ def breakdown_of_evaluation(eval_dir, data_root) -> dict:
     return {"trajectories": used, "estimators": out}
 
 
-def main(argv=None) -> int:
-    from simvo.errors import SimvoError
+#: Output-policy kind of the --json file.
+JSON_KIND = "motion-breakdown"
+
+
+def run_breakdown(eval_dir, data, json_path=None, overwrite: bool = False) -> int:
+    """``simvo motion-breakdown``: print the per-motion tables; with ``json_path`` also write them (the
+    output policy applies: never into the evaluation or a climate folder read, a file simvo wrote or
+    ``overwrite``). Returns the exit code."""
+    from simvo.io import midair
+    from simvo.io.atomic import atomic_write_text
+    from simvo.io.output_policy import check_output, os_errors, write_file_marker
     from simvo.metrics.motion_breakdown import breakdown_table
 
-    p = argparse.ArgumentParser(prog="python -m simvo.jobs.motion_breakdown", description=__doc__.splitlines()[0])
-    p.add_argument("eval_dir", help="a `simvo evaluate` output folder")
-    p.add_argument("data", help="the Mid-Air-format data it evaluated")
-    p.add_argument("--json", default=None, help="also write the figures as JSON")
-    args = p.parse_args(argv)
-    try:
-        doc = breakdown_of_evaluation(args.eval_dir, args.data)
-    except SimvoError as e:
-        print(f"motion_breakdown: error: {e}", file=sys.stderr)
-        return 2
+    if json_path is not None:  # before anything is read
+        climates = midair.find_climates(data) if Path(data).is_dir() else []
+        check = check_output(json_path, kind=JSON_KIND, folder=False, inputs=[eval_dir, *climates],
+                             overwrite=overwrite, what="--json")
+        if check.note:
+            print(check.note)
+    doc = breakdown_of_evaluation(eval_dir, data)
     print(f"per-motion figures over {len(doc['trajectories'])} motion flights (camera axes: x right, y down, "
           "z forward; uncentred correlations):")
     for est, rows in doc["estimators"].items():
         print(f"\n{est}\n" + breakdown_table(rows))
-    if args.json:
-        from simvo.io.atomic import atomic_write_text
-
-        atomic_write_text(Path(args.json), json.dumps(doc, indent=2) + "\n")
+    if json_path is not None:
+        with os_errors(f"--json {json_path}"):
+            atomic_write_text(Path(json_path), json.dumps(doc, indent=2) + "\n")
+            write_file_marker(json_path, JSON_KIND)
     return 0
+
+
+def add_arguments(p) -> None:
+    """The options of ``simvo motion-breakdown`` / ``python -m simvo.jobs.motion_breakdown``."""
+    from simvo.io.output_policy import output_option
+
+    p.add_argument("eval_dir", metavar="EVAL_DIR", help="a `simvo evaluate` output folder")
+    p.add_argument("data", metavar="DATA", help="the Mid-Air-format data it evaluated")
+    output_option(p, "--json", kind=JSON_KIND, folder=False, default=None, metavar="FILE",
+                  help="also write the figures as JSON")
+    p.add_argument("--overwrite", action="store_true", help="replace a --json file that simvo did not write")
+
+
+def run(args) -> int:
+    return run_breakdown(args.eval_dir, args.data, args.json, overwrite=args.overwrite)
+
+
+def main(argv=None) -> int:
+    """``python -m simvo.jobs.motion_breakdown [ARGS]``, the same as ``simvo motion-breakdown [ARGS]``."""
+    import argparse
+
+    from simvo.errors import debug_requested, run_reporting
+
+    p = argparse.ArgumentParser(prog="python -m simvo.jobs.motion_breakdown", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error (or SIMVO_DEBUG=1)")
+    args = p.parse_args(argv)
+    return run_reporting(lambda: run(args), debug=debug_requested(args.debug), prog="motion_breakdown")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,6 @@ figures (:func:`compare_motion`). :func:`motion_target_misses` says which of iss
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -66,18 +65,9 @@ EXACT_REL = 1e-6
 
 def render_test_flights(out_root: Path, climates: tuple[str, ...] | None = None) -> Path:
     """Render the recipe's test split under ``out_root``; returns the split's folder."""
-    from simvo.jobs.generate import generate, plan_recipe
+    from simvo.jobs.generate import generate
 
-    import dataclasses
-
-    # colour only: the models read nothing else (the recipe's depth view is for measuring the flow)
-    jobs = [dataclasses.replace(j, views=("color_left",)) for j in plan_recipe(RECIPE, out_root)
-            if Path(j.out_root).name == "test"]
-    if climates is not None:
-        jobs = [j for j in jobs if j.climate in climates]
-    if not jobs:
-        raise ConfigError(f"{RECIPE}: no test split")
-    results = generate(jobs, show_progress=False)
+    results = generate(_test_jobs(out_root, climates), show_progress=False)
     failed = [r for r in results if r.status == "failed"]
     if failed:
         raise ConfigError(f"rendering the CI test flights failed: {failed[0].message}")
@@ -229,34 +219,136 @@ def motion_report(motion: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m simvo.jobs.regression", description=__doc__.splitlines()[0])
-    p.add_argument("--update", action="store_true", help="rewrite model/ci/goldens.json with the measured figures")
-    args = p.parse_args(argv)
-    from simvo.io.atomic import atomic_write_text
+#: Output-policy kind of a kept --out folder (rendered data and evaluation).
+OUTPUT_KIND = "regression-run"
 
-    with tempfile.TemporaryDirectory() as tmp:
-        data = render_test_flights(Path(tmp) / "data")
-        evaluation = evaluate_checkpoints(data, Path(tmp) / "eval")
-        measured = measure(data, Path(tmp) / "eval", evaluation)
+
+def _test_jobs(out_root: Path, climates: tuple[str, ...] | None = None) -> list:
+    """The generate jobs of the recipe's test split (colour only), planned under ``out_root``."""
+    import dataclasses
+
+    from simvo.jobs.generate import plan_recipe
+
+    # colour only: the models read nothing else (the recipe's depth view is for measuring the flow)
+    jobs = [dataclasses.replace(j, views=("color_left",)) for j in plan_recipe(RECIPE, out_root)
+            if Path(j.out_root).name == "test"]
+    if climates is not None:
+        jobs = [j for j in jobs if j.climate in climates]
+    if not jobs:
+        raise ConfigError(f"{RECIPE}: no test split")
+    return jobs
+
+
+def read_goldens(path: Path = None) -> dict:
+    """The goldens document, checked for the keys :func:`compare` and :func:`compare_motion` read.
+
+    Raises:
+        ConfigError: missing, not JSON or not a goldens document (one line, before any rendering).
+    """
+    path = GOLDENS if path is None else Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"goldens {path} not found (python -m simvo.jobs.regression --update writes it)") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"goldens {path}: not a JSON file ({exc.__class__.__name__})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("metrics"), dict) or not all(
+            isinstance(doc["metrics"].get(est), dict) for est in CHECKPOINTS):
+        raise ConfigError(f"goldens {path}: not a simvo goldens file (it needs 'metrics' for "
+                          f"{', '.join(CHECKPOINTS)}); restore it from git or rerun with --update")
+    return doc
+
+
+def preflight(update: bool) -> dict | None:
+    """Every check that needs no rendering, before the rendering: the recipe and its test split, the
+    checkpoints, and (without ``update``) the goldens. Returns the goldens (None with ``update``)."""
+    with tempfile.TemporaryDirectory(prefix="simvo-regression-plan-") as tmp:
+        _test_jobs(Path(tmp))  # only plans: nothing is rendered
+    missing = [str(p) for p in CHECKPOINTS.values() if not p.is_file()]
+    if missing:
+        raise ConfigError(f"CI checkpoints missing: {', '.join(missing)} (see model/ci/README.md to train them)")
+    return None if update else read_goldens()
+
+
+def run_regression(update: bool = False, out: Path | None = None, overwrite: bool = False) -> int:
+    """The regression check (or, with ``update``, the goldens rewrite); returns the exit code.
+
+    The rendered data and the evaluation go to ``out`` (kept; the output policy applies) or to a
+    marked temporary folder in the system temp folder, removed at the end, on an error and on
+    SIGTERM / SIGINT (``simvo.cli`` turns those into an exception, so clean-up runs).
+    """
+    import shutil
+
+    from simvo.io.atomic import atomic_write_text, make_temp_dir
+    from simvo.io.output_policy import check_output, claim_folder, os_errors
+
+    goldens = preflight(update)
+    if out is not None:
+        check = check_output(out, kind=OUTPUT_KIND, folder=True, inputs=[RECIPE, GOLDENS, *CHECKPOINTS.values()],
+                             overwrite=overwrite)
+        if check.replaces:
+            with os_errors(f"--out {out}"):
+                shutil.rmtree(check.path)  # an earlier regression run of simvo's (or --overwrite)
+        with os_errors(f"--out {out}"):
+            claim_folder(out, OUTPUT_KIND, trees=("data", "eval"))
+        work, scratch = Path(out), None
+    else:
+        work = scratch = make_temp_dir(tempfile.gettempdir(), "simvo-regression")
+    try:
+        data = render_test_flights(work / "data")
+        evaluation = evaluate_checkpoints(data, work / "eval")
+        measured = measure(data, work / "eval", evaluation)
         motion = motion_figures(evaluation)
         checksums = groundtruth_checksums(data)
+    finally:
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
     print(json.dumps(measured, indent=2))
     print(motion_report(motion))
-    if args.update:
+    if update:
         doc = {"recipe": str(RECIPE.relative_to(CI_DIR.parents[1])), "split": "test", "lengths_m": list(LENGTHS_M),
                "tolerance_rel": TOLERANCE_REL, "tolerance_abs": TOLERANCE_ABS, "metrics": measured,
                "motion_diagnostics": {"clip_frames": MOTION_CLIP_FRAMES,
                                       "clips_per_trajectory": MOTION_CLIPS_PER_TRAJECTORY, "figures": motion},
                "groundtruth_checksums": checksums}
-        atomic_write_text(GOLDENS, json.dumps(doc, indent=2) + "\n")
+        with os_errors(f"goldens {GOLDENS}"):
+            atomic_write_text(GOLDENS, json.dumps(doc, indent=2) + "\n")
         print(f"wrote {GOLDENS}")
         return 0
-    goldens = json.loads(GOLDENS.read_text())
     problems = compare(measured, goldens) + compare_motion(motion, goldens)
     for line in problems:
         print(f"regression: {line}", file=sys.stderr)
     return 1 if problems else 0
+
+
+def add_arguments(p) -> None:
+    """The options of ``simvo regression`` / ``python -m simvo.jobs.regression``."""
+    from simvo.io.output_policy import output_option
+
+    p.add_argument("--update", action="store_true", help="rewrite model/ci/goldens.json with the measured figures")
+    output_option(p, "--out", kind=OUTPUT_KIND, folder=True, default=None, metavar="DIR",
+                  help="keep the rendered test flights and the evaluation in DIR (a new, empty or earlier "
+                       "regression folder); unset: a temporary folder, removed at the end and on SIGTERM/SIGINT")
+    p.add_argument("--overwrite", action="store_true", help="replace an --out folder that simvo did not write")
+
+
+def run(args) -> int:
+    return run_regression(update=args.update, out=None if args.out is None else Path(args.out),
+                          overwrite=args.overwrite)
+
+
+def main(argv=None) -> int:
+    """``python -m simvo.jobs.regression [ARGS]``, the same as ``simvo regression [ARGS]``: every error one
+    line (``--debug`` or SIMVO_DEBUG=1: the traceback), temporary work removed on SIGTERM / SIGINT."""
+    import argparse
+
+    from simvo.errors import debug_requested, run_reporting
+
+    p = argparse.ArgumentParser(prog="python -m simvo.jobs.regression", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error (or SIMVO_DEBUG=1)")
+    args = p.parse_args(argv)
+    return run_reporting(lambda: run(args), debug=debug_requested(args.debug), prog="regression")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,8 @@ uses OpenCV axes (rerun's RDF).
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +73,11 @@ def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_fra
     from simvo.io.output_policy import check_output, os_errors, write_file_marker
 
     root = Path(root)
+    if spawn and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        from simvo.errors import ConfigError
+
+        raise ConfigError("--spawn opens a rerun viewer and needs a display (DISPLAY / WAYLAND_DISPLAY are unset); "
+                          "write a file with --out and open it where there is a screen")
     selection = _select(root, trajectory)
     out_path = None
     tmp_ctx = None

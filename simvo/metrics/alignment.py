@@ -107,7 +107,13 @@ def umeyama_alignment(source_xyz, target_xyz, *, with_scale: bool = False) -> Si
         # constant source (a zero-motion estimate): every rotation gives the same cost, so the rigid
         # optimum is the identity rotation with the centroids matched (one SE(3) rule for every estimate)
         return Sim3(np.eye(3), mean_y - mean_x, 1.0)
-    u, d, vt = np.linalg.svd(cov_yx)
+    if not (np.all(np.isfinite(cov_yx)) and np.isfinite(sigma2_x)):
+        raise AlignmentError("alignment points are too large to align (their covariance overflows float64: "
+                             "translations beyond ~1e150 m)")
+    try:
+        u, d, vt = np.linalg.svd(cov_yx)
+    except np.linalg.LinAlgError:
+        raise AlignmentError("alignment failed: the points' cross-covariance has no SVD (values out of range)") from None
     if not d[0] > 0 or d[1] <= DEGENERACY_RTOL * d[0] or sigma2_x <= 0.0:
         raise AlignmentError(
             "alignment is degenerate: the positions are constant or collinear, so the rotation "

@@ -42,6 +42,14 @@ MAX_FLIGHT_DURATION_S = 1200.0
 #: flight has 6,000). Faster physics shortens the longest flight accordingly.
 MAX_PHYSICS_STEPS = 600_000
 
+#: Fastest speed a spec may ask of the simulated quadrotor, m/s (Mid-Air flies 3-22 m/s, FACTS section 1).
+MAX_SPEED_MPS = 30.0
+#: Largest acceleration a spec may ask, m/s^2 (about 2 g of horizontal thrust).
+MAX_ACCEL_MPS2 = 20.0
+#: Smallest goal radius of a mission, metres: the position-hold accuracy of the controller on ground
+#: truth is about 0.1 m, so a smaller radius is never reached.
+MIN_GOAL_RADIUS_M = 0.1
+
 YawModeName = Literal["velocity", "fixed", "lookat"]
 YAW_MODES: tuple[str, ...] = ("velocity", "fixed", "lookat")
 
@@ -354,8 +362,30 @@ def parse_flight_spec(data: Any, source: str = "flight spec") -> FlightSpec:
         if spec.duration_s < 2 * spec.waypoint_interval_s:
             raise ConfigError(f"{source}: duration_s must cover at least two waypoint intervals")
     root.finish()
+    _check_speeds(spec, source)
     _check_length(spec, source)
     return spec
+
+
+def _check_speeds(spec: FlightSpec, source: str) -> None:
+    """Speeds and accelerations within what the simulated quadrotor can fly (:data:`MAX_SPEED_MPS`,
+    :data:`MAX_ACCEL_MPS2`)."""
+    speeds: list[tuple[str, float]] = []
+    if isinstance(spec, WaypointFlight):
+        speeds = [(f"waypoints[{i + 1}].speed_mps", float(w.speed_mps)) for i, w in enumerate(spec.waypoints[1:])]
+    else:
+        speeds = [("speed_mps", float(spec.speed_range_mps[1]))]
+        if isinstance(spec, RandomExploreFlight):
+            speeds.append(("climb_rate_mps", float(spec.climb_rate_max_mps)))
+        else:
+            speeds.append(("climb_rate_mps", float(spec.climb_rate_range_mps[1])))
+    for key, v in speeds:
+        if v > MAX_SPEED_MPS:
+            raise ConfigError(f"{source}.{key} {v:g} m/s is above the limit of {MAX_SPEED_MPS:g} m/s (the simulated "
+                              "quadrotor's top speed)")
+    if spec.max_accel_mps2 > MAX_ACCEL_MPS2:
+        raise ConfigError(f"{source}.max_accel_mps2 {spec.max_accel_mps2:g} is above the limit of {MAX_ACCEL_MPS2:g} "
+                          "m/s^2")
 
 
 def planned_duration_lower_bound_s(spec: FlightSpec) -> float:
@@ -553,6 +583,7 @@ def parse_mission(data: Any, source: str = "mission") -> MissionSpec:
         description=root.text("description", ""),
     )
     root.finish()
+    _check_mission_bounds(spec, source)
     if spec.arrival_radius_m > spec.goal_radius_m:
         raise ConfigError(f"{source}: arrival_radius_m {spec.arrival_radius_m:g} must not exceed "
                           f"goal_radius_m {spec.goal_radius_m:g} (the drone would declare arrival outside the goal)")
@@ -560,6 +591,30 @@ def parse_mission(data: Any, source: str = "mission") -> MissionSpec:
         raise ConfigError(f"{source}: time_limit_s {spec.time_limit_s:g} is too short to fly "
                           f"{spec.path_length_m:.1f} m at {spec.cruise_speed_mps:g} m/s")
     return spec
+
+
+def _check_mission_bounds(spec: MissionSpec, source: str) -> None:
+    """Numbers that size an episode or decide it, against the drone's limits: the time limit at most
+    :data:`MAX_FLIGHT_DURATION_S`, the cruise speed at most :data:`MAX_SPEED_MPS`, the goal radius at
+    least :data:`MIN_GOAL_RADIUS_M` and smaller than the distance from the start to the goal (else
+    the mission succeeds where it starts)."""
+    if spec.time_limit_s > MAX_FLIGHT_DURATION_S:
+        raise ConfigError(f"{source}.time_limit_s {spec.time_limit_s:g} s is above the limit of "
+                          f"{MAX_FLIGHT_DURATION_S:g} s (20 min)")
+    if spec.cruise_speed_mps > MAX_SPEED_MPS:
+        raise ConfigError(f"{source}.cruise_speed_mps {spec.cruise_speed_mps:g} m/s is above the limit of "
+                          f"{MAX_SPEED_MPS:g} m/s (the simulated quadrotor's top speed)")
+    for key, r in (("goal_radius_m", spec.goal_radius_m), ("arrival_radius_m", spec.arrival_radius_m)):
+        if r < MIN_GOAL_RADIUS_M:
+            raise ConfigError(f"{source}.{key} {r:g} m is below the limit of {MIN_GOAL_RADIUS_M:g} m (the drone "
+                              "cannot hold a position that closely; the mission could never succeed)")
+    to_goal_m = float(np.linalg.norm(spec.goal_xyz - spec.start_xyz))
+    if spec.goal_radius_m >= to_goal_m:
+        raise ConfigError(f"{source}.goal_radius_m {spec.goal_radius_m:g} m is not below the {to_goal_m:.2f} m from the "
+                          "start to the goal: the mission would succeed where it starts")
+    if float(spec.hold_s.sum()) > spec.time_limit_s:
+        raise ConfigError(f"{source}: the waypoints' hold_s ({float(spec.hold_s.sum()):g} s) exceed time_limit_s "
+                          f"{spec.time_limit_s:g} s")
 
 
 def load_mission(path_or_name: str | Path) -> MissionSpec:

@@ -47,6 +47,18 @@ _RESUME_FIXED = ("model", "preset", "seed", "batch_size", "min_segment_frames", 
 OPTIMIZERS = {"adagrad": torch.optim.Adagrad, "adam": torch.optim.Adam}
 #: Frames used to compute normalisation stats when the dataset has none stored.
 _STATS_MAX_FRAMES = 2000
+#: Largest learning rate accepted (the paper: Adagrad 0.0005; above 1 every optimiser here diverges).
+MAX_LR = 1.0
+#: Kind of the output-policy marker of a run folder (simvo.io.output_policy) and of a shared frame cache.
+RUN_KIND = "train-run"
+CACHE_KIND = "frame-cache"
+#: What a run folder holds: files, and sub-folders that are wholly the run's.
+RUN_FILES = (LAST, BEST, "log.csv", "loss_curve.png", "simvo_stats.json")
+RUN_TREES = ("cache",)
+
+
+class TrainingDiverged(ConfigError):
+    """The loss became non-finite: training stopped; the last good checkpoint is kept."""
 
 
 @dataclass
@@ -83,6 +95,8 @@ class TrainConfig:
     cache_dir: Path | None = None
     device: str | None = None
     progress: bool = True
+    #: use an existing --out / --cache-dir folder that simvo did not write (never an input)
+    overwrite: bool = False
 
     def __post_init__(self) -> None:
         roots = (self.data,) if isinstance(self.data, (str, Path)) else tuple(self.data)
@@ -110,6 +124,14 @@ class TrainConfig:
             raise ConfigError(f"--optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ConfigError(f"--lr must be a positive number, got {self.lr}")
+        if self.lr > MAX_LR:
+            raise ConfigError(f"--lr {self.lr:g} is above the limit of {MAX_LR:g} (the paper: 0.0005); training "
+                              "would diverge")
+        if self.val is not None:
+            for r in self.data:
+                if Path(self.val).resolve() == r.resolve():
+                    raise ConfigError(f"--val {self.val} is the training data {r}; validate on other trajectories "
+                                      "(or leave --val out to split some off --data)")
         try:
             self.motion_augment()
         except ValueError as e:
@@ -293,6 +315,40 @@ def train(cfg: TrainConfig) -> TrainResult:
         dd.shutdown(ctx)
 
 
+def _claim_outputs(cfg: TrainConfig, resumable: bool) -> None:
+    """The output policy for the run folder and a --cache-dir elsewhere (before anything is written):
+    a new, empty or simvo run folder (a folder with a resumable ``last.pt`` counts as one: runs of
+    simvo versions before the marker), never an input; then mark it."""
+    from simvo.io.output_policy import check_output, claim_folder
+
+    preset = Path(cfg.preset) if str(cfg.preset).endswith((".yaml", ".yml")) else None
+    inputs = [*cfg.data, cfg.val, cfg.init, preset]
+    out = cfg.out
+    if not resumable:
+        check = check_output(out, kind=RUN_KIND, folder=True, inputs=inputs, overwrite=cfg.overwrite)
+        if check.note and check.replaces and cfg.overwrite:
+            print(check.note, flush=True)
+    else:
+        check_output(out, kind=RUN_KIND, folder=True, inputs=inputs, overwrite=True)  # the inputs rule
+    cache = cfg.cache_dir
+    if cache is not None and not (cache.resolve() == out.resolve() / "cache"):
+        check_output(cache, kind=CACHE_KIND, folder=True, inputs=inputs, overwrite=cfg.overwrite, what="--cache-dir")
+    with os_errors(f"--out {out}"):
+        claim_folder(out, RUN_KIND, files=RUN_FILES, trees=RUN_TREES)
+    if cache is not None and not (cache.resolve() == out.resolve() / "cache"):
+        with os_errors(f"--cache-dir {cache}"):
+            claim_folder(cache, CACHE_KIND, trees=(".",))
+
+
+def _check_finite_weights(model: torch.nn.Module, what: str) -> None:
+    """Refuse weights that hold NaN or infinity (training from them gives non-finite losses)."""
+    bad = [name for name, t in model.state_dict().items() if t.is_floating_point() and not bool(torch.isfinite(t).all())]
+    if bad:
+        more = f" and {len(bad) - 1} more" if len(bad) > 1 else ""
+        raise ConfigError(f"{what}: the weights hold non-finite values (NaN or infinity) in {bad[0]}{more}; "
+                          "refusing to train from them")
+
+
 def _train(cfg: TrainConfig, ctx: dd.DistContext) -> TrainResult:
     out = cfg.out
     last_path, best_path = out / LAST, out / BEST
@@ -307,8 +363,7 @@ def _train(cfg: TrainConfig, ctx: dd.DistContext) -> TrainResult:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file; give a run folder")
     if ctx.is_main:
-        with os_errors(f"--out {out}"):
-            out.mkdir(parents=True, exist_ok=True)
+        _claim_outputs(cfg, resumable=ckpt is not None)
         remove_stale_temps(out)  # checkpoints half-saved by a killed run
 
     preset = load_preset(cfg.preset)
@@ -317,6 +372,7 @@ def _train(cfg: TrainConfig, ctx: dd.DistContext) -> TrainResult:
     fixed_norm = None  # (normalisation, where from) that the weights already depend on
     if cfg.init is not None and ckpt is None:
         report = load_pretrained(model, cfg.init)
+        _check_finite_weights(model, f"--init {cfg.init}")
         _log(ctx, "--init " + report.summary())
         init_norm = _checkpoint_normalization(cfg.init)
         fixed_norm = None if init_norm is None else (init_norm, f"the --init checkpoint's ({cfg.init})")
@@ -369,6 +425,12 @@ def _train(cfg: TrainConfig, ctx: dd.DistContext) -> TrainResult:
         t_train = time.perf_counter() - t0
         model.eval()
         val_loss, _ = _run_epoch(model, val_loader, None, ctx, cfg, epoch, train=False)
+        if not (math.isfinite(train_loss) and math.isfinite(val_loss)):
+            kept = (f"the last good checkpoint is {last_path} (epoch {start_epoch if not history else history[-1]['epoch']})"
+                    if last_path.is_file() else "no checkpoint was written")
+            raise TrainingDiverged(f"epoch {epoch + 1}: the {'training' if not math.isfinite(train_loss) else 'validation'}"
+                                   f" loss is not finite ({train_loss if not math.isfinite(train_loss) else val_loss}) "
+                                   f"at --lr {cfg.lr:g}; training stopped, {kept} - lower --lr")
         improved = val_loss < best_val
         if improved:
             best_val, best_epoch, stale = val_loss, epoch + 1, 0

@@ -132,14 +132,13 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
             existing group of that name when ``overwrite`` is False, a file that is not a Mid-Air
             one, or ``dataset_settings`` that differ from the file's (:func:`settings_differences`).
     """
-    from simvo.io.atomic import remove_stale_temps
+    from simvo.io.atomic import discard_temp_file, marked_temp_file, remove_stale_temps
 
     climate_dir = Path(climate_dir)
     path = climate_dir / SENSOR_RECORDS
     store = trajectory_store(climate_dir)
     data_file = store / f"{name}.hdf5"
-    tmp_index = path.with_name(f".{SENSOR_RECORDS}.tmp-{os.getpid()}")
-    tmp_data = store / f".{data_file.name}.tmp-{os.getpid()}"
+    tmp_index = tmp_data = None  # marked temporaries (simvo.io.atomic), made once needed
     with _FileLock(path) if lock else contextlib.nullcontext():
         remove_stale_temps(climate_dir, SENSOR_RECORDS)
         remove_stale_temps(store)
@@ -158,6 +157,7 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
                     raise FormatError(f"{path}: not a readable HDF5 file") from None
             # 2. the trajectory's own file
             store.mkdir(parents=True, exist_ok=True)
+            tmp_data = marked_temp_file(data_file)
             with h5py.File(tmp_data, "w") as f:
                 _write_group(f, name, rec)
                 if trajectory_settings is not None:
@@ -165,6 +165,7 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
             _fsync(tmp_data)
             os.replace(tmp_data, data_file)
             # 3. the index, with one more link, replaces the old one
+            tmp_index = marked_temp_file(path)
             if path.exists():
                 shutil.copyfile(path, tmp_index)
             with h5py.File(tmp_index, "a") as f:
@@ -177,8 +178,8 @@ def write_trajectory(climate_dir, name: str, rec: TrajectoryRecord, overwrite: b
             os.replace(tmp_index, path)
         finally:
             for t in (tmp_index, tmp_data):
-                if t.exists():
-                    t.unlink()
+                if t is not None:
+                    discard_temp_file(t)
     return path
 
 
