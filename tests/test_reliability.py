@@ -750,3 +750,594 @@ def test_output_policy_rules_directly(tmp_path):
     link.symlink_to(out, target_is_directory=True)
     with pytest.raises(ConfigError, match="input"):
         check_output(link / "x", kind="k", folder=False, inputs=[out])
+
+
+# ============================================================================= issue 25: the second pass
+# Every case below failed on the code before it (a replaced or deleted user file, a traceback, a hang or
+# accepted nonsense); each user file is checksummed (its bytes compared) before and after.
+
+
+def _user_folder(path: Path, files: dict[str, bytes]) -> dict[str, bytes]:
+    path.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        (path / name).parent.mkdir(parents=True, exist_ok=True)
+        (path / name).write_bytes(data)
+    return snapshot(path)
+
+
+def _user_file(path: Path, data: bytes = b"my own notes") -> bytes:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    return data
+
+
+def _parsers():
+    """(command name, its argparse parser) for every subcommand of ``simvo``."""
+    import argparse
+
+    from simvo.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return sorted(sub.choices.items())
+
+
+#: Option names and metavars that say "this is written": every such option must be tagged for the policy.
+_OUTPUT_WORDS = ("out", "json", "record", "rerun", "cache", "save", "write", "export", "log", "report", "output")
+
+
+def test_every_output_option_of_every_command_is_tagged_for_the_output_policy():
+    """A new command (or option) that writes cannot forget the policy: every option whose name or metavar
+    says it names a file or folder written must be declared with ``output_policy.output_option``."""
+    from simvo.io.output_policy import OUTPUT_ATTR
+
+    untagged, tagged = [], []
+    for name, parser in _parsers():
+        for action in parser._actions:
+            if action.nargs == 0 or action.help == "==SUPPRESS==" or not action.option_strings:
+                continue  # flags (--rerun in evaluate, --json in metrics), hidden deprecated aliases, positionals
+            words = " ".join(action.option_strings + [str(action.metavar or ""), action.dest]).lower()
+            if getattr(action, OUTPUT_ATTR, None) is not None:
+                tagged.append((name, action.option_strings[0]))
+            elif any(w in words.replace("-", " ").replace("_", " ").split() or f"--{w}" in words for w in _OUTPUT_WORDS):
+                untagged.append(f"simvo {name} {action.option_strings[0]}")
+    assert not untagged, f"output options that bypass the policy: {untagged}"
+    assert set(tagged) == set(OUTPUT_CASES), f"tagged but not tried below: {set(tagged) ^ set(OUTPUT_CASES)}"
+
+
+def _fly_spec(tmp_path: Path) -> Path:
+    spec = tmp_path / "inputs" / "mission.yaml"
+    spec.parent.mkdir(parents=True, exist_ok=True)
+    spec.write_text((ROOT / "flights" / "missions" / "ci_small_hop.yaml").read_text())
+    return spec
+
+
+#: (command, output option) -> argv that runs the command with OUT as that option (the rest minimal).
+#: The command must refuse a user's own file / folder there before any work, and change nothing.
+OUTPUT_CASES = {
+    ("generate", "--out"): lambda t, d, c: ["generate", "--flight", _fly_spec(t).parent / "x.yaml", "--out", "OUT"],
+    ("view", "--out"): lambda t, d, c: ["view", d, "--out", "OUT"],
+    ("stats", "--json"): lambda t, d, c: ["stats", "--data", d, "--flow-only", "--json", "OUT"],
+    ("train", "--out"): lambda t, d, c: ["train", "--data", d, "--out", "OUT", "--epochs", "1", "--loader-workers", "0"],
+    ("train", "--cache-dir"): lambda t, d, c: ["train", "--data", d, "--out", t / "run", "--cache-dir", "OUT",
+                                               "--epochs", "1", "--loader-workers", "0"],
+    ("study", "--out"): lambda t, d, c: ["study", "--data", d, "--val", d, "--out", "OUT", "--summary-only"],
+    ("evaluate", "--out"): lambda t, d, c: ["evaluate", "--data", d, "--out", "OUT", *EVAL],
+    ("stream", "--out"): lambda t, d, c: ["stream", d / "Synth" / "sunny" / "trajectory_0000", "--checkpoint", c,
+                                          "--out", "OUT", *STREAM],
+    ("stream", "--rerun"): lambda t, d, c: ["stream", d / "Synth" / "sunny" / "trajectory_0000", "--checkpoint", c,
+                                            "--out", t / "p.jsonl", "--rerun", "OUT", *STREAM],
+    ("fly", "--out"): lambda t, d, c: ["fly", "--checkpoint", c, "--out", "OUT", "--quiet"],
+    ("fly", "--rerun"): lambda t, d, c: ["fly", "--checkpoint", c, "--out", t / "fly", "--rerun", "OUT", "--quiet"],
+    ("fly", "--record"): lambda t, d, c: ["fly", "--checkpoint", c, "--out", t / "fly", "--record", "OUT", "--quiet"],
+    ("dagger", "--out"): lambda t, d, c: ["dagger", "--checkpoint", c, "--data", d, "--val", t / "val", "--out", "OUT"],
+    ("bench", "--out"): lambda t, d, c: ["bench", "env", "--quick", "--out", "OUT"],
+    ("regression", "--out"): lambda t, d, c: ["regression", "--out", "OUT"],
+    ("motion-breakdown", "--json"): lambda t, d, c: ["motion-breakdown", t / "eval", d, "--json", "OUT"],
+}
+
+
+@pytest.mark.parametrize("command, option", sorted(OUTPUT_CASES))
+def test_every_output_option_refuses_what_the_user_owns(tmp_path, tiny, capsys, command, option):
+    """Each tagged output option, pointed at the user's own file or folder (and, for a folder, at one that
+    holds the user's files), is refused with one line and the bytes stay; a dataset root (``generate
+    --out``, ``fly --record``) is refused when it is a file."""
+    from simvo.io.output_policy import OUTPUT_ATTR
+
+    data, _, ckpt = tiny
+    (tmp_path / "val").mkdir()
+    (tmp_path / "eval").mkdir()
+    spec = dict((a.option_strings[0], getattr(a, OUTPUT_ATTR)) for a in dict(_parsers())[command]._actions
+                if getattr(a, OUTPUT_ATTR, None))[option]
+    argv = OUTPUT_CASES[(command, option)](tmp_path, data, ckpt)
+    if command == "generate":
+        _fly_spec(tmp_path)
+        argv[2] = _fly_spec(tmp_path)
+    targets = []
+    mine_file = tmp_path / "mine" / "notes.bin"
+    targets.append((mine_file, _user_file(mine_file, bytes(range(256)) * 4)))
+    if spec["folder"] and spec["policy"] != "dataset":
+        folder = tmp_path / "mine_dir"
+        targets.append((folder, _user_folder(folder, {"report.json": b"{}", "log.csv": b"1,2", "sub/x.txt": b"x"})))
+    data_before = snapshot(data)
+    for target, before in targets:
+        code, err = cli(capsys, *[target if a == "OUT" else a for a in argv])
+        assert_one_line_error(code, err)
+        now = target.read_bytes() if target.is_file() else snapshot(target)
+        assert now == before, (command, option, target)
+    assert snapshot(data) == data_before
+
+
+def test_stats_never_replaces_the_dataset_its_stats_or_user_files(tmp_path, tiny, capsys):
+    _, climate, _ = tiny
+    data = tmp_path / "D"
+    c = copy_climate(climate, data / "ci_small" / "sunny")
+    before = snapshot(data)
+    # the battery's worst case: --json at the dataset's own HDF5 file (it exited 0 and destroyed the dataset)
+    code, err = cli(capsys, "stats", "--data", data, "--flow-only", "--json", c / midair.SENSOR_RECORDS)
+    assert_one_line_error(code, err, "input")
+    assert snapshot(data) == before
+    mine = tmp_path / "figures.json"
+    _user_file(mine, b'{"mine": 1}')
+    code, err = cli(capsys, "stats", "--data", data, "--flow", "--json", mine)
+    assert_one_line_error(code, err, "--overwrite")
+    assert mine.read_bytes() == b'{"mine": 1}'
+    (tmp_path / "a_folder").mkdir()
+    code, err = cli(capsys, "stats", "--data", data, "--flow-only", "--json", tmp_path / "a_folder")
+    assert_one_line_error(code, err, "is a folder")
+    # the user's own simvo_stats.json in the dataset is not simvo's: refused, kept
+    (data / "simvo_stats.json").write_text('{"my": "notes"}')
+    code, err = cli(capsys, "stats", "--data", data)
+    assert_one_line_error(code, err, "not a simvo stats file")
+    assert (data / "simvo_stats.json").read_text() == '{"my": "notes"}'
+    assert cli(capsys, "stats", "--data", data, "--overwrite")[0] == 0
+    doc = json.loads((data / "simvo_stats.json").read_text())
+    assert doc["format"] and doc["num_frames"] == N_FRAMES
+    assert cli(capsys, "stats", "--data", data, "--every", "2")[0] == 0  # simvo's own: replaced
+    assert json.loads((data / "simvo_stats.json").read_text())["num_frames"] == N_FRAMES // 2
+    # --flow-only on a colour-only dataset measured nothing: that is an error, not exit 0
+    code, err = cli(capsys, "stats", "--data", data, "--flow-only")
+    assert_one_line_error(code, err, "no depth")
+
+
+def test_train_never_replaces_a_users_run_folder_or_writes_into_its_data(tmp_path, tiny, capsys, tiny_preset):
+    data, _, _ = tiny
+    run = tmp_path / "run"
+    before = _user_folder(run, {"log.csv": b"epoch,loss\n1,0.5\n", "loss_curve.png": b"\x89PNG my plot"})
+    base = ["train", "--data", data, "--preset", tiny_preset, "--epochs", "1", "--loader-workers", "0", "--quiet"]
+    code, err = cli(capsys, *base, "--out", run)
+    assert_one_line_error(code, err, "--overwrite")
+    assert snapshot(run) == before
+    data_before = snapshot(data)
+    for out in (data, data / "Synth"):
+        code, err = cli(capsys, *base, "--out", out)
+        assert_one_line_error(code, err, "input")
+    code, err = cli(capsys, *base, "--out", tmp_path / "r2", "--val", data)
+    assert_one_line_error(code, err, "--val")
+    code, err = cli(capsys, *base, "--out", tmp_path / "r3", "--cache-dir", data / "cache")
+    assert_one_line_error(code, err, "input")
+    a_file = tmp_path / "a_file"
+    _user_file(a_file)
+    code, err = cli(capsys, *base, "--out", tmp_path / "r4", "--cache-dir", a_file)
+    assert_one_line_error(code, err, "not a folder")
+    assert a_file.read_bytes() == b"my own notes" and snapshot(data) == data_before
+    assert not (tmp_path / "r2").exists() and not (tmp_path / "r3").exists()
+
+
+@pytest.mark.parametrize("lr, needle", [("1e30", "limit of 1"), ("2", "limit of 1")])
+def test_train_learning_rate_is_bounded(tmp_path, tiny, capsys, tiny_preset, lr, needle):
+    data, _, _ = tiny
+    code, err = cli(capsys, "train", "--data", data, "--preset", tiny_preset, "--out", tmp_path / "run", "--lr", lr,
+                    "--epochs", "1", "--loader-workers", "0", "--quiet")
+    assert_one_line_error(code, err, needle)
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_refuses_non_finite_init_weights(tmp_path, tiny, capsys, tiny_preset):
+    data, _, ckpt = tiny
+    doc = torch.load(ckpt, weights_only=True)
+    doc["model_state"] = {k: torch.full_like(v, float("nan")) if v.is_floating_point() else v
+                          for k, v in doc["model_state"].items()}
+    bad = tmp_path / "nan.pt"
+    torch.save(doc, bad)
+    code, err = cli(capsys, "train", "--data", data, "--preset", tiny_preset, "--out", tmp_path / "run", "--init", bad,
+                    "--epochs", "1", "--loader-workers", "0", "--quiet")
+    assert_one_line_error(code, err, "non-finite")
+    assert not (tmp_path / "run" / "last.pt").exists()
+
+
+def test_training_stops_at_a_non_finite_loss_naming_the_epoch_and_keeps_the_last_good_checkpoint(
+        tmp_path, tiny, capsys, tiny_preset, monkeypatch):
+    from simvo.training import read_checkpoint, trainer
+
+    data, _, _ = tiny
+    calls = {"n": 0}
+    real = trainer._run_epoch
+
+    def epoch(model, loader, optimizer, ctx, cfg, ep, train):
+        loss, n = real(model, loader, optimizer, ctx, cfg, ep, train)
+        return (float("nan") if ep == 1 and train else loss), n  # the second epoch's loss diverges
+
+    monkeypatch.setattr(trainer, "_run_epoch", epoch)
+    run = tmp_path / "run"
+    code, err = cli(capsys, "train", "--data", data, "--preset", tiny_preset, "--out", run, "--epochs", "3",
+                    "--loader-workers", "0", "--quiet", "--batch-size", "2")
+    assert_one_line_error(code, err, "epoch 2", "not finite", "last.pt (epoch 1)")
+    assert read_checkpoint(run / "last.pt")["epoch"] == 1
+    del calls
+
+
+def test_fly_never_replaces_user_files_or_the_checkpoint(tmp_path, tiny, capsys):
+    _, _, ckpt = tiny
+    out = tmp_path / "flights"
+    before = _user_folder(out, {"report.json": b'{"mine": true}', "path.png": b"my picture", "suite.md": b"# mine"})
+    ck_before = ckpt.read_bytes()
+    for extra in ((), ("--suite", "--missions", "ci_small_hop", "--seeds", "0")):
+        code, err = cli(capsys, "fly", "--checkpoint", ckpt, "--out", out, "--quiet", *extra)
+        assert_one_line_error(code, err, "--overwrite")
+    assert snapshot(out) == before
+    mine = tmp_path / "mine.rrd"
+    _user_file(mine, b"my recording")
+    for target, needle in ((mine, "--overwrite"), (ckpt, "input")):
+        code, err = cli(capsys, "fly", "--checkpoint", ckpt, "--out", tmp_path / "new", "--rerun", target, "--quiet")
+        assert_one_line_error(code, err, needle)
+    assert mine.read_bytes() == b"my recording" and ckpt.read_bytes() == ck_before
+    assert not (tmp_path / "new").exists()  # refused before the flight
+
+
+@pytest.mark.parametrize("option", ["--out", "--record", "--rerun"])
+def test_fly_output_at_a_file_or_under_one_is_one_line(tmp_path, tiny, capsys, option):
+    _, _, ckpt = tiny
+    a_file = tmp_path / "file"
+    _user_file(a_file)
+    extra = [] if option == "--out" else ["--out", tmp_path / "o"]
+    for target in ((a_file,) if option != "--rerun" else ()) + (a_file / "x",):
+        code, err = cli(capsys, "fly", "--checkpoint", ckpt, option, target, *extra, "--quiet")
+        assert_one_line_error(code, err)
+    assert a_file.read_bytes() == b"my own notes"
+
+
+def test_dagger_never_deletes_a_users_partial_folder(tmp_path, tiny, capsys):
+    """The battery's case: the user's own ``recordings/.round_0.partial/precious.txt`` was deleted."""
+    from simvo.io.output_policy import claim_folder
+
+    data, _, ckpt = tiny
+    val = tmp_path / "val"
+    copy_climate(tiny[1], val / "Synth" / "sunny")
+    out = tmp_path / "dagger"
+    precious = out / "recordings" / ".round_0.partial" / "precious.txt"
+    _user_file(precious, b"precious")
+    argv = ["dagger", "--checkpoint", ckpt, "--data", data, "--val", val, "--out", out, "--quiet", "--rounds", "1"]
+    code, err = cli(capsys, *argv)
+    assert_one_line_error(code, err, "--overwrite")  # a folder simvo did not write
+    assert precious.read_bytes() == b"precious"
+    claim_folder(out, "dagger-run", trees=("recordings",))  # even inside simvo's own run folder
+    code, err = cli(capsys, *argv)
+    assert_one_line_error(code, err, "simvo did not make it")
+    assert precious.read_bytes() == b"precious"
+    for bad, needle in ((["--out", data], "input"), (["--val", data], "--val")):
+        code, err = cli(capsys, *argv[:-6], *[a for a in argv[-6:] if a not in ()], *bad)
+        assert_one_line_error(code, err, needle)
+
+
+def test_study_summary_never_replaces_a_users_tables(tmp_path, tiny, capsys):
+    data, _, _ = tiny
+    out = tmp_path / "study"
+    before = _user_folder(out, {"study.md": b"# my study", "study.json": b"{}"})
+    code, err = cli(capsys, "study", "--data", data, "--val", data, "--out", out, "--summary-only")
+    assert_one_line_error(code, err, "--overwrite")
+    assert snapshot(out) == before
+    a_file = tmp_path / "f"
+    _user_file(a_file)
+    code, err = cli(capsys, "study", "--data", data, "--val", data, "--out", a_file, "--summary-only")
+    assert_one_line_error(code, err, "not a folder")
+    code, err = cli(capsys, "study", "--data", data, "--val", data, "--out", tmp_path / "s2", "--seeds", "-1")
+    assert_one_line_error(code, err, "--seeds")
+
+
+@pytest.mark.parametrize("kind", ["user", "folder", "binary", "under-a-file", "proc"])
+def test_bench_out_is_checked_before_the_benchmark_runs(tmp_path, capsys, monkeypatch, kind):
+    import simvo.bench.env as bench_env
+
+    monkeypatch.setattr(bench_env, "bench_env", lambda **kw: pytest.fail("the benchmark ran"))
+    a_file = tmp_path / "mine.md"
+    _user_file(a_file, b"# My notes\n\nimportant")
+    binary = tmp_path / "blob.md"
+    _user_file(binary, bytes(range(256)))
+    out = {"user": a_file, "folder": tmp_path, "binary": binary, "under-a-file": a_file / "B.md",
+           "proc": Path("/proc/simvo-bench/B.md")}[kind]
+    code, err = cli(capsys, "bench", "env", "--quick", "--out", out)
+    assert_one_line_error(code, err)
+    assert a_file.read_bytes() == b"# My notes\n\nimportant" and binary.read_bytes() == bytes(range(256))
+
+
+def test_bench_updates_only_a_file_it_began(tmp_path, capsys, monkeypatch):
+    import simvo.bench.env as bench_env
+
+    monkeypatch.setattr(bench_env, "bench_env", lambda **kw: [{"steps_per_s": 12.5}])
+    out = tmp_path / "B.md"
+    assert cli(capsys, "bench", "env", "--quick", "--out", out)[0] == 0
+    text = out.read_text()
+    assert text.startswith("# Benchmarks") and "<!-- bench:env -->" in text and "12.5" in text
+    out.write_text(text + "\nmy remark kept\n")
+    assert cli(capsys, "bench", "env", "--quick", "--out", out)[0] == 0
+    assert "my remark kept" in out.read_text() and out.read_text().count("<!-- bench:env -->") == 1
+    theirs = tmp_path / "README.md"  # a Markdown file simvo did not begin: it used to gain a section
+    theirs.write_text("# My project\n")
+    code, err = cli(capsys, "bench", "env", "--quick", "--out", theirs)
+    assert_one_line_error(code, err, "simvo did not begin it")
+    assert theirs.read_text() == "# My project\n"
+    assert cli(capsys, "bench", "env", "--quick", "--out", theirs, "--overwrite")[0] == 0
+    assert theirs.read_text().startswith("# Benchmarks")
+
+
+def test_generate_keeps_a_users_file_that_looks_like_a_temporary(tmp_path):
+    """A user's ``.holiday.tmp-999999`` beside simvo's image folders (it used to be deleted as a stale
+    temporary by its name); simvo's own marked leftovers of a dead writer are still removed."""
+    from simvo.io.atomic import make_temp_dir, write_temp_marker
+    from simvo.io.staging import ImageFolders
+
+    views = tmp_path / "ci_small" / "sunny" / "color_left"
+    holiday = views / ".holiday.tmp-999999"
+    _user_file(holiday, b"holiday photos")
+    folder = views / ".trajectory_0001.tmp-999998"
+    folder.mkdir()
+    (folder / "a.JPEG").write_bytes(b"mine")
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = make_temp_dir(views, "trajectory_0000")
+    write_temp_marker(stale, "trajectory_0000", pid=dead.pid)
+    with ImageFolders(views.parent, "trajectory_0000", ["color_left"]) as tmp:
+        assert tmp["color_left"].is_dir()
+    assert holiday.read_bytes() == b"holiday photos" and (folder / "a.JPEG").read_bytes() == b"mine"
+    assert not stale.exists()
+
+
+# ----------------------------------------------------------------------------- one line, not a traceback
+
+
+def test_an_unexpected_error_is_one_line_and_debug_shows_the_traceback(capsys, monkeypatch):
+    import simvo.commands.info as info
+
+    def boom(args):
+        raise RuntimeError("kaboom\nsecond line")
+
+    monkeypatch.setattr(info, "run", boom)
+    code, err = cli(capsys, "info")
+    assert code == 1 and "Traceback" not in err and err.count("\n") == 1 and "RuntimeError: kaboom" in err
+    assert "--debug" in err
+    code, err = cli(capsys, "info", "--debug")
+    assert code == 1 and "Traceback" in err
+    monkeypatch.setenv("SIMVO_DEBUG", "1")
+    code, err = cli(capsys, "info")
+    assert code == 1 and "Traceback" in err
+
+
+def test_a_huge_error_message_is_cut(capsys, monkeypatch):
+    import simvo.commands.info as info
+    from simvo.errors import ConfigError
+
+    def huge(args):
+        raise ConfigError("x" * 10_000_000)
+
+    monkeypatch.setattr(info, "run", huge)
+    code, err = cli(capsys, "info")
+    assert code == 2 and len(err) < 2100 and "characters cut" in err
+
+
+def _write_poses(tmp_path: Path, gt_scale: float, est_scale: float) -> tuple[Path, Path]:
+    from simvo.io.poses import write_kitti_poses
+
+    n = 40
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, 0, 3] = np.arange(n) * 0.5
+    T[:, 1, 3] = np.sin(np.arange(n) / 5.0)
+    gt, est = T.copy(), T.copy()
+    gt[20:, :3, 3] *= gt_scale
+    est[20:, :3, 3] *= est_scale
+    write_kitti_poses(tmp_path / "gt.txt", gt)
+    write_kitti_poses(tmp_path / "est.txt", est)
+    return tmp_path / "gt.txt", tmp_path / "est.txt"
+
+
+@pytest.mark.parametrize("gt_scale, est_scale, extra, needle", [
+    (1e30, 1.0, (), "beyond the limit"),
+    (1e306, 1.0, (), "beyond the limit"),  # translations of ~1e307 m: the SVD did not converge (LinAlgError)
+    (1.0, 1e306, (), "too large to align"),
+    (1.0, 1.0, ("--rate", "1e30"), "limit"),
+])
+def test_metrics_with_absurd_poses_or_rates_is_one_line(tmp_path, capsys, gt_scale, est_scale, extra, needle):
+    gt, est = _write_poses(tmp_path, gt_scale, est_scale)
+    code, err = cli(capsys, "metrics", gt, est, *extra)
+    assert_one_line_error(code, err, needle)
+
+
+def test_view_spawn_without_a_display_is_one_line(tiny, capsys, monkeypatch):
+    data, _, _ = tiny
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    code, err = cli(capsys, "view", data, "--spawn")
+    assert_one_line_error(code, err, "display")
+
+
+@pytest.fixture
+def regression_env(tmp_path, monkeypatch):
+    """simvo.jobs.regression pointed at copies of its inputs (each test breaks one); rendering fails the test."""
+    from simvo.jobs import regression
+
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text(regression.RECIPE.read_text())
+    goldens = tmp_path / "goldens.json"
+    goldens.write_text(regression.GOLDENS.read_text())
+    monkeypatch.setattr(regression, "RECIPE", recipe)
+    monkeypatch.setattr(regression, "GOLDENS", goldens)
+    monkeypatch.setattr(regression, "render_test_flights", lambda *a, **k: pytest.fail("rendered before the checks"))
+    return regression, recipe, goldens
+
+
+@pytest.mark.parametrize("broken, needle", [
+    ("recipe-garbage", "recipe.yaml"),
+    ("recipe-no-test", "no test split"),
+    ("checkpoint", "checkpoints missing"),
+    ("goldens-garbage", "goldens"),
+    ("goldens-missing", "goldens"),
+])
+def test_regression_entry_point_errors_are_one_line_before_any_rendering(regression_env, tmp_path, capsys, monkeypatch,
+                                                                         broken, needle):
+    regression, recipe, goldens = regression_env
+    if broken == "recipe-garbage":
+        recipe.write_bytes(b"{[: : :\n\t- ]")
+    elif broken == "recipe-no-test":
+        doc = yaml.safe_load(recipe.read_text())
+        doc["splits"].pop("test")
+        recipe.write_text(yaml.safe_dump(doc))
+    elif broken == "checkpoint":
+        monkeypatch.setattr(regression, "CHECKPOINTS", {"SelfAttentionVO": tmp_path / "none.pt",
+                                                        "DeepVO": tmp_path / "none2.pt"})
+    elif broken == "goldens-garbage":
+        goldens.write_text('{"metrics": "garbage"}')
+    else:
+        goldens.unlink()
+    code = regression.main([])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err and err.count("\n") == 1 and needle in err, err
+
+
+def test_regression_removes_its_rendered_data_when_stopped(regression_env, tmp_path, capsys, monkeypatch):
+    """SIGTERM (what ``timeout`` sends) while rendering: the temporary data goes (it stayed, 15 MB each time)."""
+    import signal
+    import tempfile
+
+    regression, _, _ = regression_env
+    scratch = tmp_path / "systemp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    seen = []
+
+    def render(out_root, climates=None):
+        seen.append(Path(out_root).parent)
+        Path(out_root).mkdir(parents=True)
+        (Path(out_root) / "frame.JPEG").write_bytes(b"x" * 1000)
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
+        pytest.fail("SIGTERM did not stop the run")
+
+    monkeypatch.setattr(regression, "render_test_flights", render)
+    code = regression.main([])
+    err = capsys.readouterr().err
+    assert code == 128 + signal.SIGTERM and "interrupted" in err and "Traceback" not in err
+    assert seen and seen[0].parent == scratch and list(scratch.iterdir()) == []
+
+
+def test_regression_and_motion_breakdown_are_subcommands(capsys):
+    from simvo.cli import build_parser
+
+    for name in ("regression", "motion-breakdown"):
+        with pytest.raises(SystemExit) as exc:
+            build_parser().parse_args([name, "--help"])
+        assert exc.value.code == 0
+    assert "--update" in capsys.readouterr().out
+
+
+def test_python_m_regression_prints_one_line(tmp_path):
+    """The ``python -m`` entry point itself, as a user runs it (a missing goldens file here)."""
+    code = ("import sys, pathlib; import simvo.jobs.regression as r; "
+            f"r.GOLDENS = pathlib.Path({str(tmp_path / 'none.json')!r}); sys.exit(r.main(sys.argv[1:]))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+    assert "goldens" in proc.stderr
+
+
+# ----------------------------------------------------------------------------- bounds, hangs, accepted nonsense
+
+
+MISSION = """\
+type: mission
+name: m
+scene: ci_small
+start: {{position_m: [-14.0, -8.0, 1.5]}}
+waypoints: [[-9.0, -8.0, 2.5]]
+goal_radius_m: {radius}
+time_limit_s: {limit}
+cruise_speed_mps: {speed}
+"""
+
+
+@pytest.mark.parametrize("radius, limit, speed, needle", [
+    (1e-6, 1e9, 2.5, "time_limit_s"),       # ran without end
+    (1e-6, 20.0, 2.5, "goal_radius_m"),     # a micrometre: never reached
+    (1e9, 20.0, 2.5, "goal_radius_m"),      # success at the start
+    (1.5, 20.0, 1e6, "cruise_speed_mps"),
+])
+def test_missions_are_bounded_before_the_flight(tmp_path, tiny, capsys, radius, limit, speed, needle):
+    _, _, ckpt = tiny
+    spec = tmp_path / "m.yaml"
+    spec.write_text(MISSION.format(radius=f"{radius:.7f}", limit=f"{limit:.1f}", speed=f"{speed:.1f}"))
+    t0 = time.monotonic()
+    code, err = cli(capsys, "fly", spec, "--checkpoint", ckpt, "--out", tmp_path / "o", "--quiet")
+    assert_one_line_error(code, err, needle, "limit" if needle != "goal_radius_m" or radius < 1 else "start")
+    assert time.monotonic() - t0 < 30 and not (tmp_path / "o" / "report.json").exists()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["fly", "--resolution", "100000"], "4096"),
+    (["fly", "--resolution", "1"], "16"),
+    (["dagger", "--resolution", "100000", "--data", "d", "--val", "v"], "4096"),
+    (["stream", "x", "--checkpoint", "c", "--rate", "1e30"], "limit"),
+    (["stream", "x", "--checkpoint", "c", "--threads", "100000"], "limit"),
+    (["stats", "--threads", "100000"], "limit"),
+    (["train", "--loader-workers", "100000"], "limit"),
+    (["generate", "--jobs", "100000", "--quiet"], "limit"),
+    (["study", "--data", ".", "--val", ".", "--jobs", "100000"], "limit"),
+])
+def test_numbers_that_size_work_are_bounded_with_the_limit_named(tmp_path, capsys, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    t0 = time.monotonic()
+    code, err = cli(capsys, *argv)
+    assert_one_line_error(code, err.replace(f"simvo {argv[0]}: error:", "error:"), needle)
+    assert time.monotonic() - t0 < 20  # checked before any work (threads: it died of signal 11 after 99 s)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("speed", ["1.0e+9", "31"])
+def test_waypoint_speeds_are_bounded_by_the_drone(tmp_path, capsys, speed):
+    spec = tmp_path / "fast.yaml"
+    spec.write_text(SLOW_FLIGHT.format(speed=speed, accel=4.0))
+    code, err = cli(capsys, "generate", "--flight", spec, "--out", tmp_path / "out", "--quiet", "--resolution", "32")
+    assert_one_line_error(code, err, "speed_mps", "limit of 30 m/s")
+    assert not list((tmp_path / "out").rglob("*.JPEG")) if (tmp_path / "out").exists() else True
+
+
+def test_a_yaml_alias_bomb_is_one_short_line(tmp_path, capsys):
+    lines = ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    for prev, name in zip("abcdefgh", "bcdefghi"):
+        lines.append(f"{name}: &{name} [" + ",".join([f"*{prev}"] * 9) + "]")
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("\n".join(lines) + "\ntype: waypoints\nname: bomb\n")
+    t0 = time.monotonic()
+    for argv in (("generate", "--flight", bomb, "--out", tmp_path / "o", "--quiet"),
+                 ("fly", bomb, "--out", tmp_path / "f", "--quiet", "--nav", "groundtruth")):
+        code, err = cli(capsys, *argv)
+        assert_one_line_error(code, err, "aliases expanded")
+        assert len(err) < 500
+    assert time.monotonic() - t0 < 20
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"# padding\n" * 200_000)
+    code, err = cli(capsys, "generate", "--flight", big, "--out", tmp_path / "o", "--quiet")
+    assert_one_line_error(code, err, "limit")
+
+
+def test_generate_refuses_nonsense_outputs_and_an_empty_climate_list(tmp_path, capsys, monkeypatch):
+    spec_dir = tmp_path / "out"
+    spec_dir.mkdir()
+    spec = spec_dir / "short.yaml"
+    spec.write_text(SHORT_FLIGHT)
+    code, err = cli(capsys, "generate", "--flight", spec, "--out", spec_dir, "--quiet", "--resolution", "32")
+    assert_one_line_error(code, err, "holds the input")  # the spec inside --out
+    code, err = cli(capsys, "generate", "--out", "/", "--quiet", "--resolution", "32")
+    assert_one_line_error(code, err, "root")
+    monkeypatch.chdir(spec_dir)
+    code, err = cli(capsys, "generate", "--out", "..", "--quiet", "--resolution", "32")
+    assert_one_line_error(code, err, "above the working folder")
+    code, err = cli(capsys, "generate", "--out", tmp_path / "o2", "--quiet", "--climates", ",")
+    assert_one_line_error(code, err, "--climates")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and [p.name for p in spec_dir.iterdir()] == ["short.yaml"]
