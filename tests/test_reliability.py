@@ -1341,3 +1341,41 @@ def test_generate_refuses_nonsense_outputs_and_an_empty_climate_list(tmp_path, c
     code, err = cli(capsys, "generate", "--out", tmp_path / "o2", "--quiet", "--climates", ",")
     assert_one_line_error(code, err, "--climates")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and [p.name for p in spec_dir.iterdir()] == ["short.yaml"]
+
+
+# ----------------------------------------------------------------------------- reads inside the root, frame sizes
+
+
+def test_stream_image_folder_does_not_follow_a_symlink_outside_it(tmp_path, tiny, capsys):
+    _, climate, ckpt = tiny
+    secret, _ = _secret(tmp_path)
+    folder = tmp_path / "frames"
+    shutil.copytree(climate / "color_left" / "trajectory_0000", folder)
+    (folder / "000005.JPEG").unlink()
+    (folder / "000005.JPEG").symlink_to(secret)
+    out = tmp_path / "p.jsonl"
+    code, err = cli(capsys, "stream", folder, "--checkpoint", ckpt, "--out", out, *STREAM)
+    assert_one_line_error(code, err, "outside the image folder", "000005.JPEG")
+    assert not out.exists()
+
+
+def test_a_frame_of_another_size_is_an_error_naming_it(tmp_path, tiny, capsys):
+    """A 200x300 PNG named .JPEG among 64x64 JPEGs was accepted by view, evaluate, stats and stream (exit 0)."""
+    _, climate, ckpt = tiny
+    data = tmp_path / "data"
+    c = copy_climate(climate, data / "Synth" / "sunny")
+    odd = c / "color_left" / "trajectory_0000" / "000007.JPEG"
+    ok, png = cv2.imencode(".png", np.full((200, 300, 3), 128, np.uint8))
+    odd.write_bytes(png.tobytes())
+    for argv in (("view", data, "--out", tmp_path / "v.rrd"),
+                 ("evaluate", "--checkpoint", ckpt, "--data", data, "--out", tmp_path / "e", *EVAL),
+                 ("stats", "--data", data)):
+        code, err = cli(capsys, *argv)
+        err = "\n".join(ln for ln in err.splitlines() if "%|" not in ln)  # progress bars
+        assert_one_line_error(code, err, "000007.JPEG", "300x200 px", "64x64")
+    assert not (tmp_path / "v.rrd").exists() and not (tmp_path / "e").exists()
+    assert not (data / "simvo_stats.json").exists()
+    out = tmp_path / "p.jsonl"
+    code, err = cli(capsys, "stream", c / "color_left" / "trajectory_0000", "--checkpoint", ckpt, "--out", out, *STREAM)
+    assert_one_line_error(code, err, "000007.JPEG", "300x200 px")
+    assert [json.loads(ln)["index"] for ln in out.read_text().splitlines()] == list(range(7))  # the poses before it

@@ -67,7 +67,7 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
     """
     from simvo import geometry as geo
     from simvo.io import midair
-    from simvo.io.images import read_depth
+    from simvo.io.images import check_frame_size, read_depth
     from simvo.sensors.optical_flow import flow_from_z_depth, pair_flow_summary, range_to_z_depth, surface_mask
 
     if depth_kind not in DEPTH_KINDS:
@@ -102,6 +102,8 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
                 first = len(per_pair["median_px"])
                 for i in range(0, len(T) - 1, pair_stride):
                     d = read_depth(depth_paths[i])
+                    if K is not None:
+                        check_frame_size(depth_paths[i], d, (h, w), depth_paths[0])
                     if K is None:
                         h, w = d.shape
                         K = geo.intrinsics_from_fov(w, h, 90.0)

@@ -96,8 +96,11 @@ def compute_stats(image_paths: Iterable[Path], workers: int = 4, progress: bool 
     if not paths:
         raise FormatError("no images to compute normalisation stats from")
     acc = _Accumulator()
+    from simvo.io.images import SameSizeReader
+
+    reader = SameSizeReader(paths)  # a frame of another size than its trajectory's first is an error
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        it = pool.map(read_color, paths)
+        it = pool.map(reader, paths)
         if progress:
             from tqdm import tqdm
 

@@ -154,9 +154,11 @@ class ImageFrames:
 
     def __init__(self, image_paths: Sequence, preprocess: Callable, corrupt: Callable | None = None,
                  read_image: Callable | None = None, threads: int = 2):
-        if read_image is None:
-            from simvo.io.images import read_color as read_image
         self.image_paths = list(image_paths)
+        if read_image is None:  # frames of another size than the first are an error naming the frame
+            from simvo.io.images import SameSizeReader
+
+            read_image = SameSizeReader(self.image_paths)
         self.preprocess = preprocess
         self.corrupt = corrupt
         self.read_image = read_image

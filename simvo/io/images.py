@@ -155,3 +155,52 @@ def write_normals_png(path, normals_cam: np.ndarray) -> Path:
     if not ok:
         raise FormatError("PNG encoding of normals failed")
     return atomic_write_bytes(Path(path), buf.tobytes())
+
+
+def check_frame_size(path, image: np.ndarray, expected_hw: tuple[int, int], reference) -> None:
+    """Every frame of a trajectory has one size: ``image`` (read from ``path``) must be ``expected_hw``
+    (height, width: the size of ``reference``, the trajectory's first frame).
+
+    Raises:
+        FormatError: another size (the message names both frames and sizes).
+    """
+    h, w = image.shape[:2]
+    if (h, w) != tuple(expected_hw):
+        raise FormatError(f"{path}: {w}x{h} px, but the first frame {Path(reference).name} is "
+                          f"{expected_hw[1]}x{expected_hw[0]} px; every frame of a trajectory must have one size")
+
+
+class SameSizeReader:
+    """:func:`read_color` that also checks every frame against the first frame of its folder (a
+    trajectory's frames share a folder in Mid-Air and KITTI): the first path listed per folder is the
+    reference, read once (thread-safe: decoding threads share one reader).
+
+    Args:
+        paths: every frame that will be read, in frame order.
+    """
+
+    def __init__(self, paths):
+        import threading
+
+        self._first: dict[Path, Path] = {}
+        for p in paths:
+            self._first.setdefault(Path(p).parent, Path(p))
+        self._size: dict[Path, tuple[int, int]] = {}
+        self._lock = threading.Lock()
+
+    def expected_hw(self, path) -> tuple[Path, tuple[int, int]] | None:
+        """(reference frame, its (height, width)) of ``path``'s folder, or None for a path not listed."""
+        ref = self._first.get(Path(path).parent)
+        if ref is None:
+            return None
+        with self._lock:
+            if ref not in self._size:
+                self._size[ref] = tuple(read_color(ref).shape[:2])
+            return ref, self._size[ref]
+
+    def __call__(self, path) -> np.ndarray:
+        rgb = read_color(path)
+        got = self.expected_hw(path)
+        if got is not None:
+            check_frame_size(path, rgb, got[1], got[0])
+        return rgb

@@ -119,11 +119,15 @@ def record_dataset(root, out_rrd=None, *, trajectory: str | None = None, max_fra
                     rr.log(f"{base}/camera", rr.Transform3D(translation=T_w_cam[j, :3, 3], mat3x3=T_w_cam[j, :3, :3]))
                     rr.log(f"{base}/camera/image", rr.Pinhole(image_from_camera=K, resolution=[w, h],
                                                               camera_xyz=rr.ViewCoordinates.RDF))
-                    rgb = images.encode_color_jpeg(images.read_color(color[j]))  # decoded: pixels only
+                    frame_rgb = images.read_color(color[j])
+                    images.check_frame_size(color[j], frame_rgb, (h, w), color[0])
+                    rgb = images.encode_color_jpeg(frame_rgb)  # decoded: pixels only
                     rr.log(f"{base}/camera/image/rgb", rr.EncodedImage(contents=rgb, media_type="image/jpeg"))
                     if depth is not None:
                         # rerun back-projects planar depth; Mid-Air files hold range
-                        z_m = camera.zdepth_from_range(images.read_depth(depth[j]), K).astype(np.float32)
+                        range_m = images.read_depth(depth[j])
+                        images.check_frame_size(depth[j], range_m, (h, w), color[0])
+                        z_m = camera.zdepth_from_range(range_m, K).astype(np.float32)
                         rr.log(f"{base}/camera/image/depth", rr.DepthImage(z_m, meter=1.0))
                     if seg is not None:
                         rr.log(f"{base}/camera/image/segmentation", rr.SegmentationImage(images.read_label_png(seg[j])))

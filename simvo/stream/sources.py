@@ -123,16 +123,21 @@ class ImageSequenceSource(FrameSource):
 
     def frames(self) -> Iterator[Frame]:
         from simvo.errors import FormatError
-        from simvo.io.images import read_color
+        from simvo.io.images import check_frame_size, read_color
 
+        first_hw = None
         for j, path in enumerate(self.paths):
             if self._stop:
                 self.end_reason = "stopped"
                 return
             try:
                 rgb = read_color(path)
+                if first_hw is None:
+                    first_hw = rgb.shape[:2]
+                check_frame_size(path, rgb, first_hw, self.paths[0])
             except FormatError as exc:
-                self._fail(f"unreadable image at frame {j}: {exc}")
+                self._fail(f"{'unreadable' if first_hw is None or rgb.shape[:2] == first_hw else 'bad'} image at "
+                           f"frame {j}: {exc}")
                 return
             yield Frame(j, j / self.rate_hz, rgb, time.monotonic())
         self.end_reason = f"end of {self.kind} ({len(self.paths)} frames)"
@@ -291,7 +296,18 @@ _TRAJ_RE = re.compile(r"^trajectory_\d+$")
 
 
 def _image_files(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    """The image files of a folder source, sorted; each must lie inside the folder with symlinks
+    resolved (as the dataset readers require), else one line before any frame is read."""
+    from simvo.errors import FormatError
+    from simvo.io.output_policy import require_inside
+
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and (p.is_file() or p.is_symlink()))
+    try:
+        for p in files:
+            require_inside(p, folder, "image folder")
+    except FormatError as exc:
+        raise StreamError(str(exc).replace("outside the dataset folder", "outside the image folder")) from None
+    return [p for p in files if p.is_file()]
 
 
 def _midair_source(climate_dir: Path, trajectory: str | None) -> ImageSequenceSource:
