@@ -136,14 +136,13 @@ def write_trajectory(climate_dir, name: str, rec: "TrajectoryRecord | h5py.Group
             existing group of that name when ``overwrite`` is False, a file that is not a Mid-Air
             one, or ``dataset_settings`` that differ from the file's (:func:`settings_differences`).
     """
-    from simvo.io.atomic import remove_stale_temps
+    from simvo.io.atomic import discard_temp_file, marked_temp_file, remove_stale_temps
 
     climate_dir = Path(climate_dir)
     path = climate_dir / SENSOR_RECORDS
     store = trajectory_store(climate_dir)
     data_file = store / f"{name}.hdf5"
-    tmp_index = path.with_name(f".{SENSOR_RECORDS}.tmp-{os.getpid()}")
-    tmp_data = store / f".{data_file.name}.tmp-{os.getpid()}"
+    tmp_index = tmp_data = None  # marked temporaries (simvo.io.atomic), made once needed
     with _FileLock(path) if lock else contextlib.nullcontext():
         remove_stale_temps(climate_dir, SENSOR_RECORDS)
         remove_stale_temps(store)
@@ -162,6 +161,7 @@ def write_trajectory(climate_dir, name: str, rec: "TrajectoryRecord | h5py.Group
                     raise FormatError(f"{path}: not a readable HDF5 file") from None
             # 2. the trajectory's own file
             store.mkdir(parents=True, exist_ok=True)
+            tmp_data = marked_temp_file(data_file)
             with h5py.File(tmp_data, "w") as f:
                 if isinstance(rec, h5py.Group):  # a group of another simvo file, copied as it is (simvo merge)
                     f.copy(rec, f, name=name)
@@ -172,13 +172,14 @@ def write_trajectory(climate_dir, name: str, rec: "TrajectoryRecord | h5py.Group
             _fsync(tmp_data)
             os.replace(tmp_data, data_file)
             # 3. a new index (a few KiB: attributes and links), with one more link, replaces the old one
+            tmp_index = marked_temp_file(path)
             _write_index(path, tmp_index, name, dataset_settings)
             _fsync(tmp_index)
             os.replace(tmp_index, path)
         finally:
             for t in (tmp_index, tmp_data):
-                if t.exists():
-                    t.unlink()
+                if t is not None:
+                    discard_temp_file(t)
     return path
 
 
@@ -207,10 +208,15 @@ def _write_index(path: Path, tmp_index: Path, name: str, dataset_settings: dict 
             try:
                 os.link(path, base)
             except OSError:  # no hard links here (some network file systems): a copy, then
-                tmp = store / f".{base.name}.tmp-{os.getpid()}"
-                shutil.copyfile(path, tmp)
-                _fsync(tmp)
-                os.replace(tmp, base)
+                from simvo.io.atomic import discard_temp_file, marked_temp_file
+
+                tmp = marked_temp_file(base)
+                try:
+                    shutil.copyfile(path, tmp)
+                    _fsync(tmp)
+                    os.replace(tmp, base)
+                finally:
+                    discard_temp_file(tmp)
             for k in inline:
                 links[k] = (f"{TRAJECTORY_STORE}/{base.name}", f"/{k}")
     links[name] = (f"{TRAJECTORY_STORE}/{name}.hdf5", f"/{name}")
