@@ -339,10 +339,13 @@ IMAGE_FILES_KEY = "image_files"
 
 
 def folder_files(view_dirs: dict) -> dict[str, list[int]]:
-    """view -> [number of files, total bytes] of each view's image folder."""
+    """view -> [number of files, total bytes] of each view's image folder (a staging folder's
+    temporary marker, :data:`simvo.io.atomic.TEMP_MARKER`, is not one of them)."""
+    from simvo.io.atomic import TEMP_MARKER
+
     out = {}
     for view, d in sorted(view_dirs.items()):
-        files = [p for p in Path(d).iterdir() if p.is_file()]
+        files = [p for p in Path(d).iterdir() if p.is_file() and p.name != TEMP_MARKER]
         out[view] = [len(files), int(sum(p.stat().st_size for p in files))]
     return out
 
