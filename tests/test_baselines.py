@@ -104,7 +104,10 @@ def test_textureless_frames_fall_back_without_crashing(rng):
     res = run_classical_vo(frames, K)
     assert res.status[:2] == ["essential", "essential"]
     assert res.status[2:] == ["kept_last"] * 3
-    np.testing.assert_array_equal(res.T_rel_unit[2], res.T_rel_unit[1])
+    # the previous rotation again and the last direction (held in world axes): the previous motion
+    np.testing.assert_array_equal(res.T_rel_unit[2, :3, :3], res.T_rel_unit[1, :3, :3])
+    np.testing.assert_allclose(res.T_rel_unit[2], res.T_rel_unit[1], atol=1e-3)
+    assert [s.status for s in res.steps[2:]] == ["lost"] * 3
     blank = run_classical_vo([np.zeros((64, 64, 3), np.uint8)] * 3, K)
     assert blank.status == ["zero", "zero"]
     np.testing.assert_array_equal(blank.T_rel_unit, np.broadcast_to(np.eye(4), (2, 4, 4)))
@@ -176,3 +179,123 @@ def test_classical_vo_on_real_midair_frames(midair_fixture):
     assert rot_err_deg.max() < 0.1  # measured <= 0.03 deg; plain RANSAC gives 0.43
     cos_t = np.sum(unit(rel[:, :3, 3]) * res.T_rel_unit[:, :3, 3], axis=1)
     assert cos_t.min() > 0.995
+
+
+# ----------------------------------------------------------------------------- the incremental front end
+
+
+def angle_deg(a, b):
+    a, b = unit(a), unit(b)
+    return float(np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b)), np.dot(a, b))))
+
+
+def projected(rng, R_cur_kf, t_cur_kf, n=300, noise_px=0.0):
+    """Points 3-30 m in front of the keyframe camera, projected into it and into the current camera."""
+    X = np.stack([rng.uniform(-8, 8, n), rng.uniform(-6, 6, n), rng.uniform(3, 30, n)], 1)
+    Xc = X @ R_cur_kf.T + t_cur_kf
+    keep = Xc[:, 2] > 0.5
+    p0 = (X[keep] @ K.T)[:, :2] / X[keep, 2:3]
+    p1 = (Xc[keep] @ K.T)[:, :2] / Xc[keep, 2:3]
+    return p0 + rng.normal(0, noise_px, p0.shape), p1 + rng.normal(0, noise_px, p1.shape)
+
+
+def test_two_view_fits_on_projected_points(rng):
+    from simvo.baselines.classical_vo import _normalised, fit_rotation_only, refine_relative_pose
+
+    Ki = np.linalg.inv(K)
+    R = geo.so3_exp([0.01, -0.03, 0.005])
+    # pure rotation: the rotation-only fit is exact and leaves only the noise
+    p0, p1 = projected(rng, R, np.zeros(3), noise_px=0.05)
+    Rf, res, inl, cov = fit_rotation_only(_normalised(Ki, p0), _normalised(Ki, p1), 128.0)
+    assert np.degrees(geo.rotation_angle(Rf.T @ R)) < 0.01
+    assert 0.03 < np.median(res) < 0.1 and inl.mean() > 0.95
+    # rotation and a 0.1 m forward-right step: rotation-only leaves the translation's flow; the 5-parameter
+    # refinement from a perturbed start recovers both
+    c = unit([0.3, 0.0, 1.0]) * 0.1  # displacement kf -> cur in kf axes
+    t = -R @ c
+    p0, p1 = projected(rng, R, t, noise_px=0.05)
+    x0, x1 = _normalised(Ki, p0), _normalised(Ki, p1)
+    _, res_rot, _, _ = fit_rotation_only(x0, x1, 128.0)
+    assert np.median(res_rot) > 0.2  # 3x the noise's median
+    Rr, tr, r, cov_r, cov_d = refine_relative_pose(geo.so3_exp([0.002, 0.0, 0.0]) @ R, unit(t + [0.02, 0.01, 0.0]),
+                                                   x0, x1, 128.0)
+    assert np.degrees(geo.rotation_angle(Rr.T @ R)) < 0.01
+    assert angle_deg(tr, t) < 1.0
+    assert 0.0 < np.sqrt(np.trace(cov_d) / 2) < np.radians(1.0) and np.trace(cov_r) > 0
+
+
+def test_front_end_keyframes_read_sub_pixel_forward_motion(rng):
+    """0.02 m forward per frame in the room (0.1-0.6 px of flow per frame): no pair alone has the parallax,
+    so the front end keeps the keyframe and measures the direction over several frames."""
+    from simvo.baselines import ClassicalFrontEnd
+
+    T_true, rel = flight([0.001, 0.0, 0.0, 0.0, 0.0, 0.02], 16)  # and a slow right turn, 0.057 deg/frame
+    tex = textures(rng)
+    frames = [render_room(T, tex) for T in T_true]
+    fe = ClassicalFrontEnd(K, ClassicalVOConfig())
+    fe.reset(frames[0])
+    steps = [fe.push(f) for f in frames[1:]]
+    directions = [s for s in steps if s.status == "direction"]
+    assert len(directions) >= 2
+    assert all(s.frame_index - s.keyframe_index >= 2 for s in directions)  # spans several frames
+    # chained: each direction refers to the frame of the previous one
+    assert [s.keyframe_index for s in directions[1:]] == [s.frame_index for s in directions[:-1]]
+    for s in directions:
+        T_kc = geo.se3_relative(T_true[s.keyframe_index], T_true[s.frame_index])
+        assert angle_deg(s.t_dir_kf, T_kc[:3, 3]) < 3.0
+        assert np.degrees(geo.rotation_angle(T_kc[:3, :3].T @ s.R_kf_cur)) < 0.05
+        assert s.new_keyframe and 0 < s.dir_sigma_rad < np.radians(10) and s.parallax_px >= 0.75
+    for s in steps:
+        true_R = geo.relative_motions(T_true)[s.frame_index - 1, :3, :3]
+        err_deg = np.degrees(geo.rotation_angle(true_R.T @ s.R_prev_cur))
+        # before the first direction the rotation-only fit absorbs a little of the forward motion; the first
+        # direction's frame carries that correction (measured 0.04-0.10 deg), every other frame reads < 0.05
+        assert err_deg < (0.15 if s is directions[0] else 0.05)
+        assert 0 < s.rot_sigma_rad < np.radians(1.0)
+        if s.status == "rotation":
+            assert s.t_dir_kf is None and s.R_kf_cur is None and s.keyframe_index is None and s.dir_sigma_rad is None
+
+
+def test_pure_rotation_test_rejects_rotation_and_keeps_small_translation(rng):
+    from simvo.baselines import ClassicalFrontEnd
+
+    tex = textures(rng)
+    T_rot, _ = flight([0.005, -0.002, 0.001, 0.0, 0.0, 0.0], 12)  # 0.3 deg/frame, 0.7 px of flow per frame
+    fe = ClassicalFrontEnd(K)
+    fe.reset(render_room(T_rot[0], tex))
+    steps = [fe.push(render_room(T, tex)) for T in T_rot[1:]]
+    assert [s.status for s in steps] == ["rotation"] * 11  # no direction out of pure rotation
+    R_acc = np.eye(3)
+    for s in steps:
+        R_acc = R_acc @ s.R_prev_cur
+    assert np.degrees(geo.rotation_angle(T_rot[-1, :3, :3].T @ R_acc)) < 0.05
+    # the same rotation with a small sideways step (0.01 m/frame): a direction comes out, to the right
+    T_mix, _ = flight([0.005, -0.002, 0.001, 0.01, 0.0, 0.0], 12)
+    fe.reset(render_room(T_mix[0], tex))
+    steps = [fe.push(render_room(T, tex)) for T in T_mix[1:]]
+    directions = [s for s in steps if s.status == "direction"]
+    assert directions
+    for s in directions:
+        T_kc = geo.se3_relative(T_mix[s.keyframe_index], T_mix[s.frame_index])
+        assert angle_deg(s.t_dir_kf, T_kc[:3, 3]) < 5.0
+
+
+def test_front_end_api_errors_and_one_implementation(rng):
+    from simvo.baselines import ClassicalFrontEnd
+    from simvo.errors import TrajectoryError
+
+    with pytest.raises(ConfigError):
+        ClassicalFrontEnd(np.eye(2))
+    fe = ClassicalFrontEnd(K)
+    with pytest.raises(TrajectoryError):
+        fe.push(np.zeros((H_PX, W_PX, 3), np.uint8))
+    T_true, _ = flight([0.0, 0.0, 0.0, 0.0, 0.0, 0.05], 6)
+    tex = textures(rng)
+    frames = [render_room(T, tex) for T in T_true]
+    fe.reset(frames[0])
+    steps = [fe.push(f) for f in frames[1:]]
+    with pytest.raises(TrajectoryError):
+        fe.push(np.zeros((10, 10, 3), np.uint8))
+    res = run_classical_vo(frames, K)  # the offline baseline is the same front end
+    assert [s.status for s in res.steps] == [s.status for s in steps]
+    np.testing.assert_allclose(np.stack([s.R_prev_cur for s in res.steps]), np.stack([s.R_prev_cur for s in steps]))

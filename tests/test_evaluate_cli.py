@@ -13,7 +13,9 @@ from simvo.io import midair
 from simvo.io.images import write_color_jpeg
 from simvo.errors import FormatError
 from simvo.io.poses import read_kitti_calib_K, read_kitti_matrices, read_kitti_poses, write_kitti_poses
-from simvo.metrics import ate, kitti_drift
+from simvo import geometry as geo
+from simvo.metrics import ate, kitti_drift, rotation_angles_rad
+from simvo.metrics.pair_errors import pair_errors
 from simvo.models import build_model
 from simvo.models.presets import ModelPreset
 from simvo.training.checkpoints import save_checkpoint
@@ -101,6 +103,23 @@ def test_metrics_agree_with_the_written_pose_files_and_the_dataset(tmp_path, tin
     assert m["ate_trans_m"] == pytest.approx(ate(gt.as_matrices(), est, align="se3").trans_rmse_m, rel=1e-6)
     assert doc["estimators"]["zero motion"]["trajectories"][t["name"]]["ate_align"] == "se3"  # one rule for all
     assert not (out / "plots").exists()
+    # per-pair errors for models and baselines alike, from the same poses as the files
+    pe = pair_errors(gt.as_matrices(), est).summary()
+    for key in ("dir_err_median_deg", "dir_err_mean_deg", "rot_err_median_deg", "rot_err_mean_deg"):
+        assert m["pairs"][key] == pytest.approx(pe[key], abs=1e-4), key
+    assert m["pairs"]["num_pairs"] == len(gt) - 1
+    zero = doc["estimators"]["zero motion"]
+    zm = zero["trajectories"][t["name"]]["pairs"]
+    assert zm["dir_err_median_deg"] is None and zm["num_pairs_without_direction"] == zm["num_pairs"] - (
+        np.linalg.norm(np.diff(gt.positions_xyz, axis=0), axis=1) <= zm["min_step_m"]).sum()
+    assert zm["rot_err_median_deg"] == pytest.approx(
+        float(np.median(np.degrees(rotation_angles_rad(geo.relative_motions(gt.as_matrices())[:, :3, :3])))), abs=1e-6)
+    pooled = doc["estimators"]["DeepVO"]["pairs"]
+    assert pooled["num_pairs"] == sum(tr["num_frames"] - 1 for tr in doc["trajectories"])
+    report = (out / "report.md").read_text()
+    assert "pair dir err med / mean [deg]" in report and "DeepVO dir err med [deg]" in report
+    row = next(line for line in report.splitlines() if line.startswith("| DeepVO | clean |"))
+    assert f"{pooled['dir_err_median_deg']:.2f} / {pooled['dir_err_mean_deg']:.2f}" in row
 
 
 def test_truncation_at_max_length(tmp_path, tiny):

@@ -106,7 +106,10 @@ def test_tables_show_the_numbers(rng):
     t2 = per_trajectory_table(doc)
     assert t2.count("\n") == 2 + len(gts) + 1 and "**mean**" in t2
     m = doc["estimators"]["zero motion"]["trajectories"]["Env/sunny/trajectory_0001"]
-    assert f"{m['t_rel_percent']:.2f} | {m['r_rel_deg_per_100m']:.2f} | {m['ate_trans_m']:.3f}" in t2
+    # zero motion has no translation: no direction error ("-")
+    assert f"{m['t_rel_percent']:.2f} | - | {m['r_rel_deg_per_100m']:.2f} | {m['ate_trans_m']:.3f}" in t2
+    sa = doc["estimators"]["SelfAttentionVO"]["trajectories"]["Env/sunny/trajectory_0001"]
+    assert f"{sa['t_rel_percent']:.2f} | {sa['pairs']['dir_err_median_deg']:.2f} |" in t2
     summary = summary_table(doc)
     assert "| SelfAttentionVO | holes=0.5 |" in summary and "| SelfAttentionVO | clean |" in summary
 

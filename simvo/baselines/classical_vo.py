@@ -1,38 +1,54 @@
-"""A classical monocular visual-odometry baseline on OpenCV (frame-to-frame, essential matrix).
+"""A classical monocular visual-odometry front end on OpenCV (KLT tracks, keyframes, essential matrix).
 
-Per consecutive frame pair (i-1, i):
+One implementation serves two callers: :class:`ClassicalFrontEnd` (incremental, one
+:class:`FrontEndStep` per pushed camera frame, no ground truth anywhere: what an onboard
+visual-inertial filter calls) and :func:`run_classical_vo` (offline, a whole sequence, the
+``simvo evaluate --baselines classical`` baseline, which pushes every frame through the same
+front end and only then makes the translations metric with a ground-truth scale policy).
 
-1. grey image, downscaled so its longer side is at most ``max_side_px`` (K scaled alike);
-2. Shi-Tomasi corners (``cv2.goodFeaturesToTrack``) tracked with pyramidal Lucas-Kanade
-   (``cv2.calcOpticalFlowPyrLK``), kept only if the backward track returns within
-   ``fb_max_error_px``; new corners are detected (away from live tracks) whenever fewer than
-   ``min_tracks`` survive;
-3. ``cv2.findEssentialMat`` (five-point; by default USAC with local optimisation,
-   ``cv2.USAC_ACCURATE``, threshold ``ransac_threshold_px``) with the camera K, then
-   ``cv2.recoverPose`` (cheirality, with no depth limit so distant terrain counts) gives ``R, t``
-   with ``X_i = R X_{i-1} + t`` and ``|t| = 1``; the motion is ``T_{i-1,i} = [R^T | -R^T t]``
-   (KITTI camera axes);
-4. fallbacks, never an exception: median track displacement below ``min_parallax_px`` (hover
-   or pure rotation, E is ill-posed) -> rotation from a RANSAC homography ``H = K R K^-1`` and
-   the previous translation direction; fewer than ``min_inliers`` inliers or too few tracks ->
-   the previous motion again (constant velocity) or, with none yet, zero motion.
+Per pushed frame ``i`` (grey, downscaled so its longer side is at most ``max_side_px``, K alike):
 
-Tuning (on the real Mid-Air frames of ``shared/fixtures/midair``, 1024x1024, 0.8 m and ~0.2 deg per
-frame): plain RANSAC gave 0.08-0.23 deg rotation error per frame, LMedS 0.02-0.03, USAC_ACCURATE
-0.008 at full resolution (0.02 at 640 px), with translation-direction cosines of 1.000; the
-default is therefore USAC_ACCURATE at up to 1024 px. The cost (~0.1 s per 1024 px frame on two
-cores) is dominated by decoding, corner detection and tracking, not by the resolution.
+1. Shi-Tomasi corners tracked from frame ``i-1`` with pyramidal Lucas-Kanade, kept only if the
+   backward track returns within ``fb_max_error_px``; every track remembers where it was in the
+   **keyframe** (the last frame a translation direction was measured from). New corners are
+   detected away from live tracks when fewer than ``min_tracks`` survive (they join the next
+   keyframe).
+2. Rotation-only fit (the pure-rotation test): on the tracks seen in the keyframe, the rotation
+   ``R`` that best maps keyframe pixels to current ones through the infinite homography
+   ``K R K^-1`` (robust least squares, pixel residuals). The median residual is the
+   **derotated parallax** - the part of the flow that no rotation explains, i.e. what the
+   translation shows.
+3. Derotated parallax >= ``keyframe_parallax_px``: ``cv2.findEssentialMat`` (``method``) and
+   ``cv2.recoverPose`` between keyframe and current frame, refined by least squares on the
+   inliers' Sampson distances (5 parameters: rotation and the translation on the unit sphere);
+   the refinement's covariance, scaled by measured calibration factors, gives ``rot_sigma_rad``
+   and ``dir_sigma_rad``. The step reports ``R_kf_cur`` and ``t_dir_kf``; the current frame
+   becomes the keyframe. Otherwise the keyframe is kept (the translation is not discarded: the
+   baseline grows until the parallax suffices), and ``R_kf_cur`` is the 5-parameter fit with the
+   translation direction held at its prediction (the last measured direction), or the
+   rotation-only fit before any direction is known.
+4. ``R_prev_cur = R_kf_prev^T R_kf_cur`` (consistent chain inside a keyframe span). Too few
+   tracks: status ``"lost"``, the previous frame-to-frame rotation again with a large sigma,
+   and a new keyframe without a direction.
 
-Monocular scale is unobservable. The translations come out of unit length and a scale policy
-(:data:`ScalePolicy`) makes them metric, using the ground truth:
+Measured (``scripts/measure_frontend.py``, low missions recorded with ground-truth nav, 25 Hz,
+per-pair errors of :mod:`simvo.metrics.pair_errors`): see the table at the end of this docstring.
+
+Monocular scale is unobservable. :func:`run_classical_vo` spreads each measured keyframe direction
+over the frame pairs of its span (the direction held in the keyframe's axes, rotated into each
+pair's first camera), gives pairs that no direction covers (a span cut short, the end of a
+sequence) the last measured direction, and a scale policy (:data:`ScalePolicy`) makes them
+metric using the ground truth:
 
 * ``"oracle"`` (default): each step is scaled to the ground-truth step length
   ``|t_gt(i-1,i)|`` - the common practice for classical baselines in learned-VO papers (e.g.
   the KITTI mono-VO tutorials). Only rotation and translation *direction* are estimated, so its
-  translation figures are optimistic: an upper bound for frame-to-frame classical VO.
+  translation figures are optimistic: an upper bound for monocular classical VO.
 * ``"sim3"``: unit steps, then one global scale (the Sim(3) Umeyama scale of the whole
   trajectory against the ground truth), as evo's ``--correct_scale``; varying speed then
   shows up as error.
+
+MEASUREMENTS
 """
 
 from __future__ import annotations
@@ -49,22 +65,29 @@ from simvo.trajectory import Trajectory
 NAME = "classical VO"
 ScalePolicy = Literal["oracle", "sim3"]
 SCALE_POLICIES: tuple[str, ...] = get_args(ScalePolicy)
-#: Per-step outcome codes of :class:`ClassicalVOResult`.
+#: Per-step outcome codes of :class:`ClassicalVOResult`: the pair's translation direction came from an
+#: essential matrix (its keyframe span ended in one), was borrowed from the last measured direction
+#: (``rotation_only``), or the frame was lost (``kept_last``: previous motion again; ``zero``: none yet).
 StepStatus = Literal["essential", "rotation_only", "kept_last", "zero"]
-
+#: Per-frame outcome codes of :class:`FrontEndStep`.
+FrontEndStatus = Literal["direction", "rotation", "lost"]
 
 #: OpenCV robust estimators by name (``usac_accurate``: USAC with local optimisation, OpenCV >= 4.5).
 _METHODS = {"ransac": "RANSAC", "lmeds": "LMEDS", "usac_accurate": "USAC_ACCURATE", "usac_magsac": "USAC_MAGSAC"}
 #: recoverPose's depth limit in baselines (unit |t|); its default of 50 rejects distant terrain.
 _CHEIRALITY_DISTANCE = 1e6
+#: 1-sigma (rad) reported for the rotation of a lost frame (no tracks: the rotation is a guess).
+LOST_ROT_SIGMA_RAD = 0.05
 
 
 @dataclass(frozen=True)
 class ClassicalVOConfig:
-    """Parameters of the classical baseline (pixel values refer to the working resolution).
+    """Parameters of the classical front end (pixel values refer to the working resolution).
 
     Attributes:
         max_side_px: images whose longer side exceeds this are downscaled (INTER_AREA) first.
+        upsample: integer factor the (downscaled) image is enlarged by (INTER_CUBIC) before
+            corners and tracks (1: off); the pixel values below then refer to the enlarged image.
         max_corners: corners detected per (re-)detection.
         quality_level: Shi-Tomasi quality relative to the best corner.
         min_distance_px: minimum spacing of corners (and from live tracks on re-detection).
@@ -72,62 +95,108 @@ class ClassicalVOConfig:
         min_tracks: re-detect when fewer live tracks remain.
         lk_window_px: Lucas-Kanade window (square side).
         lk_levels: pyramid levels above the base.
+        lk_eps_px: Lucas-Kanade stopping step (pixels), at most ``lk_iterations`` iterations.
         fb_max_error_px: forward-backward tracking consistency limit.
-        ransac_threshold_px: epipolar (Sampson) distance for RANSAC inliers.
-        ransac_confidence: RANSAC confidence.
-        min_inliers: fewer RANSAC/cheirality inliers -> fallback.
-        min_parallax_px: median track displacement below this -> rotation-only step.
-        method: robust estimator of findEssentialMat: ransac, lmeds, usac_accurate, usac_magsac.
-        seed: OpenCV's RNG seed (RANSAC sampling), set at the start of every run for repeatable results.
+        method: robust estimator of findEssentialMat: lmeds, ransac, usac_accurate, usac_magsac.
+        ransac_threshold_px: epipolar inlier threshold of the RANSAC-type methods (LMedS needs none).
+        ransac_confidence: RANSAC / LMedS confidence.
+        min_inliers: fewer essential-matrix inliers (or tracks) -> no direction / lost.
+        min_rotation_residual_px: the pure-rotation test: a translation direction is sought only when
+            the median residual of the rotation-only fit against the keyframe reaches this (the flow
+            no rotation explains rises above the tracking noise).
+        keyframe_parallax_px: translational parallax since the keyframe (median flow left after the
+            essential matrix's rotation, pixels) needed to report a translation direction.
+        max_keyframe_frames: a keyframe older than this many frames without enough parallax is
+            replaced by the current frame (no direction reported; hovering).
+        min_keyframe_tracks: fewer tracks surviving since the keyframe -> new keyframe.
+        rot_sigma_scale, dir_sigma_scale: calibration factors on the least-squares covariances
+            (measured on held-out recordings, module docstring).
+        seed: OpenCV's RNG seed (robust sampling), set at every reset for repeatable results.
     """
 
     max_side_px: int = 1024
+    upsample: int = 1
     max_corners: int = 1500
     quality_level: float = 0.01
-    min_distance_px: float = 7.0
-    block_size_px: int = 7
+    min_distance_px: float = 5.0
+    block_size_px: int = 5
     min_tracks: int = 500
-    lk_window_px: int = 21
+    lk_window_px: int = 15
     lk_levels: int = 3
-    fb_max_error_px: float = 1.0
-    ransac_threshold_px: float = 1.0
+    lk_eps_px: float = 0.01
+    lk_iterations: int = 30
+    fb_max_error_px: float = 0.5
+    method: str = "lmeds"
+    ransac_threshold_px: float = 0.3
     ransac_confidence: float = 0.999
     min_inliers: int = 15
-    min_parallax_px: float = 0.5
-    method: str = "usac_accurate"
+    min_rotation_residual_px: float = 0.3
+    keyframe_parallax_px: float = 0.75
+    max_keyframe_frames: int = 25
+    min_keyframe_tracks: int = 30
+    rot_sigma_scale: float = 1.0
+    dir_sigma_scale: float = 1.0
     seed: int = 0
 
     def __post_init__(self) -> None:
         if self.method not in _METHODS:
             raise ConfigError(f"unknown robust estimator {self.method!r}; choose from {', '.join(_METHODS)}")
+        if not self.keyframe_parallax_px >= 0:
+            raise ConfigError(f"keyframe parallax must be >= 0 px, got {self.keyframe_parallax_px}")
+        if self.upsample < 1:
+            raise ConfigError(f"upsample must be a factor >= 1, got {self.upsample}")
+        if self.max_keyframe_frames < 1:
+            raise ConfigError(f"max keyframe frames must be >= 1, got {self.max_keyframe_frames}")
 
     def describe(self) -> str:
         """One line of every parameter (for reports)."""
         return ", ".join(f"{k}={v}" for k, v in asdict(self).items())
 
 
-@dataclass
-class ClassicalVOResult:
-    """Output of :func:`run_classical_vo`.
+@dataclass(frozen=True)
+class FrontEndStep:
+    """What the front end read from one pushed frame (KITTI/OpenCV camera axes: x right, y down, z forward).
 
     Attributes:
-        T_rel_unit: (N-1, 4, 4) motions ``T_{i-1,i}`` with unit (or zero) translation, KITTI camera axes.
-        status: (N-1,) how each step was obtained (:data:`StepStatus`).
-        num_tracks: (N-1,) tracks used for each step.
-        num_inliers: (N-1,) RANSAC/cheirality inliers (0 for fallbacks).
+        frame_index: index of the pushed frame (the reset frame is 0).
+        status: ``"direction"`` (a translation direction was measured against the keyframe),
+            ``"rotation"`` (rotation only: too little parallax since the keyframe, or pure rotation),
+            ``"lost"`` (too few tracks; the rotation is the previous one with a large sigma).
+        R_prev_cur: (3, 3) rotation of the current camera in the previous camera's axes (the
+            rotation part of ``T_{i-1,i}``).
+        rot_sigma_rad: 1-sigma of ``R_prev_cur`` per axis (isotropic: covariance ``sigma^2 I3`` of
+            the rotation-vector error).
+        n_tracks: tracks followed from the previous frame.
+        n_inliers: inliers of the estimate (essential matrix, or the rotation-only fit).
+        parallax_px: derotated parallax since the keyframe (median, working-resolution pixels).
+        keyframe_index: with a direction: the frame index of the keyframe it refers to.
+        R_kf_cur: with a direction: (3, 3) rotation of the current camera in the keyframe camera's axes.
+        t_dir_kf: with a direction: (3,) unit direction of the camera displacement from the keyframe
+            to the current frame, in the keyframe camera's axes.
+        dir_sigma_rad: with a direction: 1-sigma of ``t_dir_kf`` per tangent axis (isotropic on the sphere).
+        new_keyframe: the current frame is the keyframe from now on (after a direction, a lost
+            frame, or a keyframe that aged without parallax).
     """
 
-    T_rel_unit: np.ndarray
-    status: list[str] = field(default_factory=list)
-    num_tracks: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
-    num_inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    frame_index: int
+    status: str
+    R_prev_cur: np.ndarray
+    rot_sigma_rad: float
+    n_tracks: int
+    n_inliers: int
+    parallax_px: float
+    keyframe_index: int | None = None
+    R_kf_cur: np.ndarray | None = None
+    t_dir_kf: np.ndarray | None = None
+    dir_sigma_rad: float | None = None
+    new_keyframe: bool = False
 
-    def status_counts(self) -> dict[str, int]:
-        """How many steps took each path."""
-        return {s: self.status.count(s) for s in get_args(StepStatus)}
+
+# ----------------------------------------------------------------------------- image and tracks
 
 
-def _grey(rgb: np.ndarray, max_side_px: int) -> tuple[np.ndarray, float]:
+def _grey(rgb: np.ndarray, max_side_px: int, upsample: int = 1) -> tuple[np.ndarray, float]:
+    """(grey working image, scale from native pixels): downscaled to ``max_side_px``, then enlarged ``upsample`` x."""
     import cv2
 
     img = np.asarray(rgb)
@@ -138,17 +207,16 @@ def _grey(rgb: np.ndarray, max_side_px: int) -> tuple[np.ndarray, float]:
     s = min(1.0, max_side_px / max(h, w))
     if s < 1.0:
         grey = cv2.resize(grey, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
+    if upsample > 1:
+        grey = cv2.resize(grey, None, fx=upsample, fy=upsample, interpolation=cv2.INTER_CUBIC)
+        s *= upsample
     return grey, s
 
 
-def _rotation_from_homography(H: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Closest rotation to ``K^-1 H K`` (pure rotation: ``H = K R K^-1`` up to scale)."""
-    M = np.linalg.inv(K) @ H @ K
-    U, _, Vt = np.linalg.svd(M)
-    R = U @ Vt
-    if np.linalg.det(R) < 0:
-        R = -R
-    return R
+def _scaled_K(K: np.ndarray, s: float) -> np.ndarray:
+    """Intrinsics of an image resized by ``s`` (cv2.resize maps pixel centres ``x -> s x + (s - 1) / 2``)."""
+    A = np.array([[s, 0.0, (s - 1.0) / 2.0], [0.0, s, (s - 1.0) / 2.0], [0.0, 0.0, 1.0]])
+    return A @ K
 
 
 class _Tracker:
@@ -160,7 +228,7 @@ class _Tracker:
         self.cv2 = cv2
         self.cfg = cfg
         self.lk = dict(winSize=(cfg.lk_window_px, cfg.lk_window_px), maxLevel=cfg.lk_levels,
-                       criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+                       criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, cfg.lk_iterations, cfg.lk_eps_px))
 
     def detect(self, grey: np.ndarray, existing: np.ndarray | None = None) -> np.ndarray:
         cv2, cfg = self.cv2, self.cfg
@@ -176,25 +244,406 @@ class _Tracker:
         return np.zeros((0, 2), np.float32) if pts is None else pts.reshape(-1, 2).astype(np.float32)
 
     def track(self, prev: np.ndarray, cur: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(kept points in prev, their positions in cur), forward-backward checked."""
+        """(mask of kept points, positions of all points in cur), forward-backward checked."""
         cv2 = self.cv2
         if len(pts) == 0:
-            return pts, pts
-        p0 = pts.reshape(-1, 1, 2)
+            return np.zeros(0, bool), pts
+        p0 = pts.reshape(-1, 1, 2).astype(np.float32)
         p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev, cur, p0, None, **self.lk)
         if p1 is None:
-            return np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float32)
+            return np.zeros(len(pts), bool), pts
         p0r, st2, _ = cv2.calcOpticalFlowPyrLK(cur, prev, p1, None, **self.lk)
         fb = np.linalg.norm((p0r - p0).reshape(-1, 2), axis=1)
         h, w = cur.shape
         q = p1.reshape(-1, 2)
         inside = (q[:, 0] >= 0) & (q[:, 0] <= w - 1) & (q[:, 1] >= 0) & (q[:, 1] <= h - 1)
         good = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < self.cfg.fb_max_error_px) & inside
-        return pts.reshape(-1, 2)[good], q[good]
+        return good, q
+
+
+# ----------------------------------------------------------------------------- two-view geometry
+
+
+def _normalised(K_inv: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(n, 3) homogeneous normalised image coordinates ``K^-1 [u, v, 1]`` of pixels (n, 2)."""
+    h = np.concatenate([pts, np.ones((len(pts), 1))], axis=1)
+    return h @ K_inv.T
+
+
+def _rotation_residuals_px(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur: np.ndarray, f_px: float) -> np.ndarray:
+    """(n,) pixel distance between the current points and the keyframe points moved by the infinite homography."""
+    y = x_kf @ R_cur_kf.T
+    y = y[:, :2] / np.maximum(y[:, 2:3], 1e-9)
+    return f_px * np.linalg.norm(y - x_cur[:, :2] / x_cur[:, 2:3], axis=1)
+
+
+def fit_rotation_only(x_kf: np.ndarray, x_cur: np.ndarray, f_px: float, R0: np.ndarray | None = None):
+    """Robust rotation-only fit: ``R_cur_kf`` minimising the infinite-homography pixel residuals.
+
+    Args:
+        x_kf, x_cur: (n, 3) normalised homogeneous coordinates of the same points.
+        f_px: focal length (pixels) that scales residuals to pixels.
+        R0: initial guess (default: the Kabsch rotation of the bearings).
+
+    Returns:
+        ``(R_cur_kf (3, 3), residuals_px (n,), inlier mask (n,), covariance of the rotation vector (3, 3))``.
+    """
+    from scipy.optimize import least_squares
+
+    b1 = x_kf / np.linalg.norm(x_kf, axis=1, keepdims=True)
+    b2 = x_cur / np.linalg.norm(x_cur, axis=1, keepdims=True)
+    if R0 is None:
+        U, _, Vt = np.linalg.svd(b2.T @ b1)
+        R0 = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    inl = np.ones(len(b1), bool)
+    R = R0
+    cov = np.full((3, 3), np.nan)
+    for _ in range(2):
+        def res(w, xa=x_kf[inl], xb=x_cur[inl]):
+            y = xa @ (geo.so3_exp(w) @ R).T
+            return (f_px * (y[:, :2] / np.maximum(y[:, 2:3], 1e-9) - xb[:, :2] / xb[:, 2:3])).ravel()
+
+        sol = least_squares(res, np.zeros(3), loss="huber", f_scale=0.5, x_scale=1.0 / f_px)
+        R = geo.so3_exp(sol.x) @ R
+        r = _rotation_residuals_px(R, x_kf, x_cur, f_px)
+        s = 1.4826 * np.median(r[inl]) + 1e-6
+        inl = r < max(3.0 * s, 0.05)
+        if inl.sum() < 3:
+            inl = np.ones(len(b1), bool)
+        cov = _covariance(sol.jac, res(np.zeros(3)), 3)
+    return R, _rotation_residuals_px(R, x_kf, x_cur, f_px), inl, cov
+
+
+def _covariance(J: np.ndarray, r: np.ndarray, n_params: int) -> np.ndarray:
+    """Gauss-Newton covariance ``s^2 (J^T J)^-1`` with ``s^2`` the residual variance."""
+    dof = max(len(r) - n_params, 1)
+    s2 = float(r @ r) / dof
+    try:
+        return s2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return np.full((n_params, n_params), np.nan)
+
+
+def _tangent_basis(t: np.ndarray) -> np.ndarray:
+    """(3, 2) orthonormal basis of the plane orthogonal to unit ``t``."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b1 = np.cross(t, a)
+    b1 /= np.linalg.norm(b1)
+    return np.stack([b1, np.cross(t, b1)], axis=1)
+
+
+def _sampson_px(R: np.ndarray, t: np.ndarray, x1: np.ndarray, x2: np.ndarray, f_px: float) -> np.ndarray:
+    """(n,) signed Sampson distances (pixels) of ``x2^T [t]x R x1 = 0`` for normalised points (n, 3)."""
+    E = geo.skew(t) @ R
+    Ex1 = x1 @ E.T
+    Etx2 = x2 @ E
+    num = np.sum(x2 * Ex1, axis=1)
+    den = np.sqrt(Ex1[:, 0] ** 2 + Ex1[:, 1] ** 2 + Etx2[:, 0] ** 2 + Etx2[:, 1] ** 2) + 1e-15
+    return f_px * num / den
+
+
+def refine_relative_pose(R0: np.ndarray, t0: np.ndarray, x1: np.ndarray, x2: np.ndarray, f_px: float,
+                         fix_direction: bool = False):
+    """Least-squares refinement of ``X2 = R X1 + t`` (|t| = 1) on Sampson distances, with its covariance.
+
+    Args:
+        R0, t0: initial rotation (3, 3) and unit translation (3,) (the change of basis from camera 1 to 2).
+        x1, x2: (n, 3) normalised homogeneous coordinates of inlier correspondences.
+        f_px: focal length scaling residuals to pixels.
+        fix_direction: hold ``t`` at ``t0`` (3 parameters: a rotation fit that lets a known
+            translation explain its part of the flow).
+
+    Returns:
+        ``(R, t, residuals_px, cov_rot (3, 3), cov_dir (2, 2) or None)``; the covariances are of
+        the left-multiplied rotation-vector correction and of ``t``'s tangent-plane angles.
+    """
+    from scipy.optimize import least_squares
+
+    t0 = t0 / np.linalg.norm(t0)
+    B = _tangent_basis(t0)
+
+    def unpack(p):
+        R = geo.so3_exp(p[:3]) @ R0
+        if fix_direction:
+            return R, t0
+        d = B @ p[3:5]
+        th = np.linalg.norm(d)
+        t = t0 * np.cos(th) + (d / th * np.sin(th) if th > 1e-12 else d)
+        return R, t
+
+    def res(p):
+        R, t = unpack(p)
+        return _sampson_px(R, t, x1, x2, f_px)
+
+    n_par = 3 if fix_direction else 5
+    sol = least_squares(res, np.zeros(n_par), loss="huber", f_scale=0.3, x_scale=1.0 / f_px)
+    R, t = unpack(sol.x)
+    r = res(sol.x)
+    cov = _covariance(sol.jac, r, n_par)
+    return R, t, r, cov[:3, :3], (None if fix_direction else cov[3:5, 3:5])
+
+
+def pair_rotation_sigma_rad(x_cur: np.ndarray, noise_px: float, f_px: float) -> float:
+    """Per-axis 1-sigma (rad) of a rotation read from points ``x_cur`` (n, 3, normalised) with ``noise_px`` of flow noise.
+
+    The Gauss-Newton information of the rotational flow (image Jacobian of a rotation at each point,
+    ``f [[xy, -(1+x^2), y], [1+y^2, -xy, -x]]``) over the points, ``cov = noise^2 (J^T J)^-1``;
+    ``sqrt(trace(cov) / 3)``.
+    """
+    x = x_cur[:, 0] / x_cur[:, 2]
+    y = x_cur[:, 1] / x_cur[:, 2]
+    J = np.empty((2 * len(x), 3))
+    J[0::2] = np.stack([x * y, -(1 + x * x), y], axis=1)
+    J[1::2] = np.stack([1 + y * y, -x * y, -x], axis=1)
+    try:
+        cov = (noise_px / f_px) ** 2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return float("nan")
+    return float(np.sqrt(max(np.trace(cov), 0.0) / 3))
+
+
+def _sigma_from_cov(cov: np.ndarray | None, dims: int) -> float:
+    if cov is None or not np.all(np.isfinite(cov)):
+        return float("nan")
+    return float(np.sqrt(max(np.trace(cov), 0.0) / dims))
+
+
+# ----------------------------------------------------------------------------- the front end
+
+
+class ClassicalFrontEnd:
+    """Incremental classical front end (module docstring): push one camera frame at a time.
+
+    Uses no ground truth. ``reset(frame)`` starts a sequence (the frame is index 0 and the first
+    keyframe); each ``push(frame)`` returns a :class:`FrontEndStep` for that frame.
+
+    Args:
+        K: (3, 3) intrinsics of the frames it is pushed (native resolution, pixels).
+        config: :class:`ClassicalVOConfig` (defaults when None).
+    """
+
+    def __init__(self, K, config: ClassicalVOConfig | None = None):
+        K = np.asarray(K, dtype=np.float64)
+        if K.shape != (3, 3):
+            raise ConfigError(f"camera K must be 3x3, got {K.shape}")
+        self.K = K
+        self.cfg = config or ClassicalVOConfig()
+        self._tracker = _Tracker(self.cfg)
+        self._started = False
+
+    # state: prev grey, pts (n,2) in prev, kf_pts (n,2) NaN where born after the keyframe
+    def reset(self, frame_rgb) -> None:
+        """Start a new sequence at ``frame_rgb`` ((H, W, 3) uint8 RGB or (H, W) grey): frame 0, the keyframe."""
+        import cv2
+
+        cv2.setRNGSeed(int(self.cfg.seed))
+        grey, s = _grey(frame_rgb, self.cfg.max_side_px, self.cfg.upsample)
+        self.K_work = _scaled_K(self.K, s)
+        self.K_inv = np.linalg.inv(self.K_work)
+        self.f_px = float(np.sqrt(self.K_work[0, 0] * self.K_work[1, 1]))
+        self.shape = grey.shape
+        self.prev = grey
+        self.pts = self._tracker.detect(grey)
+        self.kf_pts = self.pts.astype(np.float64).copy()
+        self.index = 0
+        self.kf_index = 0
+        self.R_kf_prev = np.eye(3)
+        self.last_R_prev_cur = None
+        self.last_dir_kf = None  # last measured direction, expressed in the current keyframe's axes
+        self.last_dir_frames = 1
+        self._started = True
+
+    def push(self, frame_rgb) -> FrontEndStep:
+        """Read the next frame; returns its :class:`FrontEndStep` (never raises on bad imagery)."""
+        if not self._started:
+            raise TrajectoryError("ClassicalFrontEnd.push before reset(first frame)")
+        cfg = self.cfg
+        grey, _ = _grey(frame_rgb, cfg.max_side_px, cfg.upsample)
+        if grey.shape != self.shape:
+            raise TrajectoryError(f"frame size changed from {self.shape} to {grey.shape} within a sequence")
+        self.index += 1
+        good, q = self._tracker.track(self.prev, grey, self.pts)
+        n_tracks = int(good.sum())
+        pts, kf_pts = q[good], self.kf_pts[good]
+        seen = np.all(np.isfinite(kf_pts), axis=1)
+        step = self._estimate(pts[seen], kf_pts[seen], n_tracks)
+        if step.new_keyframe:
+            kf_pts = pts.astype(np.float64).copy()
+        if len(pts) < cfg.min_tracks:
+            new = self._tracker.detect(grey, pts)
+            pts = np.concatenate([pts, new], axis=0)
+            # corners found now are seen in the keyframe only if the current frame is the keyframe
+            kf_new = new.astype(np.float64) if step.new_keyframe else np.full((len(new), 2), np.nan)
+            kf_pts = np.concatenate([kf_pts, kf_new], axis=0)
+        self.pts, self.kf_pts, self.prev = pts.astype(np.float32), kf_pts, grey
+        return step
+
+    def _new_keyframe(self) -> None:
+        self.kf_index = self.index
+        self.R_kf_prev = np.eye(3)
+
+    def _estimate(self, p_cur: np.ndarray, p_kf: np.ndarray, n_tracks: int) -> FrontEndStep:
+        import cv2
+
+        cfg, i = self.cfg, self.index
+        n = len(p_cur)
+        if n < max(cfg.min_inliers, 8):
+            R_pc = self.last_R_prev_cur if self.last_R_prev_cur is not None else np.eye(3)
+            self._rotate_direction(self.R_kf_prev @ R_pc)
+            self._new_keyframe()
+            return FrontEndStep(i, "lost", R_pc.copy(), LOST_ROT_SIGMA_RAD, n_tracks, 0, float("nan"), new_keyframe=True)
+        x_kf, x_cur = _normalised(self.K_inv, p_kf.astype(np.float64)), _normalised(self.K_inv, p_cur.astype(np.float64))
+        # pure-rotation test: the flow that no rotation explains must rise above the tracking noise ...
+        R_rot, r_rot, inl_rot, cov_rot = fit_rotation_only(x_kf, x_cur, self.f_px, R0=self.R_kf_prev.T)
+        parallax = float(np.median(r_rot))
+        found = None
+        if parallax >= cfg.min_rotation_residual_px:
+            found = self._essential(cv2, p_kf, p_cur, x_kf, x_cur)
+        if found is not None:
+            R_cur_kf, t_cur_kf, n_in, cov_r, cov_d, inl, noise_px = found
+            # ... and the flow the translation explains (what the essential matrix's rotation leaves) must
+            # give a baseline: sideways motion is largely absorbed by a rotation-only fit, not by this
+            parallax = float(np.median(_rotation_residuals_px(R_cur_kf, x_kf[inl], x_cur[inl], self.f_px)))
+            if parallax >= cfg.keyframe_parallax_px:
+                R_kf_cur = R_cur_kf.T
+                t_dir = -R_kf_cur @ t_cur_kf  # camera displacement kf -> cur in kf axes
+                t_dir /= np.linalg.norm(t_dir)
+                R_pc = self.R_kf_prev.T @ R_kf_cur
+                sig_r = cfg.rot_sigma_scale * pair_rotation_sigma_rad(x_cur[inl], noise_px, self.f_px)
+                sig_d = cfg.dir_sigma_scale * _sigma_from_cov(cov_d, 2)
+                kf = self.kf_index
+                self.last_dir_kf = R_cur_kf @ t_dir  # the same direction in the new keyframe's axes
+                self.last_dir_frames = max(i - kf, 1)
+                self.last_R_prev_cur = R_pc
+                self._new_keyframe()
+                return FrontEndStep(i, "direction", R_pc, sig_r, n_tracks, n_in, parallax, keyframe_index=kf,
+                                    R_kf_cur=R_kf_cur, t_dir_kf=t_dir, dir_sigma_rad=sig_d, new_keyframe=True)
+        R_cur_kf, n_in = R_rot, int(inl_rot.sum())
+        noise_px = float(np.median(r_rot[inl_rot])) / 1.1774  # median |2-D Gaussian| = 1.1774 sigma
+        if self.last_dir_kf is not None:
+            # the translation since the keyframe is predicted along the last measured direction: let it
+            # explain its share of the flow instead of biasing the rotation
+            t_pred_cur = -(R_rot @ self.last_dir_kf)  # X_cur = R X_kf + t, t = -R c
+            Rf, _, r_f, _, _ = refine_relative_pose(R_rot, t_pred_cur, x_kf[inl_rot], x_cur[inl_rot], self.f_px,
+                                                    fix_direction=True)
+            R_cur_kf, noise_px = Rf, 1.4826 * float(np.median(np.abs(r_f)))
+        R_kf_cur = R_cur_kf.T
+        R_pc = self.R_kf_prev.T @ R_kf_cur
+        sig_r = cfg.rot_sigma_scale * pair_rotation_sigma_rad(x_cur[inl_rot], noise_px, self.f_px)
+        self.R_kf_prev = R_kf_cur
+        self.last_R_prev_cur = R_pc
+        aged = i - self.kf_index >= cfg.max_keyframe_frames or n < cfg.min_keyframe_tracks
+        if aged:
+            self._rotate_direction(R_kf_cur)  # carry the last direction into the new keyframe's axes
+            self._new_keyframe()
+        return FrontEndStep(i, "rotation", R_pc, sig_r, n_tracks, n_in, parallax, new_keyframe=aged)
+
+    def _rotate_direction(self, R_kf_newkf: np.ndarray) -> None:
+        if self.last_dir_kf is not None:
+            self.last_dir_kf = R_kf_newkf.T @ self.last_dir_kf
+
+    def _essential(self, cv2, p_kf, p_cur, x_kf, x_cur):
+        """(R_cur_kf, unit t_cur_kf, inlier count, cov_rot, cov_dir, inlier mask, noise_px) from an essential
+        matrix (noise_px: robust scale of the refined Sampson distances), or None."""
+        cfg = self.cfg
+        p0d, p1d = p_kf.astype(np.float64), p_cur.astype(np.float64)
+        E, mask = cv2.findEssentialMat(p0d, p1d, self.K_work, method=getattr(cv2, _METHODS[cfg.method]),
+                                       prob=cfg.ransac_confidence, threshold=cfg.ransac_threshold_px)
+        if E is None or mask is None or E.shape != (3, 3):  # several stacked solutions or none: ill-posed
+            return None
+        n_in = int(mask.sum())
+        if n_in < cfg.min_inliers:
+            return None
+        # cheirality: far points (terrain at hundreds of baselines) still count, hence the large distance limit
+        n_front, R, t, _, _ = cv2.recoverPose(E, p0d, p1d, self.K_work, distanceThresh=_CHEIRALITY_DISTANCE,
+                                              mask=mask.copy())
+        if int(n_front) < cfg.min_inliers // 2 or not np.all(np.isfinite(R)) or not np.all(np.isfinite(t)):
+            return None
+        inl = mask.ravel() > 0
+        t = t.ravel() / max(np.linalg.norm(t), 1e-12)
+        R, t, r, cov_r, cov_d = refine_relative_pose(R, t, x_kf[inl], x_cur[inl], self.f_px)
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
+            return None
+        return R, t, n_in, cov_r, cov_d, inl, 1.4826 * float(np.median(np.abs(r)))
+
+
+# ----------------------------------------------------------------------------- offline baseline
+
+
+@dataclass
+class ClassicalVOResult:
+    """Output of :func:`run_classical_vo`.
+
+    Attributes:
+        T_rel_unit: (N-1, 4, 4) motions ``T_{i-1,i}`` with unit (or zero) translation, KITTI camera axes.
+        status: (N-1,) how each step's translation was obtained (:data:`StepStatus`).
+        num_tracks: (N-1,) tracks followed into each frame.
+        num_inliers: (N-1,) inliers of each frame's estimate (0 when lost).
+        steps: the front end's :class:`FrontEndStep` of frames 1..N-1.
+    """
+
+    T_rel_unit: np.ndarray
+    status: list[str] = field(default_factory=list)
+    num_tracks: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    num_inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    steps: list[FrontEndStep] = field(default_factory=list)
+
+    def status_counts(self) -> dict[str, int]:
+        """How many steps took each path."""
+        return {s: self.status.count(s) for s in get_args(StepStatus)}
+
+    def keyframe_spans(self) -> list[int]:
+        """Frames spanned by each measured direction."""
+        return [s.frame_index - s.keyframe_index for s in self.steps if s.status == "direction"]
+
+
+def motions_from_steps(steps: list[FrontEndStep]) -> tuple[np.ndarray, list[str]]:
+    """(N-1, 4, 4) unit-translation motions ``T_{i-1,i}`` and their :data:`StepStatus` from front-end steps.
+
+    Each measured direction is spread over the pairs of its keyframe span: pair ``(j-1, j)`` gets
+    ``R_{j-1,kf} t_dir_kf`` (the direction held in the keyframe's axes). Pairs no direction covers
+    get the last measured direction (held in the world axes of the chained rotations), or zero
+    translation before any.
+    """
+    n = len(steps)
+    R_w = [np.eye(3)]  # chained camera orientations, frame 0 = identity
+    for s in steps:
+        R_w.append(R_w[-1] @ s.R_prev_cur)
+    T = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    for j, s in enumerate(steps):
+        T[j, :3, :3] = s.R_prev_cur
+    dir_w = np.full((n, 3), np.nan)  # world-axes direction of each pair's translation
+    status = ["rotation_only"] * n
+    for s in steps:
+        if s.status == "direction":
+            kf, cur = s.keyframe_index, s.frame_index
+            d_w = R_w[kf] @ s.t_dir_kf
+            dir_w[kf:cur] = d_w  # pairs kf+1..cur are steps kf..cur-1
+            for j in range(kf, cur):
+                status[j] = "essential"
+    last = None
+    estimated_before = False  # any frame before this one that was not lost
+    for j, s in enumerate(steps):
+        if status[j] == "essential":
+            last = dir_w[j]
+        elif last is not None:
+            dir_w[j] = last
+        if s.status == "lost" and status[j] != "essential":
+            status[j] = "kept_last" if estimated_before else "zero"
+        estimated_before = estimated_before or s.status != "lost"
+    # pairs before the first direction: take the first one measured (the flight's opening direction)
+    first = next((d for d in dir_w if np.all(np.isfinite(d))), None)
+    for j in range(n):
+        if not np.all(np.isfinite(dir_w[j])):
+            if first is None:
+                continue
+            dir_w[j] = first
+        T[j, :3, 3] = R_w[j].T @ dir_w[j]
+    return T, status
 
 
 def run_classical_vo(frames_rgb: Iterable[np.ndarray], K, config: ClassicalVOConfig | None = None) -> ClassicalVOResult:
-    """Frame-to-frame monocular VO over a sequence of images (see the module docstring).
+    """Monocular VO over a sequence of images: every frame through :class:`ClassicalFrontEnd`.
 
     Args:
         frames_rgb: images (H, W, 3) uint8 RGB (or (H, W) grey), in order; all the same size.
@@ -202,83 +651,20 @@ def run_classical_vo(frames_rgb: Iterable[np.ndarray], K, config: ClassicalVOCon
         config: parameters (defaults: :class:`ClassicalVOConfig`).
 
     Returns:
-        A :class:`ClassicalVOResult` with N-1 unit-translation motions.
+        A :class:`ClassicalVOResult` with N-1 unit-translation motions (:func:`motions_from_steps`).
     """
-    import cv2
-
-    cfg = config or ClassicalVOConfig()
-    cv2.setRNGSeed(int(cfg.seed))
-    K = np.asarray(K, dtype=np.float64)
-    if K.shape != (3, 3):
-        raise ConfigError(f"camera K must be 3x3, got {K.shape}")
-    tracker = _Tracker(cfg)
-    motions, status, ntracks, ninl = [], [], [], []
-    prev = None
-    pts = np.zeros((0, 2), np.float32)
-    K_work = None
-    last = None  # last estimated (R_cur_prev, t_cur_prev unit) or None
-    for rgb in frames_rgb:
-        grey, s = _grey(rgb, cfg.max_side_px)
-        if K_work is None:
-            K_work = np.diag([s, s, 1.0]) @ K
-            shape = grey.shape
-        elif grey.shape != shape:
-            raise TrajectoryError(f"frame size changed from {shape} to {grey.shape} within a sequence")
-        if prev is None:
-            prev, pts = grey, tracker.detect(grey)
-            continue
-        p0, p1 = tracker.track(prev, grey, pts)
-        step, n_in, keep = _estimate_step(cv2, p0, p1, K_work, cfg, last)
-        kind, R, t = step
-        if kind in ("essential", "rotation_only"):
-            last = (R, t)
-        motions.append(_motion(R, t))
-        status.append(kind)
-        ntracks.append(len(p0))
-        ninl.append(n_in)
-        pts = p1[keep] if keep is not None else p1
-        if len(pts) < cfg.min_tracks:
-            pts = np.concatenate([pts, tracker.detect(grey, pts)], axis=0)
-        prev = grey
-    if prev is None:
+    fe = ClassicalFrontEnd(K, config)
+    steps: list[FrontEndStep] = []
+    for k, rgb in enumerate(frames_rgb):
+        if k == 0:
+            fe.reset(rgb)
+        else:
+            steps.append(fe.push(rgb))
+    if not fe._started:
         raise TrajectoryError("classical VO got no frames")
-    T = np.stack(motions) if motions else np.zeros((0, 4, 4))
-    return ClassicalVOResult(T, status, np.asarray(ntracks, int), np.asarray(ninl, int))
-
-
-def _motion(R_cur_prev: np.ndarray, t_cur_prev: np.ndarray) -> np.ndarray:
-    """``T_{prev,cur} = inv([R | t])`` from the change of basis ``X_cur = R X_prev + t``."""
-    return geo.se3_inverse(geo.se3_from_rt(R_cur_prev, t_cur_prev))
-
-
-def _estimate_step(cv2, p0, p1, K, cfg: ClassicalVOConfig, last):
-    """((kind, R, t), inliers, keep-mask or None) for one pair of tracked point sets."""
-    fallback = ("kept_last", *last) if last is not None else ("zero", np.eye(3), np.zeros(3))
-    n = len(p0)
-    if n < max(cfg.min_inliers, 8):
-        return fallback, 0, None
-    parallax = float(np.median(np.linalg.norm(p1 - p0, axis=1)))
-    p0d, p1d = p0.astype(np.float64), p1.astype(np.float64)
-    if parallax < cfg.min_parallax_px:
-        H, mask = cv2.findHomography(p0d, p1d, cv2.RANSAC, cfg.ransac_threshold_px)
-        if H is None or mask is None or int(mask.sum()) < cfg.min_inliers:
-            return fallback, 0, None
-        t_dir = last[1] if last is not None else np.zeros(3)
-        return ("rotation_only", _rotation_from_homography(H, K), t_dir), int(mask.sum()), mask.ravel() > 0
-    E, mask = cv2.findEssentialMat(p0d, p1d, K, method=getattr(cv2, _METHODS[cfg.method]), prob=cfg.ransac_confidence,
-                                   threshold=cfg.ransac_threshold_px)
-    if E is None or mask is None or E.shape != (3, 3):  # several stacked solutions or none: ill-posed
-        return fallback, 0, None
-    n_in = int(mask.sum())
-    # cheirality: far points (terrain at hundreds of baselines) still count, hence the large distance limit
-    n_front, R, t, _, _ = cv2.recoverPose(E, p0d, p1d, K, distanceThresh=_CHEIRALITY_DISTANCE,
-                                          mask=mask.copy())
-    if n_in < cfg.min_inliers or int(n_front) < cfg.min_inliers // 2 or not np.all(np.isfinite(R)) \
-            or not np.all(np.isfinite(t)):
-        return fallback, n_in, None
-    t = t.ravel()
-    t = t / max(np.linalg.norm(t), 1e-12)
-    return ("essential", R, t), int(n_in), mask.ravel() > 0
+    T, status = motions_from_steps(steps)
+    return ClassicalVOResult(T, status, np.asarray([s.n_tracks for s in steps], int),
+                             np.asarray([s.n_inliers for s in steps], int), steps)
 
 
 def scale_motions(T_rel_unit, policy: ScalePolicy = "oracle", *, T_gt=None) -> tuple[np.ndarray, float | None]:

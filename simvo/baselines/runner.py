@@ -38,10 +38,13 @@ def baseline_entries(baselines: Sequence[str], classical_scale: str,
                  "unit steps scaled by one global Sim(3) Umeyama scale against the ground truth")
         out[classical_name(classical_scale)] = {
             "kind": "baseline-classical",
-            "description": ("OpenCV frame-to-frame monocular VO: Shi-Tomasi corners + pyramidal KLT with "
-                            "forward-backward check and re-detection, findEssentialMat (RANSAC) with the camera K, "
-                            "recoverPose; fallbacks: homography rotation on low parallax, previous motion on too "
-                            f"few tracks. Scale: {scale}. Parameters: {config.describe()}"),
+            "description": ("OpenCV monocular front end with keyframes (simvo.baselines.classical_vo): Shi-Tomasi "
+                            "corners + pyramidal KLT with forward-backward check; a rotation-only fit against the "
+                            "keyframe measures the derotated parallax; once it suffices, findEssentialMat "
+                            f"({config.method}) + recoverPose against the keyframe, refined on Sampson distances, "
+                            "gives the translation direction, spread over the keyframe span's frame pairs; until "
+                            "then the rotation is fitted with the translation held at the last direction. "
+                            f"Scale: {scale}. Parameters: {config.describe()}"),
         }
     return out
 
@@ -77,8 +80,11 @@ def run_baselines(image_paths: Sequence, K, T_gt, timestamps_s, *, baselines: Se
                                                        scale=classical_scale, config=cfg)
             dt = time.perf_counter() - t0
             n = len(timestamps_s)
+            spans = res.keyframe_spans()
             out[name] = (traj, {"seconds": dt, "frames_per_second": n / dt if dt > 0 else None,
                                 "steps": res.status_counts(), "global_scale": scale,
-                                "median_inliers": float(np.median(res.num_inliers)) if len(res.num_inliers) else None})
+                                "median_inliers": float(np.median(res.num_inliers)) if len(res.num_inliers) else None,
+                                "num_directions": len(spans),
+                                "median_keyframe_span_frames": float(np.median(spans)) if spans else None})
             log(f"  {name}: {n} frames in {dt:.1f} s, steps {res.status_counts()}")
     return out, notes

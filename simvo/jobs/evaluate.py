@@ -37,13 +37,18 @@ Evaluation document (``metrics.json``)::
                         mean: {t_rel_percent, r_rel_deg_per_100m, ate_trans_m, ate_rot_deg, rpe_trans_m,
                                rpe_rot_deg, num_trajectories, num_trajectories_with_drift},
                         per_length: {"100": {num_segments, t_rel_percent, r_rel_deg_per_100m} | null, ...},
-                        pooled: {num_segments, t_rel_percent, r_rel_deg_per_100m}}}
+                        pooled: {num_segments, t_rel_percent, r_rel_deg_per_100m},
+                        pairs: {num_pairs, min_step_m, num_direction_pairs, num_pairs_without_direction,
+                                dir_err_median_deg, dir_err_mean_deg, rot_err_median_deg, rot_err_mean_deg}}}
 
     motion_diagnostics: {settings, clips [{trajectory, start_frame}], estimators {name: figures}, note?}
                         (absent when motion_clip_frames is None)
 
 ``mean`` is the plain mean over trajectories (those without a drift figure are left out of the
-drift means); ``per_length`` and ``pooled`` average every segment of every trajectory.
+drift means); ``per_length`` and ``pooled`` average every segment of every trajectory; ``pairs``
+(:mod:`simvo.metrics.pair_errors`: translation-direction error of every pair whose ground-truth step
+exceeds ``min_step_m``, rotation error of every pair, deg) pools every consecutive frame pair of
+every trajectory, for models and baselines alike, so a front end is judged on what it reads.
 """
 
 from __future__ import annotations
@@ -62,6 +67,7 @@ from simvo.baselines.classical_vo import SCALE_POLICIES, ClassicalVOConfig, Scal
 from simvo.baselines.runner import BASELINES, baseline_entries, run_baselines
 from simvo.errors import ConfigError, SimvoError, TrajectoryError
 from simvo.metrics import KITTI_LENGTHS_M, AlignmentError, ate, default_step_frames, kitti_drift, rpe
+from simvo.metrics.pair_errors import MIN_STEP_M, PairErrors, pair_errors, pool_pair_errors
 from simvo.trajectory import Trajectory
 from simvo.models.devices import resolve_device  # noqa: F401  (re-exported)
 from simvo.training.checkpoints import LoadedModel, load_models  # noqa: F401  (re-exported: simvo.jobs.evaluate.load_models)
@@ -152,7 +158,7 @@ def _finite(x) -> float | None:
 
 
 def trajectory_metrics(T_gt, T_est, *, rate_hz: float, lengths_m=KITTI_LENGTHS_M, step_frames: int | None = None,
-                       align: str = "se3", rpe_delta_frames: int = 1) -> dict:
+                       align: str = "se3", rpe_delta_frames: int = 1, min_step_m: float = MIN_STEP_M) -> dict:
     """Every figure of one estimate against its ground truth, JSON-ready (NaN -> None).
 
     Args:
@@ -164,10 +170,13 @@ def trajectory_metrics(T_gt, T_est, *, rate_hz: float, lengths_m=KITTI_LENGTHS_M
             estimate that cannot be aligned (collinear positions) is scored unaligned, and
             ``ate_align`` says so.
         rpe_delta_frames: RPE frame step.
+        min_step_m: per-pair errors: ground-truth steps at or below this get no direction figure.
 
     Returns:
         {t_rel_percent, r_rel_deg_per_100m, num_segments, step_frames, per_length {"100": {...} | None},
-        ate_trans_m, ate_rot_deg, ate_align, ate_scale, rpe {delta_frames, num_pairs, trans_rmse_m, rot_rmse_deg}}
+        ate_trans_m, ate_rot_deg, ate_align, ate_scale, rpe {delta_frames, num_pairs, trans_rmse_m, rot_rmse_deg},
+        pairs (:meth:`simvo.metrics.pair_errors.PairErrors.summary`: per-pair translation-direction and
+        rotation errors, median and mean, deg)}
     """
     step = step_frames or default_step_frames(rate_hz)
     drift = kitti_drift(T_gt, T_est, lengths_m=lengths_m, step_frames=step, rate_hz=rate_hz)
@@ -199,6 +208,7 @@ def trajectory_metrics(T_gt, T_est, *, rate_hz: float, lengths_m=KITTI_LENGTHS_M
         "ate_align": align_used,
         "ate_scale": float(abs_err.transform.scale),
         "rpe": rpe_doc,
+        "pairs": pair_errors(T_gt, T_est, min_step_m=min_step_m).summary(),
     }
 
 
@@ -447,6 +457,7 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
     figures: dict[str, dict[str, str]] = {}
     traj_slugs: set[str] = set()
     evaluated: list[EvalSequence] = []
+    pairs_by_estimator: dict[str, list[PairErrors]] = {}
     if check.note:
         log(check.note)
     with os_errors(f"--out {out}"), atomic_dir(out) as tmp:
@@ -473,6 +484,7 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
                 m = trajectory_metrics(seq.gt.as_matrices(), traj.as_matrices(), rate_hz=seq.rate_hz,
                                        lengths_m=lengths, step_frames=opts.step_frames, align=opts.align,
                                        rpe_delta_frames=opts.rpe_delta_frames)
+                pairs_by_estimator.setdefault(name, []).append(pair_errors(seq.gt.as_matrices(), traj.as_matrices()))
                 m["extra"] = extra
                 estimators[name]["trajectories"][seq.name] = m
             figures[seq.name], files = write_trajectory_outputs(
@@ -489,6 +501,7 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
             raise TrajectoryError(f"{data}: no trajectory with at least 2 frames to evaluate")
         for name, est in estimators.items():
             est["mean"], est["per_length"], est["pooled"] = summarize_estimator(est["trajectories"], lengths)
+            est["pairs"] = pool_pair_errors(pairs_by_estimator.get(name, [])).summary()
         longest_m = max(t["path_length_m"] for t in doc["trajectories"])
         if longest_m <= min(lengths):
             msg = (f"no trajectory is longer than the shortest drift segment ({min(lengths):g} m; the longest has "

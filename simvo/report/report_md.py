@@ -25,6 +25,11 @@ def _lengths_note(lengths_m) -> str:
     return f"{text} m (**custom lengths**, not the KITTI devkit's 100..800 m: figures are not comparable to KITTI tables)"
 
 
+def _pair_step(doc: dict) -> str:
+    steps = {e.get("pairs", {}).get("min_step_m") for e in doc["estimators"].values()} - {None}
+    return ", ".join(f"{x:g} m" for x in sorted(steps)) or "a threshold"
+
+
 def _settings_section(doc: dict) -> list[str]:
     s = doc["settings"]
     step = (f"every {s['step_frames']} frames" if s.get("step_frames")
@@ -44,6 +49,11 @@ def _settings_section(doc: dict) -> list[str]:
         f"{s['rpe_delta_frames']} frame(s), RMSE",
         "- Table 1 pools the segments of all trajectories per length (devkit style); Table 2 and the summary "
         "average per-trajectory figures (plain mean over trajectories)",
+        "- per-pair errors (summary and Table 2): angle between the estimated and true translation directions of "
+        "each consecutive frame pair whose true step exceeds "
+        f"{_pair_step(doc)} (pairs whose estimate has no translation are left out and counted), and the angle of "
+        "each pair's rotation error; the summary pools every pair of every trajectory (median / mean), Table 2 "
+        "gives each trajectory's median. Scale-free: they judge what a front end reads, whatever its scale",
         f"- device: {s.get('device', 'cpu')}",
     ]
     return lines
