@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 NAME = "bench"
-HELP = "run a benchmark (render, train, evaluate, stream, env) and update BENCHMARKS.md"
+HELP = "run a benchmark (render, train, evaluate, stream, env, flow) and update BENCHMARKS.md"
 
 #: what -> (module under simvo.bench, function, section title)
 BENCHES = {
@@ -12,6 +12,7 @@ BENCHES = {
     "evaluate": ("evaluate", "bench_evaluate", "Evaluation: time per 1,000 frames"),
     "stream": ("stream", "bench_stream", "Streaming: frames per second, recompute-every-window vs cached engine"),
     "env": ("env", "bench_env", "Closed loop: env steps per second and real-time factor"),
+    "flow": ("flow", "bench_flow", "Optical flow: FlowNetS pretrained on exact flow vs DIS, Farneback, zero flow (EPE per bin)"),
 }
 
 
@@ -19,6 +20,9 @@ def add_arguments(p) -> None:
     p.add_argument("what", choices=sorted(BENCHES), help="which benchmark")
     p.add_argument("--out", default="BENCHMARKS.md", help="the markdown file to update")
     p.add_argument("--quick", action="store_true", help="fewer frames/iterations (a smoke run; figures are noisier)")
+    p.add_argument("--data", default=None, help="flow: held-out colour + depth data (default data/ci_v2/test)")
+    p.add_argument("--checkpoint", default=None,
+                   help="flow: FlowNetS file (default runs/flow64/flownets_bn.pth.tar)")
 
 
 def run(args) -> int:
@@ -33,7 +37,11 @@ def run(args) -> int:
     except ModuleNotFoundError as exc:
         raise ConfigError(f"benchmark '{args.what}' is not available in this build ({exc.name})") from None
     fn = getattr(mod, fn_name)
-    rows = fn(quick=args.quick) if "quick" in fn.__code__.co_varnames else fn()
+    extra = {k: getattr(args, k) for k in ("data", "checkpoint") if getattr(args, k, None) is not None}
+    if extra and not set(extra) <= set(fn.__code__.co_varnames):
+        raise ConfigError(f"--{'/--'.join(extra)} apply to `simvo bench flow` only")
+    kwargs = {k: v for k, v in extra.items() if k in fn.__code__.co_varnames}
+    rows = fn(quick=args.quick, **kwargs) if "quick" in fn.__code__.co_varnames else fn(**kwargs)
     notes = getattr(mod, "__doc__", "") or ""
     preamble = getattr(mod, "preamble", None)  # lines under the machine line, e.g. CPU flags
     body = (preamble() + "\n" if preamble is not None else "") + markdown_table(rows)

@@ -5,24 +5,31 @@ from __future__ import annotations
 from simvo.commands.argtypes import deprecated_alias, nonnegative_int, positive_float, positive_int, probability
 
 NAME = "train"
-HELP = "train SelfAttentionVO or DeepVO (paper procedure: eq. 3 loss, Adagrad, early stopping)"
+HELP = "train SelfAttentionVO or DeepVO (paper procedure: eq. 3 loss, Adagrad, early stopping), or pretrain FlowNetS on exact flow"
 DESCRIPTION = (
     "Train a VO network on segments of 5-7 frames. --data is a folder of Mid-Air climate folders "
     "(as `simvo generate` writes under ./data) or KITTI odometry sequences. Without --val, every 5th "
     "trajectory by name is held out for validation (one trajectory: its last 20% of frames). Writes "
     "RUNDIR/last.pt, best.pt, log.csv and loss_curve.png every epoch. Runs unchanged under torchrun "
-    "(DistributedDataParallel, gloo on CPU, NCCL on GPU)."
+    "(DistributedDataParallel, gloo on CPU, NCCL on GPU). "
+    "--task flow instead pretrains FlowNetS (the encoder plus FlowNet's refinement decoder, multi-scale EPE loss) "
+    "on frame pairs of colour + depth data whose exact optical flow comes from the depth and the ground-truth "
+    "poses; it writes RUNDIR/flownets_bn.pth.tar (FlowNetPytorch's layout), which --init takes."
 )
 
 
 def add_arguments(parser) -> None:
+    parser.add_argument("--task", choices=("vo", "flow"), default="vo",
+                        help="vo: train the VO network; flow: pretrain FlowNetS on simvo's exact optical flow "
+                             "(needs depth; the preset gives the input size and widths; Adam; the VO-only options "
+                             "--model, --init, --freeze-encoder, --optimizer, --patience are refused or unused)")
     parser.add_argument("--data", nargs="+", default=["data"], metavar="ROOT",
                         help="training data root(s); several are pooled (e.g. a recipe's train split and closed-loop "
                              "recordings from `simvo fly --record`)")
     parser.add_argument("--val", default=None, help="validation data root; unset: split off --data")
     parser.add_argument("--model", choices=("selfattention", "deepvo"), default="selfattention")
     parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")
-    parser.add_argument("--epochs", type=positive_int, default=100, help="maximum epochs")
+    parser.add_argument("--epochs", type=positive_int, default=None, help="maximum epochs (default 100; flow: 20)")
     parser.add_argument("--out", default="runs/train", help="run folder (checkpoints, log, plots)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     parser.add_argument("--init", default=None,
@@ -30,8 +37,11 @@ def add_arguments(parser) -> None:
                              "a DeepVO-pytorch or SelfAttentionVO state dict")
     parser.add_argument("--freeze-encoder", action="store_true", help="do not train the FlowNetS encoder")
     parser.add_argument("--seed", type=nonnegative_int, default=0)
-    parser.add_argument("--batch-size", type=positive_int, default=15, help="segments per (global) batch")
-    parser.add_argument("--lr", type=positive_float, default=0.0005, help="learning rate")
+    parser.add_argument("--batch-size", type=positive_int, default=None,
+                        help="segments per (global) batch (default 15; flow: pairs per batch, default 16)")
+    parser.add_argument("--lr", type=positive_float, default=None, help="learning rate (default 0.0005; flow: 0.001)")
+    parser.add_argument("--pairs-per-epoch", type=positive_int, default=None, metavar="N",
+                        help="flow: train on N randomly drawn pairs per epoch (default: every pair)")
     parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
                         help="adagrad: the paper's; adam: a deviation for experiments")
     parser.add_argument("--patience", type=positive_int, default=15, help="early stopping: epochs without improvement")
@@ -67,12 +77,39 @@ def _motion_options(args) -> dict:
             "max_stride": base.max_stride if args.max_stride is None else args.max_stride}
 
 
+def _run_flow(args) -> int:
+    from simvo.errors import ConfigError
+    from simvo.training.flow_trainer import FlowTrainConfig, train_flow
+
+    vo_only = [flag for flag, given in (("--init", args.init is not None), ("--freeze-encoder", args.freeze_encoder),
+                                        ("--model deepvo", args.model != "selfattention")) if given]
+    if vo_only:
+        raise ConfigError(f"--task flow trains FlowNetS from scratch; {', '.join(vo_only)} only apply to --task vo")
+    reverse = 0.5 if args.reverse_prob is None else args.reverse_prob
+    static = 0.05 if args.static_prob is None else args.static_prob
+    cfg = FlowTrainConfig(data=args.data, val=args.val, preset=args.preset, epochs=args.epochs or 20, out=args.out,
+                          resume=args.resume, seed=args.seed, batch_size=args.batch_size or 16, lr=args.lr or 0.001,
+                          augment=not args.no_augment, max_stride=args.max_stride or 3, reverse_probability=reverse,
+                          static_probability=static, max_pairs_per_epoch=args.pairs_per_epoch,
+                          workers=args.loader_workers, cache_dir=args.cache_dir, progress=not args.quiet)
+    result = train_flow(cfg)
+    print(f"{result.epochs_completed} epochs: best validation EPE {result.best_val_epe:.4f} px (epoch {result.best_epoch})"
+          f" -> {result.run_dir / 'flownets_bn.pth.tar'}")
+    return 0
+
+
 def run(args) -> int:
     from simvo.training.trainer import TrainConfig, train
 
-    cfg = TrainConfig(data=args.data, val=args.val, model=args.model, preset=args.preset, epochs=args.epochs,
+    if args.task == "flow":
+        return _run_flow(args)
+    if args.pairs_per_epoch is not None:
+        from simvo.errors import ConfigError
+
+        raise ConfigError("--pairs-per-epoch applies to --task flow only")
+    cfg = TrainConfig(data=args.data, val=args.val, model=args.model, preset=args.preset, epochs=args.epochs or 100,
                       out=args.out, resume=args.resume, init=args.init, freeze_encoder=args.freeze_encoder,
-                      seed=args.seed, batch_size=args.batch_size, lr=args.lr, optimizer=args.optimizer,
+                      seed=args.seed, batch_size=args.batch_size or 15, lr=args.lr or 0.0005, optimizer=args.optimizer,
                       patience=args.patience,
                       workers=args.loader_workers, cache_dir=args.cache_dir, augment=not args.no_augment,
                       device=args.device, progress=not args.quiet, **_motion_options(args))

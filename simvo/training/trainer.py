@@ -230,7 +230,10 @@ def _checkpoint_normalization(path: Path) -> Normalization | None:
     try:
         doc = read_checkpoint(path)
     except FormatError:  # public weights: load_pretrained has read them already
-        return None
+        from simvo.models.weights import read_checkpoint as read_any
+
+        doc = read_any(path)  # a FlowNetPytorch-layout file: simvo's flow pretraining stores its normalisation
+        return Normalization.from_dict(doc["normalization"]) if isinstance(doc.get("normalization"), dict) else None
     return Normalization.from_dict(doc["normalization"])
 
 
