@@ -275,10 +275,10 @@ def test_train_flow_cli_errors_are_one_line(tmp_path, capsys):
     assert cli_main(["train", "--task", "flow", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "r2")]) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not found" in err[0]
-    assert cli_main(["train", "--task", "flow", "--data", str(colour_only), "--init", "x.pth", "--out",
+    assert cli_main(["train", "--task", "flow", "--data", str(colour_only), "--freeze-encoder", "--out",
                      str(tmp_path / "r3")]) != 0
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--init" in err[0] and "--task vo" in err[0]
+    assert len(err) == 1 and "--freeze-encoder" in err[0] and "--task vo" in err[0]
 
 
 @pytest.mark.slow
@@ -297,6 +297,12 @@ def test_train_flow_cli_runs_resumes_and_exports(tmp_path, tiny_preset, one_torc
     doc = torch.load(out / "last.pt", weights_only=True)
     assert doc["epoch"] == 2 and [h["epoch"] for h in doc["history"]] == [1, 2]
     assert all(np.isfinite(h["val_epe_px"]) for h in doc["history"])
+    # a second run at 128 px starts from the first run's weights
+    small = tmp_path / "tiny128.yaml"
+    small.write_text(tiny_preset.read_text().replace("64", "128"))
+    assert cli_main(["train", "--task", "flow", "--data", str(data), "--preset", str(small), "--out", str(tmp_path / "r128"),
+                     "--loader-workers", "0", "--quiet", "--batch-size", "4", "--epochs", "1",
+                     "--init", str(out / "flownets_bn.pth.tar")]) == 0
     from simvo.models import build_model, load_preset
 
     vo = build_model("selfattention", load_preset(tiny_preset))

@@ -22,7 +22,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--task", choices=("vo", "flow"), default="vo",
                         help="vo: train the VO network; flow: pretrain FlowNetS on simvo's exact optical flow "
                              "(needs depth; the preset gives the input size and widths; Adam; the VO-only options "
-                             "--model, --init, --freeze-encoder, --optimizer, --patience are refused or unused)")
+                             "--model, --freeze-encoder, --optimizer, --patience are refused or unused; --init takes a FlowNetS "
+                             "file, e.g. one trained at another input size)")
     parser.add_argument("--data", nargs="+", default=["data"], metavar="ROOT",
                         help="training data root(s); several are pooled (e.g. a recipe's train split and closed-loop "
                              "recordings from `simvo fly --record`)")
@@ -81,17 +82,18 @@ def _run_flow(args) -> int:
     from simvo.errors import ConfigError
     from simvo.training.flow_trainer import FlowTrainConfig, train_flow
 
-    vo_only = [flag for flag, given in (("--init", args.init is not None), ("--freeze-encoder", args.freeze_encoder),
+    vo_only = [flag for flag, given in (("--freeze-encoder", args.freeze_encoder),
                                         ("--model deepvo", args.model != "selfattention")) if given]
     if vo_only:
-        raise ConfigError(f"--task flow trains FlowNetS from scratch; {', '.join(vo_only)} only apply to --task vo")
+        raise ConfigError(f"--task flow trains the whole FlowNetS; {', '.join(vo_only)} only apply to --task vo")
     reverse = 0.5 if args.reverse_prob is None else args.reverse_prob
     static = 0.05 if args.static_prob is None else args.static_prob
     cfg = FlowTrainConfig(data=args.data, val=args.val, preset=args.preset, epochs=args.epochs or 20, out=args.out,
                           resume=args.resume, seed=args.seed, batch_size=args.batch_size or 16, lr=args.lr or 0.001,
                           augment=not args.no_augment, max_stride=args.max_stride or 3, reverse_probability=reverse,
                           static_probability=static, max_pairs_per_epoch=args.pairs_per_epoch,
-                          workers=args.loader_workers, cache_dir=args.cache_dir, progress=not args.quiet)
+                          workers=args.loader_workers, cache_dir=args.cache_dir, progress=not args.quiet,
+                          init=args.init)
     result = train_flow(cfg)
     print(f"{result.epochs_completed} epochs: best validation EPE {result.best_val_epe:.4f} px (epoch {result.best_epoch})"
           f" -> {result.run_dir / 'flownets_bn.pth.tar'}")

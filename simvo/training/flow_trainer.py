@@ -58,6 +58,8 @@ class FlowTrainConfig:
         div_flow: outputs are flow / div_flow (FlowNetPytorch: 20; sub-pixel flows here: 1).
         val_pair_stride: every N-th consecutive pair of the validation trajectories is scored.
         max_pairs_per_epoch: an epoch is this many training pairs drawn from all (None: every pair).
+        init: start from the weights of a FlowNetPytorch-layout FlowNetS file (ours, e.g. trained at
+            another input size, or a real ``flownets_bn``); the widths must match the preset's.
     """
 
     data: tuple[Path, ...] = (Path("data"),)
@@ -77,6 +79,7 @@ class FlowTrainConfig:
     flip_probability: float = 0.5
     val_pair_stride: int = 4
     max_pairs_per_epoch: int | None = None
+    init: Path | None = None
     workers: int = 0
     cache_dir: Path | None = None
     progress: bool = True
@@ -86,7 +89,7 @@ class FlowTrainConfig:
         if not roots:
             raise ConfigError("--data needs at least one training data root")
         self.data = tuple(Path(r) for r in roots)
-        for key in ("out", "val", "cache_dir"):
+        for key in ("out", "val", "cache_dir", "init"):
             v = getattr(self, key)
             if v is not None:
                 setattr(self, key, Path(v))
@@ -269,6 +272,15 @@ def train_flow(cfg: FlowTrainConfig) -> FlowTrainResult:
 
     torch.manual_seed(cfg.seed)
     model = FlowNetS(preset.channel_multiplier, div_flow=cfg.div_flow)
+    if cfg.init is not None and ckpt is None:
+        init_model, _ = load_flownets(cfg.init, div_flow=cfg.div_flow)
+        if init_model.channel_multiplier != model.channel_multiplier:
+            raise ConfigError(f"--init {cfg.init}: FlowNetS x{init_model.channel_multiplier:g}, but the preset's widths "
+                              f"are x{model.channel_multiplier:g}")
+        model.load_state_dict(init_model.state_dict())
+        # the outputs are flow / div_flow: the run keeps the file's scale (a real flownets_bn: 20)
+        model.div_flow = cfg.div_flow = init_model.div_flow
+        print(f"--init: FlowNetS weights from {cfg.init} (div_flow {model.div_flow:g})", flush=True)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(0.9, 0.999))
     history: list[dict] = []
     start, best_epe, best_epoch = 0, math.inf, 0
