@@ -15,18 +15,23 @@ from simvo.errors import ConfigError
 from simvo.jobs.flow_eval import evaluate_flow_methods, flow_rows
 
 DEFAULT_DATA = Path("data/ci_v2/test")
-DEFAULT_CHECKPOINT = Path("runs/flow64/flownets_bn.pth.tar")
+DEFAULT_CHECKPOINTS = (Path("runs/flow64/flownets_bn.pth.tar"), Path("runs/flow128/flownets_bn.pth.tar"))
 _last_doc: dict = {}
 
 
 def bench_flow(quick: bool = False, data=None, checkpoint=None) -> list[dict]:
-    """Rows of the flow comparison (module docstring)."""
+    """Rows of the flow comparison (module docstring). ``checkpoint``: one FlowNetS file or a list (default: those
+    of :data:`DEFAULT_CHECKPOINTS` that exist)."""
     data = Path(data) if data is not None else DEFAULT_DATA
-    checkpoint = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
-    if not checkpoint.is_file():
-        raise ConfigError(f"no FlowNetS checkpoint at {checkpoint} (train one with `simvo train --task flow`, "
-                          "or give --checkpoint)")
-    doc = evaluate_flow_methods(data, checkpoint, sizes_px=(64, 128), pair_stride=2,
+    if checkpoint is None:
+        paths = [p for p in DEFAULT_CHECKPOINTS if p.is_file()]
+    else:
+        paths = [Path(p) for p in ([checkpoint] if isinstance(checkpoint, (str, Path)) else checkpoint)]
+    missing = [str(p) for p in paths if not p.is_file()]
+    if not paths or missing:
+        raise ConfigError(f"no FlowNetS checkpoint at {', '.join(missing) or ', '.join(map(str, DEFAULT_CHECKPOINTS))} "
+                          "(train one with `simvo train --task flow`, or give --checkpoint)")
+    doc = evaluate_flow_methods(data, paths, sizes_px=(64, 128), pair_stride=2,
                                 max_pairs=200 if quick else None, progress=lambda s: print(s, flush=True))
     _last_doc.clear()
     _last_doc.update(doc)
@@ -40,7 +45,7 @@ def preamble() -> str:
 def summarize(rows: list[dict]) -> str:
     """Which method has the lowest EPE at each size, and FlowNetS's EPE against the best DIS preset's."""
     lines = [f"Held-out pairs: {_last_doc.get('num_pairs', '?')} per size from `{_last_doc.get('root', '?')}`, "
-             f"FlowNetS from `{_last_doc.get('checkpoint', '?')}`."]
+             f"FlowNetS from {', '.join(f'`{c}`' for c in _last_doc.get('checkpoint', []))}."]
     for size in sorted({r["input px"] for r in rows}):
         at = [r for r in rows if r["input px"] == size]
         best = min(at, key=lambda r: r["EPE all"])

@@ -21,8 +21,8 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default="BENCHMARKS.md", help="the markdown file to update")
     p.add_argument("--quick", action="store_true", help="fewer frames/iterations (a smoke run; figures are noisier)")
     p.add_argument("--data", default=None, help="flow: held-out colour + depth data (default data/ci_v2/test)")
-    p.add_argument("--checkpoint", default=None,
-                   help="flow: FlowNetS file (default runs/flow64/flownets_bn.pth.tar)")
+    p.add_argument("--checkpoint", action="append", default=None,
+                   help="flow: a FlowNetS file, repeatable (default runs/flow64/ and runs/flow128/flownets_bn.pth.tar)")
 
 
 def run(args) -> int:

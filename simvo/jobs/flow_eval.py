@@ -98,29 +98,33 @@ def evaluate_flow_methods(root, checkpoint=None, sizes_px: Sequence[int] = (64, 
 
     Args:
         root: Mid-Air folders with colour + depth (e.g. a recipe's ``test`` split).
-        checkpoint: a FlowNetPytorch-layout FlowNetS file (ours or real), or None for the classical methods only.
+        checkpoint: a FlowNetPytorch-layout FlowNetS file (ours or real), a list of them (e.g. one trained
+            at each size), or None for the classical methods only.
         sizes_px: square input sizes.
         pair_stride: every N-th consecutive pair.
         max_pairs: at most this many pairs (evenly spread), None for all.
 
     Returns:
-        ``{"root", "checkpoint", "num_pairs", "pair_stride", "sizes": {"64": {"methods": {label:
+        ``{"root", "checkpoint": [paths], "num_pairs", "pair_stride", "bins", "sizes": {"64": {"methods": {label:
         {"bins": {bin: {"epe_px", "pixels"}}, "ms_per_pair"}}}}}``.
     """
     if pair_stride < 1 or not sizes_px or any(int(s) < 8 for s in sizes_px):
         raise ConfigError(f"pair stride >= 1 and sizes >= 8 px needed, got {pair_stride}, {list(sizes_px)}")
     seqs = discover_flow_sequences(root)
-    model, norm, trained_px = None, None, None
-    if checkpoint is not None:
+    paths = [] if checkpoint is None else [checkpoint] if isinstance(checkpoint, (str, Path)) else list(checkpoint)
+    nets = []  # (label, model, normalisation, trained size or None)
+    if paths:
         from simvo.training.flow_trainer import load_flownets
 
-        model, doc = load_flownets(checkpoint)
-        norm = (Normalization.from_dict(doc["normalization"]) if isinstance(doc.get("normalization"), dict)
-                else Normalization((0.411, 0.432, 0.45), (1.0, 1.0, 1.0)))  # FlowNetPytorch's input transform
-        preset = (doc.get("simvo_flow") or {}).get("preset") or {}
-        trained_px = preset.get("image_width_px")
+        for path in paths:
+            model, doc = load_flownets(path)
+            norm = (Normalization.from_dict(doc["normalization"]) if isinstance(doc.get("normalization"), dict)
+                    else Normalization((0.411, 0.432, 0.45), (1.0, 1.0, 1.0)))  # FlowNetPytorch's input transform
+            trained_px = ((doc.get("simvo_flow") or {}).get("preset") or {}).get("image_width_px")
+            label = f"FlowNetS (ours, trained at {trained_px} px)" if trained_px else f"FlowNetS ({Path(path).name})"
+            nets.append((label, model, norm, None if trained_px is None else int(trained_px)))
     torch.set_num_threads(1)
-    out = {"root": str(root), "checkpoint": None if checkpoint is None else str(checkpoint), "pair_stride": pair_stride,
+    out = {"root": str(root), "checkpoint": [str(p) for p in paths], "pair_stride": pair_stride,
            "bins": EpeAccumulator(edges).names, "sizes": {}}
     with tempfile.TemporaryDirectory(prefix="simvo-flow-eval-") as tmp:
         for size in sizes_px:
@@ -133,10 +137,10 @@ def evaluate_flow_methods(root, checkpoint=None, sizes_px: Sequence[int] = (64, 
             if max_pairs is not None and len(idx) > max_pairs:
                 idx = np.unique(np.linspace(0, len(ds) - 1, int(max_pairs)).round().astype(int))
             methods = classical_methods()
-            if model is not None:
-                methods["FlowNetS (ours)" if trained_px is not None else "FlowNetS"] = flownets_method(model, norm)
-                if trained_px is not None and int(trained_px) != size:
-                    methods[f"FlowNetS (ours) at {trained_px} px, flow resized"] = flownets_method(model, norm, int(trained_px))
+            for label, model, norm, trained_px in nets:
+                methods[label] = flownets_method(model, norm)
+                if trained_px is not None and trained_px != size:
+                    methods[f"{label}, run at {trained_px} px, flow resized"] = flownets_method(model, norm, trained_px)
             accs = {k: EpeAccumulator(edges) for k in methods}
             times = {k: 0.0 for k in methods}
             for n, i in enumerate(idx):
