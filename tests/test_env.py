@@ -369,14 +369,54 @@ def test_time_limit_truncates_at_the_missions_own_limit():
 
 def test_async_vector_env_with_the_default_fork_start_method():
     """AsyncVectorEnv forks after building a throwaway env in the parent; the GL context is made on
-    first use in each worker, so the workers no longer block in Mesa (they hung forever before)."""
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("simvo/VONav-v0", nav_source="groundtruth", **FAST)] * 2)
-    try:
-        obs, info = envs.reset(seed=[0, 1])
-        obs, r, term, trunc, info = envs.step(np.zeros((2, 4), dtype=np.float32))
-        assert obs["position"].shape == (2, 3) and np.all(np.isfinite(r))
-    finally:
-        envs.close(terminate=True)
+    first use in each worker, so the workers no longer block in Mesa (they hung forever before).
+    Run in a fresh interpreter: this test process has drawn with GL already (other tests), and a
+    fork of it cannot make a context (the next test)."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import gymnasium as gym, numpy as np, simvo.envs\n"
+        "envs = gym.vector.AsyncVectorEnv([lambda: gym.make('simvo/VONav-v0', nav_source='groundtruth', "
+        "resolution_px=32)] * 2)\n"
+        "try:\n"
+        "    obs, info = envs.reset(seed=[0, 1])\n"
+        "    obs, r, term, trunc, info = envs.step(np.zeros((2, 4), dtype=np.float32))\n"
+        "    assert obs['position'].shape == (2, 3) and np.all(np.isfinite(r))\n"
+        "    print('stepped', flush=True)\n"
+        "finally:\n"
+        "    envs.close(terminate=True)\n")
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+    assert res.returncode == 0 and "stepped" in res.stdout, res.stderr[-2000:]
+
+
+def test_a_renderer_in_a_fork_of_a_process_that_drew_is_refused_not_hung():
+    import multiprocessing as mp
+
+    env = make(nav_source="groundtruth")
+    env.reset(seed=0)  # this process has drawn with GL
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+
+    def child():
+        try:
+            fresh = make(nav_source="groundtruth")
+            fresh.reset(seed=1)  # would block forever in Mesa
+            q.put("no error")
+        except ConfigError as exc:
+            q.put(str(exc))
+
+    p = ctx.Process(target=child)
+    p.start()
+    p.join(60)
+    if p.is_alive():
+        p.kill()
+    assert p.exitcode == 0
+    msg = q.get(timeout=5)
+    assert "forked from one that had drawn with OpenGL" in msg and "'spawn'" in msg
+    env.close()
 
 
 def test_an_env_used_before_a_fork_says_so_in_the_child():

@@ -28,6 +28,10 @@ DRONE_GEOM_GROUPS = (2, 3)
 HIDDEN_GEOM_GROUPS = (*DRONE_GEOM_GROUPS, 4)
 #: Default on-screen error of the levels of detail the renderer may draw, pixels (FrustumCuller).
 DEFAULT_LOD_TOLERANCE_PX = 0.5
+#: The process that made this process's first GL context (None: none yet). A process forked from
+#: it inherits Mesa's renderer threads in a broken state: a new context there blocks forever in
+#: the driver (seen with EGL on llvmpipe), so :class:`OffscreenRenderer` refuses instead.
+_GL_PID: int | None = None
 
 
 def _shadow_lights(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
@@ -269,8 +273,17 @@ class OffscreenRenderer:
             )
         self.model = model
         self.width, self.height = int(width), int(height)
+        global _GL_PID
+        import os
+
+        if _GL_PID is not None and _GL_PID != os.getpid():
+            raise ConfigError(
+                f"this process was forked from one that had drawn with OpenGL already (pid {_GL_PID}); a new GL "
+                "context here would hang in the driver: start rendering workers with the 'spawn' or 'forkserver' "
+                "method (e.g. gymnasium.vector.AsyncVectorEnv(..., context='spawn')), or fork before any rendering")
         self._gl = mujoco.GLContext(self.width, self.height)
         self._gl.make_current()
+        _GL_PID = os.getpid()
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
