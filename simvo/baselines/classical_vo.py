@@ -135,7 +135,7 @@ class ClassicalVOConfig:
     max_keyframe_frames: int = 25
     min_keyframe_tracks: int = 30
     rot_sigma_scale: float = 1.0
-    dir_sigma_scale: float = 1.0
+    dir_sigma_scale: float = 8.0
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -15,6 +15,8 @@ from simvo.rates import MIDAIR_GT_RATE_HZ
 from simvo.sensors.imu import ACCEL_RANGE_MPS2, GYRO_RANGE_RAD_S, OnboardImu
 
 NAV_SOURCES = ("vo", "vo_tilt", "vio", "noisy", "groundtruth")
+#: Seconds of IMU readings at rest before take-off that level the attitude estimate (:meth:`VONavEnv._ground_alignment`).
+GROUND_ALIGNMENT_S = 1.0
 
 #: The checkpoint ``nav_source="vo"`` uses when none is given (shipped with simvo).
 DEFAULT_CHECKPOINT = ("ci", "selfattention_small.pt")
@@ -286,6 +288,18 @@ class VONavEnv(gym.Env):
         s = self.sim.state
         return camera_pose_from_body(geo.se3_from_quat_pos(s.quat_wxyz, s.position_xyz))
 
+    def _ground_alignment(self) -> tuple[np.ndarray, np.ndarray]:
+        """The mean accelerometer and gyroscope readings over :data:`GROUND_ALIGNMENT_S` at rest
+        before take-off (not logged: before t = 0), as flight stacks level and calibrate on the
+        ground: a single reading tilts the attitude estimate by its noise over g (Mid-Air's
+        accelerometer noise reaches 0.3 m/s^2 per 250 Hz sample: 1.7 degrees, a 0.3 m/s^2 error
+        in every later acceleration); the mean of 250 does not."""
+        s = self.sim.state
+        n = max(1, int(round(GROUND_ALIGNMENT_S * self.control_rate_hz)))
+        readings = [self.imu.sample(s.rotation, np.zeros(3), np.zeros(3), self.sim.drone.gravity_mps2)
+                    for _ in range(n)]
+        return np.mean([r[0] for r in readings], axis=0), np.mean([r[1] for r in readings], axis=0)
+
     def _sample_imu(self):
         """One IMU reading of the true motion (a sensor: the only way the truth enters the stack)."""
         s = self.sim.state
@@ -347,14 +361,15 @@ class VONavEnv(gym.Env):
         self._distance_flown = 0.0
         self._prev_true_pos = self.sim.state.position_xyz.copy()
         self.imu = OnboardImu(self.control_rate_hz, self.np_random)
-        f0, _ = self._sample_imu()
+        f_rest, w_rest = self._ground_alignment()
+        self._sample_imu()  # the first logged reading (t = 0)
         self._depth_log: list[np.ndarray] = []
         self._frame = self._render()
         from simvo.flight.stack import FlightStack
 
         self.stack = FlightStack(self.sim.drone, self.control_rate_hz, self._make_source(), privileged=self.privileged)
         # the nominal start: the jitter is unknown to the drone
-        self.stack.reset(m.start_xyz, m.start_yaw_rad, f0, self._source_inputs(), self.np_random)
+        self.stack.reset(m.start_xyz, m.start_yaw_rad, f_rest, self._source_inputs(), self.np_random, w_rest)
         self._grades = {"nees": [], "t_1m": None, "t_3m": None, "within_1m": 0.0, "within_3m": 0.0}
         self._plan_xyz = np.vstack([m.start_xyz[None], m.waypoints_xyz])
         self._prev_dist = self._true_distance()

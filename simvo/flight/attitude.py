@@ -75,12 +75,15 @@ class MahonyAhrs:
         self.gyro_bias_rad_s = np.zeros(3)
         self.rate_body_rad_s = np.zeros(3)
 
-    def reset(self, yaw_rad: float, specific_force_body: np.ndarray | None = None) -> None:
-        """Start level-or-as-measured at a known heading: roll and pitch from one accelerometer
-        reading at rest (level when none is given), yaw as given (the launch heading)."""
+    def reset(self, yaw_rad: float, specific_force_body: np.ndarray | None = None,
+              gyro_at_rest_rad_s: np.ndarray | None = None) -> None:
+        """Start level-or-as-measured at a known heading: roll and pitch from the accelerometer at
+        rest (level when none is given; give the mean of a ground alignment, one noisy reading
+        tilts the estimate by its noise over g), yaw as given (the launch heading); the gyroscope's
+        mean at rest, when given, is its initial bias."""
         roll, pitch = (0.0, 0.0) if specific_force_body is None else tilt_from_specific_force(specific_force_body)
         self.R_world_body = geo.rot_z(yaw_rad) @ geo.rot_y(pitch) @ geo.rot_x(roll)
-        self.gyro_bias_rad_s = np.zeros(3)
+        self.gyro_bias_rad_s = np.zeros(3) if gyro_at_rest_rad_s is None else np.asarray(gyro_at_rest_rad_s, float).copy()
         self.rate_body_rad_s = np.zeros(3)
 
     def update(self, gyro_body_rad_s: np.ndarray, specific_force_body_mps2: np.ndarray, dt_s: float,

@@ -15,8 +15,10 @@ frames, instead of a composed absolute position:
 * :meth:`InertialFilter.update_displacement`: ``p - c`` measured (a metric VO's translation between
   frames, rotated into the world by the *estimated* attitude), with the source's covariance;
 * :meth:`InertialFilter.update_direction`: only the direction of ``p - c`` (a monocular front end's
-  up-to-scale translation): the two components of ``p - c`` normal to the measured unit vector are
-  zero, with noise ``|p - c| sigma_rad``; the speed comes from the IMU (its scale);
+  up-to-scale translation), as a bearing: the angle between the measured and the estimated
+  direction, ``sigma_rad`` per normal axis (extended Kalman: the Jacobian of ``(p - c) / |p - c|``);
+  the distance, so the speed, comes from the IMU (its scale) and from the bearings' change as the
+  path curves;
 * :meth:`InertialFilter.update_position` / :meth:`update_velocity`: absolute measurements.
 
 Every update is **gated**: the normalised innovation squared ``y^T S^-1 y`` must be below the
@@ -69,19 +71,20 @@ class FilterNoise:
         initial_position_m, initial_velocity_mps, initial_bias_mps2: prior std at reset.
         gate_sigma: innovation gate, in standard deviations of a 1-dof Gaussian (the chi-square
             quantile of the same tail probability is used for more dof).
-        min_direction_sigma_m: floor of a direction update's noise (m), where ``|p - c|`` is tiny.
-        history_s: how far back a delayed measurement may be fused.
+        min_direction_sigma_m: a direction is fused only over a displacement ``|p - c|`` of at least this (m).
+        history_s: how far back a delayed measurement may be fused (and a clone taken: at least a
+            monocular front end's longest keyframe span, 1 s at 25 frames of 25 Hz).
         consistency_window_s: the window of the innovation-sequence test (below).
     """
 
     accel_noise_density_mps2_sqrt_s: float = 0.5 / np.sqrt(250.0)
-    sigma_bias_walk_mps2_sqrt_s: float = 0.05
+    sigma_bias_walk_mps2_sqrt_s: float = 0.02
     initial_position_m: float = 0.5
     initial_velocity_mps: float = 0.1
-    initial_bias_mps2: float = 0.2
+    initial_bias_mps2: float = 0.05
     gate_sigma: float = 5.0
-    min_direction_sigma_m: float = 0.002
-    history_s: float = 0.5
+    min_direction_sigma_m: float = 0.02
+    history_s: float = 1.5
     consistency_window_s: float = 1.0
 
     def gate(self, dof: int) -> float:
@@ -249,20 +252,33 @@ class InertialFilter:
         return self._at(t_meas_s, lambda: self._gated(H, z - (self.x[P] - self.x[C]), _cov3(cov_m2), "displacement"))
 
     def update_direction(self, direction_world, sigma_rad: float, *, t_meas_s: float | None = None) -> UpdateResult:
-        """The unit direction (3,) of ``p - c`` (world axes), 1-sigma ``sigma_rad`` per normal axis."""
+        """The unit direction (3,) of ``p - c`` (world axes), 1-sigma ``sigma_rad`` per normal axis.
+
+        A bearing (extended Kalman) update: the residual is the angle between the measured
+        direction and the estimated ``u = (p - c) / |p - c|``, in the measured direction's tangent
+        plane, with the Jacobian ``basis (I - u u^T) / |p - c|``. It has no component along ``u``:
+        a direction says nothing about the distance, so it cannot shrink or stretch the IMU's
+        displacement (a linear ``basis (p - c) = 0`` form with a metric noise does: a direction a
+        few degrees off, against a displacement far less certain along the flight than across it,
+        pulls the along-track velocity down, measured: 1.8 m/s estimated at a true 9 m/s after 3 s).
+        Displacements under ``min_direction_sigma_m`` are not fused (no baseline: returns not accepted,
+        without counting as a rejection).
+        """
         d = np.asarray(direction_world, float)
         d = d / max(np.linalg.norm(d), 1e-12)
         basis = _normal_basis(d)  # (2, 3)
 
         def update():
             disp = self.x[P] - self.x[C]
-            along = float(d @ disp)
+            dist = float(np.linalg.norm(disp))
+            if dist < self.noise.min_direction_sigma_m:
+                return UpdateResult(False, float("nan"), 2, "direction-baseline")
+            u = disp / dist
+            J = basis @ (np.eye(3) - np.outer(u, u)) / dist  # d(basis u)/d(p - c)
             H = np.zeros((2, N_STATE))
-            H[:, P], H[:, C] = basis, -basis
-            # the constraint is linear; its noise scales with the distance travelled along d
-            sigma = max(abs(along) * float(sigma_rad), self.noise.min_direction_sigma_m)
-            res = self._gated(H, -basis @ disp, np.eye(2) * sigma ** 2, "direction")
-            return res
+            H[:, P], H[:, C] = J, -J
+            sigma = max(float(sigma_rad), 1e-6)
+            return self._gated(H, -basis @ u, np.eye(2) * sigma ** 2, "direction")
 
         return self._at(t_meas_s, update)
 
@@ -277,6 +293,11 @@ class InertialFilter:
         self._at(t_meas_s, do)
 
     # ------------------------------------------------------------------ read-out
+    @property
+    def history_start_s(self) -> float:
+        """The oldest time a delayed update or clone can be applied at."""
+        return float(self._history[0][0]) if self._history else self.t_s
+
     @property
     def position_xyz(self) -> np.ndarray:
         return self.x[P].copy()

@@ -121,11 +121,14 @@ class FlightStack:
         self.max_silence_s = float(getattr(source, "max_silence_s", 2.0))
 
     # ------------------------------------------------------------------ lifecycle
-    def reset(self, position_xyz, yaw_rad: float, specific_force_body, inputs: SourceInputs, rng) -> None:
+    def reset(self, position_xyz, yaw_rad: float, specific_force_body, inputs: SourceInputs, rng,
+              gyro_at_rest_rad_s=None) -> None:
         """Take-off at the nominal pose (a displaced true start stays unknown), tilt from the
-        accelerometer at rest; the source starts on the first frame."""
+        accelerometer at rest (``specific_force_body``: the mean of a ground alignment) and the
+        gyroscope's bias from its mean at rest (``gyro_at_rest_rad_s``, optional); the source
+        starts on the first frame."""
         self.t_s = float(inputs.t_s)
-        self.ahrs.reset(yaw_rad, specific_force_body)
+        self.ahrs.reset(yaw_rad, specific_force_body, gyro_at_rest_rad_s)
         self.filter.reset(position_xyz, t_s=self.t_s)
         self.controller.reset()
         self.shaper.reset()
@@ -190,8 +193,13 @@ class FlightStack:
         if m.R_ref_cur is not None and m.rot_sigma_rad is not None:
             self._fuse_heading(m, R_ref, R_cur)
         if m.kind in ("motion", "direction") and m.translation_ref is not None:
+            if m.t_ref_s > self._clone_t + 1e-6 and m.t_ref_s >= self.filter.history_start_s - 1e-9:
+                # it starts at a frame the filter did not clone at (a keyframe renewed without a
+                # direction, a dropped frame); nothing was fused after that frame: clone there
+                self.filter.clone(t_meas_s=m.t_ref_s)
+                self._clone_t = m.t_ref_s
             if abs(m.t_ref_s - self._clone_t) > 1e-6 or m.t_s - m.t_ref_s < self.settings.min_motion_dt_s:
-                self.log.skipped += 1  # its start is not the filter's clone (a dropped or reordered frame)
+                self.log.skipped += 1  # its start is older than the filter's clone (reordered, or beyond the history)
             else:
                 R_world_cam_ref = R_ref @ R_FLU_CAM
                 t_world = R_world_cam_ref @ np.asarray(m.translation_ref, float)
