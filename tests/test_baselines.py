@@ -299,3 +299,34 @@ def test_front_end_api_errors_and_one_implementation(rng):
     res = run_classical_vo(frames, K)  # the offline baseline is the same front end
     assert [s.status for s in res.steps] == [s.status for s in steps]
     np.testing.assert_allclose(np.stack([s.R_prev_cur for s in res.steps]), np.stack([s.R_prev_cur for s in steps]))
+
+
+#: The issue's targets for the classical front end at 128 px on the low missions (median per-pair
+#: translation-direction and rotation errors, t_rel over 10 m with oracle scale); low_straight
+#: measured 3.41 deg, 0.070 deg, 2.27 % (module docstring of simvo/baselines/classical_vo.py).
+DIR_MEDIAN_BOUND = 4.0
+ROT_MEDIAN_BOUND = 0.1
+T_REL_BOUND = 5.0
+
+
+@pytest.mark.slow
+def test_classical_front_end_on_a_recorded_low_flight(tmp_path):
+    """low_straight flown on ground truth at 128 px and recorded (0.3-0.8 px of translational flow per pair),
+    then `simvo evaluate --baselines classical`: the per-pair errors and drift the module docstring reports
+    for this flight must meet the issue's targets."""
+    import json
+
+    from simvo.cli import main
+
+    rec, out = tmp_path / "rec", tmp_path / "eval"
+    assert main(["fly", "low_straight", "--nav", "groundtruth", "--resolution", "128", "--seed", "0",
+                 "--record", str(rec), "--out", str(tmp_path / "fly"), "--quiet"]) == 0
+    assert main(["evaluate", "--data", str(rec), "--out", str(out), "--baselines", "classical", "--lengths", "10",
+                 "--no-plots", "--motion-clips", "0"]) == 0
+    est = json.loads((out / "metrics.json").read_text())["estimators"]["classical VO (oracle scale)"]
+    pairs, traj = est["pairs"], next(iter(est["trajectories"].values()))
+    assert pairs["num_direction_pairs"] > 180 and pairs["num_pairs_without_direction"] == 0
+    assert pairs["dir_err_median_deg"] < DIR_MEDIAN_BOUND
+    assert pairs["rot_err_median_deg"] < ROT_MEDIAN_BOUND
+    assert est["mean"]["t_rel_percent"] < T_REL_BOUND
+    assert traj["extra"]["steps"]["essential"] > 180  # the old rotation-only test kept 36 of 206

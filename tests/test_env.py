@@ -142,34 +142,44 @@ def test_leaving_the_geofence_terminates_with_penalty():
 
 
 #: The GPS-free CI mission flown on VO with model/ci/selfattention_small.pt (seed 0, 128 px camera)
-#: through the onboard stack (IMU + Mahony attitude + Kalman filter on the VO pose), measured on the
-#: 2-core Intel Xeon dev machine on 2026-12-15 with `simvo fly --checkpoint model/ci/selfattention_small.pt`:
-#: the checkpoint replays its training prior (forward flight at ~3.5 m/s while the drone hovers), the
-#: velocity loop closes on that estimate and flies the drone backwards and down out of the scene:
-#: it hits the ground after 3.8 s, 21.6 m from the goal, the estimate 25.9 m off after 30.3 m flown
-#: (85% of the distance); seed 1 leaves the geofence (20.7 m, 85%). DeepVO (model/ci/deepvo_small.pt)
-#: fails alike (19.3-21.6 m, 79-93%). Bounds: the measured figures + ~15%; the test must assert
-#: success once a VO that reads motion lands (the next issue).
-VO_MISSION_FINAL_ERROR_BOUND_M = 24.8
-VO_MISSION_DRIFT_BOUND = 0.98
+#: through the flight stack, measured on the 2-core AMD EPYC dev machine on 2026-12-23 with
+#: `simvo fly ci_small_hop --nav vo --resolution 128`: the checkpoint replays its training prior
+#: (forward motion while the IMU reads a drone that barely moves); before the gate and the sequence
+#: test the velocity loop chased it out of the scene within 2-4 s (24.8 m from a goal 13.96 m away).
+#: Now the stack declares a nav fault after 2.0 s (innovations inconsistent with the IMU), holds, and
+#: the drone has flown 2.8 m. The test asserts that failure explicitly: caught, early, and contained.
+VO_FAULT_BEFORE_S = 5.0
+VO_MAX_FLOWN_M = 5.0
 
 
 @pytest.mark.slow
-def test_gps_free_mission_on_vo_ends_within_the_measured_radius():
-    """The CI mission on the small CI checkpoint ends within the radius measured for it (above),
-    and the closed loop depends on the estimate: the VO flight is not the ground-truth flight."""
+def test_the_learned_vo_that_reads_no_motion_is_caught_by_the_gate_and_held():
+    """The shipped CI VO does not read motion (issue notes, model/ci/README.md): the flight stack must
+    catch it (nav fault) before it flies the drone away, not fly on it to the geofence."""
     from simvo.jobs.regression import CHECKPOINTS
 
     report = fly_mission("ci_small_hop", nav_source="vo", checkpoint=str(CHECKPOINTS["SelfAttentionVO"]),
                          resolution_px=128, seed=0)
-    assert report.reason in {"goal", "missed", "crash", "geofence", "time limit"}
-    assert np.all(np.isfinite(report.est_xyz)) and report.final_nav_error_m > 0.01  # the estimate is VO
     np.testing.assert_allclose(report.est_xyz[0], report.true_xyz[0], atol=1e-9)  # known take-off pose
-    assert report.final_true_error_m <= VO_MISSION_FINAL_ERROR_BOUND_M
-    assert report.nav_error_per_distance <= VO_MISSION_DRIFT_BOUND
-    reference = fly_mission("ci_small_hop", nav_source="groundtruth", resolution_px=32, seed=0)
+    assert report.reason == "nav fault" and report.nav_fault and "IMU" in report.nav_fault
+    assert report.time_s < VO_FAULT_BEFORE_S
+    assert report.distance_flown_m < VO_MAX_FLOWN_M
+
+
+#: low_straight (goal radius 1.5 m) flown on the classical visual-inertial source at 128 px,
+#: seed 0: measured on the 2-core AMD EPYC on 2026-12-23 (`simvo fly low_straight --nav vio
+#: --resolution 128`).
+@pytest.mark.slow
+def test_the_visual_inertial_reference_reaches_a_low_missions_goal_on_vision_alone():
+    """No ground truth in the stack: the classical front end's rotations and directions, the IMU's
+    scale. The flight must end at the goal (true error under the goal radius)."""
+    report = fly_mission("low_straight", nav_source="vio", resolution_px=128, seed=0)
+    assert report.reason == "goal" and report.success
+    assert report.final_true_error_m < 1.5
+    assert report.final_nav_error_m > 0.0  # the estimate is the stack's, not the truth
+    reference = fly_mission("low_straight", nav_source="groundtruth", resolution_px=32, seed=0)
     n = min(len(report.true_xyz), len(reference.true_xyz))
-    assert np.max(np.linalg.norm(report.true_xyz[:n] - reference.true_xyz[:n], axis=1)) > 5.0
+    assert np.max(np.linalg.norm(report.true_xyz[:n] - reference.true_xyz[:n], axis=1)) > 0.05
 
 
 class _ExactEngine:

@@ -31,8 +31,21 @@ Per pushed frame ``i`` (grey, downscaled so its longer side is at most ``max_sid
    tracks: status ``"lost"``, the previous frame-to-frame rotation again with a large sigma,
    and a new keyframe without a direction.
 
-Measured (``scripts/measure_frontend.py``, low missions recorded with ground-truth nav, 25 Hz,
-per-pair errors of :mod:`simvo.metrics.pair_errors`): see the table at the end of this docstring.
+Measured (low missions flown on ground truth at 128 px / 25 Hz and recorded, seed 0, then
+``simvo evaluate --baselines classical --lengths 10``; per-pair errors of
+:mod:`simvo.metrics.pair_errors`; 2-core AMD EPYC, 2026-12-23):
+
+    mission          direction  rotation   t_rel 10 m  pairs with an essential-matrix direction
+    low_straight     3.41 deg   0.070 deg   2.27 %     223 of 225
+    low_left_turn    3.87 deg   0.069 deg   5.21 %     236 of 240
+    low_start_west   6.53 deg   0.120 deg  10.52 %     209 of 213
+
+(Before: LK + RANSAC at 1 px and a rotation-only test that discarded the translation in 170 of
+207 pairs: t_rel 34.6 % on low_straight.) ``dir_sigma_scale`` (8) is measured in closed loop
+(``--nav vio``, low_straight and low_left_turn): the angle between the reported and the true
+direction over the reported sigma had a median of 3.3-3.5 and a 90th percentile of 8.4-8.9 with
+the refinement's covariance alone (scale 1); at 8 the 90th percentile is 1.4-2.1, the tails that a
+gated Gaussian filter must not read as inconsistency.
 
 Monocular scale is unobservable. :func:`run_classical_vo` spreads each measured keyframe direction
 over the frame pairs of its span (the direction held in the keyframe's axes, rotated into each
@@ -47,8 +60,6 @@ metric using the ground truth:
 * ``"sim3"``: unit steps, then one global scale (the Sim(3) Umeyama scale of the whole
   trajectory against the ground truth), as evo's ``--correct_scale``; varying speed then
   shows up as error.
-
-MEASUREMENTS
 """
 
 from __future__ import annotations
@@ -110,7 +121,7 @@ class ClassicalVOConfig:
             replaced by the current frame (no direction reported; hovering).
         min_keyframe_tracks: fewer tracks surviving since the keyframe -> new keyframe.
         rot_sigma_scale, dir_sigma_scale: calibration factors on the least-squares covariances
-            (measured on held-out recordings, module docstring).
+            (measured, module docstring).
         seed: OpenCV's RNG seed (robust sampling), set at every reset for repeatable results.
     """
 
