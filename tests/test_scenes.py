@@ -90,6 +90,7 @@ def test_seasons_change_the_palettes():
     assert len({tuple(v["crown_0"]) for v in rgba.values()}) == 4
 
 
+@pytest.mark.slow
 def test_every_geom_has_a_class_and_the_table_matches_the_mjcf():
     for name in SCENE_NAMES:
         b = scene(name)

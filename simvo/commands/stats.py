@@ -93,9 +93,11 @@ def run(args) -> int:
 
         doc = dataset_flow_stats(args.data, input_widths_px=args.input_size, pair_stride=args.flow_every,
                                  depth_kind=args.depth_kind)
-        if not doc["trajectories"]:
-            raise ConfigError(format_flow_stats(doc).replace("optical flow: no depth", f"--flow: {args.data} has no depth")
-                              + ("" if args.flow_only else " (the RGB stats were written)"))
+        if not doc["trajectories"] and args.flow_only:  # nothing asked for can be given
+            raise ConfigError(format_flow_stats(doc).replace("optical flow: no depth", f"--flow-only: {args.data} has no depth"))
+        if not doc["trajectories"]:  # the RGB stats, the main product, were written: say why there is no flow
+            print(format_flow_stats(doc))
+            return 0
         print(format_flow_stats(doc))
         if args.json:
             with os_errors(f"--json {args.json}"):
