@@ -246,25 +246,11 @@ RUN_FILES = (LAST, BEST, EXPORT, "log.csv", "epe_curve.png", "simvo_stats.json")
 
 
 def _claim_outputs(cfg: FlowTrainConfig, resumable: bool) -> None:
-    """The output policy of ``simvo train`` (:func:`simvo.training.trainer._claim_outputs`) for a flow run."""
-    from simvo.io.output_policy import check_output, claim_folder
-    from simvo.training.trainer import CACHE_KIND, RUN_KIND, RUN_TREES
+    """The output policy of ``simvo train`` (:func:`simvo.training.trainer.claim_run_outputs`) for a flow run."""
+    from simvo.training.trainer import claim_run_outputs
 
-    preset = Path(cfg.preset) if str(cfg.preset).endswith((".yaml", ".yml")) else None
-    inputs = [*cfg.data, cfg.val, cfg.init, preset]
-    out = cfg.out
-    check = check_output(out, kind=RUN_KIND, folder=True, inputs=inputs, overwrite=cfg.overwrite or resumable)
-    if check.note and check.replaces and cfg.overwrite:
-        print(check.note, flush=True)
-    cache = cfg.cache_dir
-    elsewhere = cache is not None and not (cache.resolve() == out.resolve() / "cache")
-    if elsewhere:
-        check_output(cache, kind=CACHE_KIND, folder=True, inputs=inputs, overwrite=cfg.overwrite, what="--cache-dir")
-    with os_errors(f"--out {out}"):
-        claim_folder(out, RUN_KIND, files=RUN_FILES, trees=RUN_TREES)
-    if elsewhere:
-        with os_errors(f"--cache-dir {cache}"):
-            claim_folder(cache, CACHE_KIND, trees=(".",))
+    claim_run_outputs(cfg.out, cfg.cache_dir, [*cfg.data, cfg.val, cfg.init], preset=cfg.preset,
+                      overwrite=cfg.overwrite, resumable=resumable, files=RUN_FILES)
 
 
 def train_flow(cfg: FlowTrainConfig) -> FlowTrainResult:

@@ -319,26 +319,32 @@ def train(cfg: TrainConfig) -> TrainResult:
 
 
 def _claim_outputs(cfg: TrainConfig, resumable: bool) -> None:
-    """The output policy for the run folder and a --cache-dir elsewhere (before anything is written):
-    a new, empty or simvo run folder (a folder with a resumable ``last.pt`` counts as one: runs of
-    simvo versions before the marker), never an input; then mark it."""
+    """The output policy for the run folder and a --cache-dir elsewhere (:func:`claim_run_outputs`)."""
+    claim_run_outputs(cfg.out, cfg.cache_dir, [*cfg.data, cfg.val, cfg.init], preset=cfg.preset,
+                      overwrite=cfg.overwrite, resumable=resumable, files=RUN_FILES)
+
+
+def claim_run_outputs(out: Path, cache: Path | None, inputs, *, preset, overwrite: bool, resumable: bool,
+                      files=RUN_FILES) -> None:
+    """The output policy of a training run (VO or flow), before anything is written: a new, empty or
+    simvo run folder (a folder with a resumable ``last.pt`` counts as one: runs of simvo versions
+    before the marker), never an input (``inputs``, and ``preset`` when it is a YAML file); a
+    ``cache`` folder outside ``out`` alike; then mark them (``files``: what the run writes)."""
     from simvo.io.output_policy import check_output, claim_folder
 
-    preset = Path(cfg.preset) if str(cfg.preset).endswith((".yaml", ".yml")) else None
-    inputs = [*cfg.data, cfg.val, cfg.init, preset]
-    out = cfg.out
+    inputs = [*inputs, Path(preset) if str(preset).endswith((".yaml", ".yml")) else None]
     if not resumable:
-        check = check_output(out, kind=RUN_KIND, folder=True, inputs=inputs, overwrite=cfg.overwrite)
-        if check.note and check.replaces and cfg.overwrite:
+        check = check_output(out, kind=RUN_KIND, folder=True, inputs=inputs, overwrite=overwrite)
+        if check.note and check.replaces and overwrite:
             print(check.note, flush=True)
     else:
         check_output(out, kind=RUN_KIND, folder=True, inputs=inputs, overwrite=True)  # the inputs rule
-    cache = cfg.cache_dir
-    if cache is not None and not (cache.resolve() == out.resolve() / "cache"):
-        check_output(cache, kind=CACHE_KIND, folder=True, inputs=inputs, overwrite=cfg.overwrite, what="--cache-dir")
+    elsewhere = cache is not None and not (cache.resolve() == out.resolve() / "cache")
+    if elsewhere:
+        check_output(cache, kind=CACHE_KIND, folder=True, inputs=inputs, overwrite=overwrite, what="--cache-dir")
     with os_errors(f"--out {out}"):
-        claim_folder(out, RUN_KIND, files=RUN_FILES, trees=RUN_TREES)
-    if cache is not None and not (cache.resolve() == out.resolve() / "cache"):
+        claim_folder(out, RUN_KIND, files=files, trees=RUN_TREES)
+    if elsewhere:
         with os_errors(f"--cache-dir {cache}"):
             claim_folder(cache, CACHE_KIND, trees=(".",))
 
