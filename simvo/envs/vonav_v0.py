@@ -40,10 +40,10 @@ class VONavEnv(gym.Env):
     | loop / signal | rate | fed by (``vo``, ``vio``, ``noisy``) | ``groundtruth`` |
     |---|---|---|---|
     | IMU (accelerometer, gyroscope) | control | true specific force and body rates + Mid-Air noise model (:class:`~simvo.sensors.imu.OnboardImu`) | same |
-    | attitude estimate | control | Mahony filter on the IMU; heading: gyroscope, gently corrected by the source's relative rotations (gated) | true attitude |
+    | attitude estimate | control | Mahony filter on the IMU, levelled and gyro-bias-calibrated on 1 s of readings at rest before take-off; heading: gyroscope, gently corrected by the source's relative rotations (gated) | true attitude |
     | position, velocity, accel bias | control | Kalman filter (:mod:`simvo.flight.filter`): IMU prediction; each frame the source's *motion* (``vo``, ``noisy``: metric translation since the last frame) or *direction* (``vio``: up-to-scale translation since the keyframe, scale from the IMU), rotated by the estimated attitude, chi-square gated (5 sigma), fused at its frame's time | true state |
     | nav source | camera | ``vo``/``vo_tilt``: the learned VO on the camera frames, covariance calibrated on validation flights; ``vio``: the classical front end on the frames; ``noisy``: simulated odometry (truth + white noise + a time-driven bias walk); ``fault``: any of them with an injected fault (:mod:`simvo.flight.faults`) | - |
-    | fault detection | camera | rejected measurements for 1 s, or none accepted for the source's silence limit -> hold on the IMU, outcome ``nav fault`` | - |
+    | fault detection | camera | rejected measurements for 1 s, an innovation sequence inconsistent with its covariances over 1 s, or none accepted for the source's silence limit -> hold on the IMU, outcome ``nav fault`` | - |
     | velocity reference | control | the action, acceleration- and jerk-limited (:mod:`simvo.flight.reference`) | same |
     | position loop (P) | control | estimated position (velocity mode holds the current estimate) | true |
     | velocity loop (PI) | control | estimated velocity | true |
