@@ -24,6 +24,10 @@ def start(tmp_path_factory, tiny_preset):
     write_textured_plane_climate(val / "Kite_training" / "sunny", num_trajectories=1, num_frames=20, size_px=48, seed=8)
     first = train(TrainConfig(data=data, val=val, out=base / "first", preset=str(tiny_preset), epochs=1, batch_size=3,
                               workers=0, progress=False, cache_dir=base / "cache"))
+    # the user measures their checkpoint's per-pair noise once (the flight stack fuses with it)
+    from simvo.jobs.calibrate_nav import main as calibrate
+
+    assert calibrate(["--checkpoint", str(first.run_dir / "best.pt"), "--data", str(val)]) == 0
     return base, data, val, first.run_dir / "best.pt"
 
 
@@ -89,6 +93,6 @@ def test_bad_options_are_one_clear_error(start, tmp_path):
     theirs = tmp_path / "o" / "recordings" / "round_0"
     theirs.mkdir(parents=True)
     (theirs / "keep.txt").write_text("not simvo's")
-    with pytest.raises(ConfigError, match="suite.json does not"):
+    with pytest.raises(ConfigError, match="does not carry simvo.s dagger-run marker"):
         run_dagger(DaggerConfig(checkpoint=ckpt, data=(data,), val=val, out=tmp_path / "o", progress=False))
     assert (theirs / "keep.txt").read_text() == "not simvo's"

@@ -278,13 +278,19 @@ def test_blind_dead_reckoning_drifts_like_the_navigation_estimate():
     """Velocity commands are carried out on the *estimated* velocity and heading: a policy that
     ignores its observation ends as far from where it thinks it is as the nav estimate is from
     the truth (before the honest stack it ended 0.11 m off while the estimate was 19.7 m off)."""
-    p_blind, info = _dead_reckoning_flight("noisy", noisy_trans_frac=0.25, noisy_rot_rad=0.01)
+    # a source whose velocity bias walks in time (0.2 m/s per sqrt(s)): the IMU alone cannot reject it
+    p_blind, info = _dead_reckoning_flight("noisy", noisy_trans_frac=0.25, noisy_rot_rad=0.01, noisy_bias_walk_mps=0.2)
     blind_error = float(np.linalg.norm(p_blind - info["true_position"]))
     assert info["nav_error_m"] > 1.0  # the estimate drifted by metres
     assert blind_error > 0.5 * info["nav_error_m"]
-    # and on ground truth, dead reckoning is as good as the controller's tracking
+    # and on ground truth, dead reckoning is as good as the controller's tracking of the shaped
+    # reference: the commanded 2 m/s is reached at 1.5 m/s^2 (simvo.flight.reference), so the
+    # integral of the commands runs ahead by v^2 / (2 a) = 1.33 m from rest, plus 0.5 m of tracking
+    from simvo.flight.reference import ShaperLimits
+
+    lag_m = 2.0 ** 2 / (2 * ShaperLimits().accel_max_mps2)
     p_blind, info = _dead_reckoning_flight("groundtruth")
-    assert np.linalg.norm(p_blind - info["true_position"]) < 1.0
+    assert np.linalg.norm(p_blind - info["true_position"]) < lag_m + 0.5
 
 
 def test_observation_depends_on_the_estimate_only():
@@ -495,7 +501,7 @@ def test_readme_gym_lines_work_in_a_fresh_process():
     import subprocess
     import sys
 
-    check = ("\nassert env.spec.max_episode_steps == 500 and env.metadata['render_fps'] == 25\n"
+    check = ("\nassert env.spec.max_episode_steps is None and env.metadata['render_fps'] == 25\n"
              "print('ok', sorted(obs), info['est_position'].shape, info['outcome'])\nenv.close()\n")
     out = subprocess.run([sys.executable, "-c", _readme_gym_block() + check], capture_output=True, text=True,
                          timeout=300)
@@ -514,10 +520,10 @@ def test_onboard_estimate_tracks_the_truth_through_a_hover_mission():
     while True:
         a = waypoint_policy(obs, cruise_speed_mps=2.5, max_speed_mps=5, max_climb_mps=2, max_yaw_rate_rad_s=1)
         obs, _, term, trunc, info = env.step(a)
-        up_est = env.onboard.ahrs.R_world_body.T @ np.array([0, 0, 1.0])
+        up_est = env.stack.ahrs.R_world_body.T @ np.array([0, 0, 1.0])
         up_true = env.sim.state.rotation.T @ np.array([0, 0, 1.0])
         tilt_deg.append(np.degrees(np.arccos(np.clip(up_est @ up_true, -1, 1))))
-        vel_err.append(np.linalg.norm(env.onboard.filter.velocity_xyz - env.sim.state.velocity_xyz))
+        vel_err.append(np.linalg.norm(env.stack.filter.velocity_xyz - env.sim.state.velocity_xyz))
         if term or trunc:
             break
     env.close()
