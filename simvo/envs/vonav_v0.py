@@ -151,7 +151,6 @@ class VONavEnv(gym.Env):
     ):
         from simvo.sim.flight_spec import check_rates, load_mission
         from simvo.sim.physics import DroneSim
-        from simvo.sim.render import OffscreenRenderer
         from simvo.sim.scene import build_scene
 
         self.mission = load_mission(mission)
@@ -185,7 +184,6 @@ class VONavEnv(gym.Env):
         # unusable in the child (Mesa's llvmpipe blocks), and AsyncVectorEnv builds an env in the
         # parent first
         self.renderer = None
-        self._renderer_pid = None
         self.resolution_px = int(resolution_px)
         self.physics_rate_hz, self.control_rate_hz, self.camera_rate_hz = physics_rate_hz, control_rate_hz, camera_rate_hz
         self.frame_skip = physics_rate_hz // camera_rate_hz
@@ -261,17 +259,11 @@ class VONavEnv(gym.Env):
         return self.fault.wrap(src) if self.fault is not None else src
 
     def _ensure_renderer(self):
-        import os
-
+        """The onboard camera's renderer, made on first use (so a fork before it is safe)."""
         from simvo.sim.render import OffscreenRenderer
 
-        if self.renderer is not None and self._renderer_pid != os.getpid():
-            raise ConfigError("this env's GL context was made in another process (the env was used before a fork): "
-                              "make the env in the worker process, e.g. gymnasium's AsyncVectorEnv with env "
-                              "factories, or context='spawn'")
         if self.renderer is None:
             self.renderer = OffscreenRenderer(self.bundle.model, self.resolution_px, self.resolution_px)
-            self._renderer_pid = os.getpid()
         return self.renderer
 
     def _render(self) -> np.ndarray:
@@ -294,11 +286,10 @@ class VONavEnv(gym.Env):
         ground: a single reading tilts the attitude estimate by its noise over g (Mid-Air's
         accelerometer noise reaches 0.3 m/s^2 per 250 Hz sample: 1.7 degrees, a 0.3 m/s^2 error
         in every later acceleration); the mean of 250 does not."""
-        s = self.sim.state
         n = max(1, int(round(GROUND_ALIGNMENT_S * self.control_rate_hz)))
-        readings = [self.imu.sample(s.rotation, np.zeros(3), np.zeros(3), self.sim.drone.gravity_mps2)
-                    for _ in range(n)]
-        return np.mean([r[0] for r in readings], axis=0), np.mean([r[1] for r in readings], axis=0)
+        f_rest = self.sim.state.rotation.T @ np.array([0.0, 0.0, self.sim.drone.gravity_mps2])
+        acc, gyr, _, _ = self.imu.read_many(np.tile(f_rest, (n, 1)), np.zeros((n, 3)))
+        return acc.mean(axis=0), gyr.mean(axis=0)
 
     def _sample_imu(self):
         """One IMU reading of the true motion (a sensor: the only way the truth enters the stack)."""

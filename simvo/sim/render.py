@@ -283,7 +283,7 @@ class OffscreenRenderer:
                 "method (e.g. gymnasium.vector.AsyncVectorEnv(..., context='spawn')), or fork before any rendering")
         self._gl = mujoco.GLContext(self.width, self.height)
         self._gl.make_current()
-        _GL_PID = os.getpid()
+        _GL_PID = self._pid = os.getpid()
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
@@ -341,6 +341,12 @@ class OffscreenRenderer:
     def render(self, data: mujoco.MjData, camera: str | int, *, color: bool = True, depth: bool = True,
                segmentation: bool = False) -> RenderedView:
         """Render one camera for the current ``data`` (call ``mj_forward`` or ``mj_kinematics`` first)."""
+        import os
+
+        if self._pid != os.getpid():
+            raise ConfigError("this renderer's GL context was made in another process (it was used before a fork): "
+                              "make it in the worker process, e.g. gymnasium's AsyncVectorEnv with env factories, or "
+                              "context='spawn'")
         self._gl.make_current()
         out = RenderedView()
         if color or depth:
