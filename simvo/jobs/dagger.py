@@ -161,9 +161,9 @@ def _fly_round(cfg: DaggerConfig, k: int, model: Path) -> dict:
             raise ConfigError(f"{partial} exists and simvo did not make it (no temp marker); refusing to delete it - "
                               "move it away or use another --out")
         shutil.rmtree(partial)
+    _ensure_nav_noise(cfg, model)
     partial.mkdir(parents=True)
     write_temp_marker(partial, f"round_{k}")
-    _ensure_nav_noise(cfg, model)
     rows, reports = fly_suite(cfg.missions, seeds=cfg.seeds, start_jitter_m=cfg.start_jitter_m, nav_source="vo",
                               checkpoint=str(model), show_progress=cfg.progress, resolution_px=cfg.resolution_px,
                               record_dir=str(partial))
@@ -297,13 +297,14 @@ def _ensure_nav_noise(cfg, model) -> None:
     """The flight stack fuses a learned VO with the per-pair noise measured for that checkpoint
     (:mod:`simvo.flight.calibration`). A round's fine-tuned checkpoint (inside ``--out``) is measured
     here on ``--val``; the user's own checkpoint must carry its measurement already (simvo writes
-    nothing beside an input: the flight stack then says how to measure it)."""
-    from simvo.flight.calibration import noise_path, write_motion_noise
+    nothing beside an input): refused in one line, before its round is flown, when it does not."""
+    from simvo.flight.calibration import load_motion_noise, noise_path, write_motion_noise
     from simvo.io.output_policy import is_within, resolved
     from simvo.jobs.calibrate_nav import calibrate_nav
 
     model = Path(model)
     if noise_path(model).is_file() or not is_within(resolved(model), resolved(cfg.out)):
+        load_motion_noise(model)  # the ConfigError that says how to measure it, where it is missing
         return
     noise, pairs = calibrate_nav(model, cfg.val, show_progress=cfg.progress)
     write_motion_noise(model, noise, measured_on=str(cfg.val), pairs=pairs)
