@@ -25,7 +25,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from simvo import geometry as geo
 
 if TYPE_CHECKING:  # the controller needs the drone's parameters and a setpoint, not the simulator
     from simvo.sim.drone import DroneModel, DroneState

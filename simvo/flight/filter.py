@@ -71,7 +71,7 @@ class FilterNoise:
         initial_position_m, initial_velocity_mps, initial_bias_mps2: prior std at reset.
         gate_sigma: innovation gate, in standard deviations of a 1-dof Gaussian (the chi-square
             quantile of the same tail probability is used for more dof).
-        min_direction_sigma_m: a direction is fused only over a displacement ``|p - c|`` of at least this (m).
+        min_direction_baseline_m: a direction is fused only over a displacement ``|p - c|`` of at least this (m).
         history_s: how far back a delayed measurement may be fused (and a clone taken: at least a
             monocular front end's longest keyframe span, 1 s at 25 frames of 25 Hz).
         consistency_window_s: the window of the innovation-sequence test (below).
@@ -83,7 +83,7 @@ class FilterNoise:
     initial_velocity_mps: float = 0.1
     initial_bias_mps2: float = 0.05
     gate_sigma: float = 5.0
-    min_direction_sigma_m: float = 0.02
+    min_direction_baseline_m: float = 0.02
     history_s: float = 1.5
     consistency_window_s: float = 1.0
 
@@ -261,7 +261,7 @@ class InertialFilter:
         displacement (a linear ``basis (p - c) = 0`` form with a metric noise does: a direction a
         few degrees off, against a displacement far less certain along the flight than across it,
         pulls the along-track velocity down, measured: 1.8 m/s estimated at a true 9 m/s after 3 s).
-        Displacements under ``min_direction_sigma_m`` are not fused (no baseline: returns not accepted,
+        Displacements under ``min_direction_baseline_m`` are not fused (no baseline: returns not accepted,
         without counting as a rejection).
         """
         d = np.asarray(direction_world, float)
@@ -271,7 +271,7 @@ class InertialFilter:
         def update():
             disp = self.x[P] - self.x[C]
             dist = float(np.linalg.norm(disp))
-            if dist < self.noise.min_direction_sigma_m:
+            if dist < self.noise.min_direction_baseline_m:
                 return UpdateResult(False, float("nan"), 2, "direction-baseline")
             u = disp / dist
             J = basis @ (np.eye(3) - np.outer(u, u)) / dist  # d(basis u)/d(p - c)

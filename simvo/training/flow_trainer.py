@@ -35,8 +35,7 @@ from simvo.data import FrameCache, Normalization, compute_stats, load_stats
 from simvo.data.flow_pairs import EpochItems, FlowAugmentConfig, FlowPairDataset, FlowSequence, discover_flow_sequences
 from simvo.errors import ConfigError, FormatError
 from simvo.io.atomic import atomic_path, remove_stale_temps
-from simvo.io.output_policy import os_errors
-from simvo.training.trainer import TrainingDiverged, _check_finite_weights
+from simvo.training.trainer import TrainingDiverged, _check_finite_weights, data_roots
 from simvo.models import load_preset
 from simvo.models.flownet import CONV_NAMES, MULTISCALE_WEIGHTS, FlowNetS, multiscale_epe
 
@@ -88,10 +87,7 @@ class FlowTrainConfig:
     overwrite: bool = False
 
     def __post_init__(self) -> None:
-        roots = (self.data,) if isinstance(self.data, (str, Path)) else tuple(self.data)
-        if not roots:
-            raise ConfigError("--data needs at least one training data root")
-        self.data = tuple(Path(r) for r in roots)
+        self.data = data_roots(self.data)
         for key in ("out", "val", "cache_dir", "init"):
             v = getattr(self, key)
             if v is not None:

@@ -57,6 +57,21 @@ RUN_FILES = (LAST, BEST, "log.csv", "loss_curve.png", "simvo_stats.json")
 RUN_TREES = ("cache",)
 
 
+def data_roots(data) -> tuple[Path, ...]:
+    """``simvo train --data``: one root or several, as a tuple of Paths; none, or one listed twice
+    (its trajectories would be counted twice), is a ConfigError."""
+    roots = tuple(Path(r) for r in ((data,) if isinstance(data, (str, Path)) else data))
+    if not roots:
+        raise ConfigError("--data needs at least one training data root")
+    seen: dict[Path, Path] = {}
+    for r in roots:
+        key = r.resolve()
+        if key in seen:
+            raise ConfigError(f"--data lists {seen[key]} twice (as {r}); give each training root once")
+        seen[key] = r
+    return roots
+
+
 class TrainingDiverged(ConfigError):
     """The loss became non-finite: training stopped; the last good checkpoint is kept."""
 
@@ -99,16 +114,7 @@ class TrainConfig:
     overwrite: bool = False
 
     def __post_init__(self) -> None:
-        roots = (self.data,) if isinstance(self.data, (str, Path)) else tuple(self.data)
-        if not roots:
-            raise ConfigError("--data needs at least one training data root")
-        self.data = tuple(Path(r) for r in roots)
-        seen: dict[Path, Path] = {}
-        for r in self.data:
-            key = r.resolve()
-            if key in seen:
-                raise ConfigError(f"--data lists {seen[key]} twice (as {r}); give each training root once")
-            seen[key] = r
+        self.data = data_roots(self.data)
         for key in ("out", "val", "init", "cache_dir"):
             v = getattr(self, key)
             if v is not None:
