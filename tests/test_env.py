@@ -147,7 +147,7 @@ def test_leaving_the_geofence_terminates_with_penalty():
 #: (forward motion while the IMU reads a drone that barely moves); before the gate and the sequence
 #: test the velocity loop chased it out of the scene within 2-4 s (24.8 m from a goal 13.96 m away).
 #: Now the stack declares a nav fault after 2.0 s (innovations inconsistent with the IMU), holds, and
-#: the drone has flown 2.8 m. The test asserts that failure explicitly: caught, early, and contained.
+#: the drone has flown 2.7 m. The test asserts that failure explicitly: caught, early, and contained.
 VO_FAULT_BEFORE_S = 5.0
 VO_MAX_FLOWN_M = 5.0
 
@@ -168,9 +168,9 @@ def test_the_learned_vo_that_reads_no_motion_is_caught_by_the_gate_and_held():
 
 #: low_straight (goal radius 1.5 m) flown on the classical visual-inertial source at 128 px from the
 #: suite's jittered start (seed 0, 0.5 m): measured on the 2-core AMD EPYC on 2026-12-23 (`simvo fly
-#: low_straight --nav vio --resolution 128 --jitter 0.5`): goal after 8.8 s, 0.66 m from it, the
-#: estimate 1.21 m off after 20.2 m flown. (From the nominal start, seed 0, the stack declares a nav
-#: fault after 1.2 s: the first directions over 0.1-0.2 m baselines are 4 sigma off: issue notes.)
+#: low_straight --nav vio --resolution 128 --jitter 0.5`): goal after 9.1 s, 0.72 m from it, the
+#: estimate 0.80 m off after 19.6 m flown. (From the nominal start, seed 0, it misses: 2.15 m from
+#: the goal, the estimate 2.69 m off; see the issue notes for what still limits the VIO.)
 @pytest.mark.slow
 def test_the_visual_inertial_reference_reaches_a_low_missions_goal_on_vision_alone():
     """No ground truth in the stack: the classical front end's rotations and directions, the IMU's
@@ -410,18 +410,17 @@ def test_async_vector_env_with_the_default_fork_start_method():
     assert res.returncode == 0 and "stepped" in res.stdout, res.stderr[-2000:]
 
 
-def test_a_renderer_in_a_fork_of_a_process_that_drew_is_refused_not_hung():
+def _error_in_a_fork(work) -> str:
+    """Run ``work()`` in a forked child; returns the ConfigError message it raised ("no error" if none).
+    A child that hangs (Mesa) is killed and fails the test."""
     import multiprocessing as mp
 
-    env = make(nav_source="groundtruth")
-    env.reset(seed=0)  # this process has drawn with GL
     ctx = mp.get_context("fork")
     q = ctx.Queue()
 
     def child():
         try:
-            fresh = make(nav_source="groundtruth")
-            fresh.reset(seed=1)  # would block forever in Mesa
+            work()
             q.put("no error")
         except ConfigError as exc:
             q.put(str(exc))
@@ -432,30 +431,22 @@ def test_a_renderer_in_a_fork_of_a_process_that_drew_is_refused_not_hung():
     if p.is_alive():
         p.kill()
     assert p.exitcode == 0
-    msg = q.get(timeout=5)
+    return q.get(timeout=5)
+
+
+def test_a_renderer_in_a_fork_of_a_process_that_drew_is_refused_not_hung():
+    env = make(nav_source="groundtruth")
+    env.reset(seed=0)  # this process has drawn with GL
+    # a fresh env's first reset would block forever in Mesa
+    msg = _error_in_a_fork(lambda: make(nav_source="groundtruth").reset(seed=1))
     assert "forked from one that had drawn with OpenGL" in msg and "'spawn'" in msg
     env.close()
 
 
 def test_an_env_used_before_a_fork_says_so_in_the_child():
-    import multiprocessing as mp
-
     env = make(nav_source="groundtruth")
     env.reset(seed=0)  # the GL context now exists in this process
-    ctx = mp.get_context("fork")
-    q = ctx.Queue()
-
-    def child():
-        try:
-            env.reset(seed=1)
-            q.put("no error")
-        except ConfigError as exc:
-            q.put(str(exc))
-
-    p = ctx.Process(target=child)
-    p.start()
-    p.join(60)
-    assert p.exitcode == 0 and "made in another process" in q.get(timeout=5)
+    assert "made in another process" in _error_in_a_fork(lambda: env.reset(seed=1))
     env.close()
 
 

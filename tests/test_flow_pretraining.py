@@ -18,6 +18,7 @@ from simvo.metrics.flow_epe import EpeAccumulator, epe_by_bin
 from simvo.models.flownet import FlowNetEncoder, FlowNetS, multiscale_epe
 from simvo.models.weights import load_flownet_encoder
 from simvo.sensors.optical_flow import flow_from_z_depth, pixel_rays
+from test_optical_flow import write_level_record
 
 K64 = geo.intrinsics_from_fov(64, 64, 90.0)
 
@@ -29,12 +30,10 @@ def write_flight(climate_dir, number: int, num_frames: int = 6, step_m=(0.1, 0.0
     rng = np.random.default_rng(seed)
     name = midair.trajectory_name(number)
     g = midair.GT_ROWS_PER_FRAME * (num_frames - 1) + 1
-    dt = 1.0 / midair.GT_RATE_HZ
     # camera x right = NED east (+y), camera y down = NED down (+z), camera z forward = NED north (+x)
     cam = np.asarray(step_m, float)
     ned = np.array([cam[2], cam[0], cam[1]])
     pos = np.arange(g)[:, None] * ned / midair.GT_ROWS_PER_FRAME
-    quat = np.tile([1.0, 0.0, 0.0, 0.0], (g, 1))
     paths = {"color_left": [], **({"depth": []} if depth else {})}
     for j in range(num_frames):
         rel = midair.image_relpath("color_left", name, j)
@@ -45,14 +44,7 @@ def write_flight(climate_dir, number: int, num_frames: int = 6, step_m=(0.1, 0.0
             rel = midair.image_relpath("depth", name, j)
             write_depth_png(climate_dir / rel, (z * np.linalg.norm(pixel_rays(K64, 64, 64), axis=-1)).astype(np.float32))
             paths["depth"].append(rel)
-    vel = np.gradient(pos, dt, axis=0)
-    rec = midair.TrajectoryRecord(
-        position=pos, velocity=vel, acceleration=np.zeros_like(pos), attitude_wxyz=quat,
-        angular_velocity_world=np.zeros_like(pos),
-        imu=midair.ImuRecord(np.zeros_like(pos), np.zeros_like(pos), np.zeros((1, 3)), np.zeros((1, 3))),
-        gps=midair.GpsRecord(pos[:1], vel[:1], *(np.ones((1, 1)) for _ in range(4)), np.full((1, 1), 10, np.int32)),
-        camera_paths=paths)
-    midair.write_trajectory(climate_dir, name, rec, overwrite=True)
+    write_level_record(climate_dir, name, pos, paths)
 
 
 # ---- the network ------------------------------------------------------------------------------------

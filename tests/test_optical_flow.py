@@ -110,10 +110,8 @@ def write_sideways_climate(climate_dir, number: int, num_frames: int, step_m: fl
     range, Mid-Air's and simvo's depth definition)."""
     name = midair.trajectory_name(number)
     g = midair.GT_ROWS_PER_FRAME * (num_frames - 1) + 1
-    dt = 1.0 / midair.GT_RATE_HZ
     pos = np.zeros((g, 3))
     pos[:, 1] = np.arange(g) * step_m / midair.GT_ROWS_PER_FRAME
-    quat = np.tile([1.0, 0.0, 0.0, 0.0], (g, 1))
     paths = {"color_left": [], **({"depth": []} if depth else {})}
     for j in range(num_frames):
         rel = midair.image_relpath("color_left", name, j)
@@ -124,6 +122,14 @@ def write_sideways_climate(climate_dir, number: int, num_frames: int, step_m: fl
             z = np.full((64, 64), wall_m if depth_value is None else depth_value, np.float64)
             write_depth_png(climate_dir / rel, (z * np.linalg.norm(pixel_rays(K64, 64, 64), axis=-1)).astype(np.float32))
             paths["depth"].append(rel)
+    write_level_record(climate_dir, name, pos, paths)
+
+
+def write_level_record(climate_dir, name: str, pos, paths: dict) -> None:
+    """The HDF5 group of a level, north-facing trajectory at ``pos`` ((G, 3) NED, ground-truth rate)
+    whose images ``paths`` lists (zero IMU, a constant GPS fix)."""
+    dt = 1.0 / midair.GT_RATE_HZ
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (len(pos), 1))
     vel = np.gradient(pos, dt, axis=0)
     rec = midair.TrajectoryRecord(
         position=pos, velocity=vel, acceleration=np.zeros_like(pos), attitude_wxyz=quat,
