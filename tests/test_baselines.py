@@ -224,6 +224,27 @@ def test_two_view_fits_on_projected_points(rng):
     assert 0.0 < np.sqrt(np.trace(cov_d) / 2) < np.radians(1.0) and np.trace(cov_r) > 0
 
 
+def test_direction_with_known_rotation_resolves_what_the_images_alone_confuse(rng):
+    """With the rotation from another sensor held, the translation direction is a linear null vector: exact
+    to the noise with the true rotation, pointing forward (cheirality), with an honest sigma; a rotation
+    half a degree off shows why the images' own rotation is not enough at short baselines."""
+    from simvo.baselines.classical_vo import _normalised, direction_with_known_rotation
+
+    Ki = np.linalg.inv(K)
+    R = geo.so3_exp([0.0, 0.02, 0.0])  # yawing right, 1.1 deg since the keyframe
+    c = unit([0.2, 0.0, 1.0]) * 0.25  # 0.25 m forward-right (keyframe axes)
+    t = -R @ c
+    p0, p1 = projected(rng, R, t, noise_px=0.1)
+    x0, x1 = _normalised(Ki, p0), _normalised(Ki, p1)
+    t_est, sig = direction_with_known_rotation(R, x0, x1, 128.0)
+    assert angle_deg(t_est, t) < 1.0  # the sign too: not the antipode
+    err = np.radians(angle_deg(t_est, t))
+    assert 0.0 < sig < np.radians(2.0) and err < 4.0 * sig
+    off = direction_with_known_rotation(geo.so3_exp([0.0, np.radians(0.5), 0.0]) @ R, x0, x1, 128.0)[0]
+    assert angle_deg(off, t) > 5.0
+    assert direction_with_known_rotation(R, x0[:5], x1[:5], 128.0) is None  # too few points
+
+
 def test_front_end_keyframes_read_sub_pixel_forward_motion(rng):
     """0.02 m forward per frame in the room (0.1-0.6 px of flow per frame): no pair alone has the parallax,
     so the front end keeps the keyframe and measures the direction over several frames."""

@@ -159,6 +159,57 @@ def test_direction_updates_give_the_imu_scale_and_correct_the_cross_track_drift(
     assert abs(kf.position_xyz[1]) < 0.1 * abs(blind.position_xyz[1])
 
 
+def test_directions_a_few_degrees_off_do_not_change_the_along_track_speed():
+    """A direction is a bearing: it says nothing about the distance. 25 directions with 5 degree errors
+    over 3 s of straight flight at 2.5 m/s (IMU exact) leave the speed along the track where the IMU has
+    it; the linear form of the constraint (``basis (p - c) = 0`` with a metric noise) pulled it down to
+    2.0-2.1 m/s here, and to 1.8 m/s at a true 9 m/s in closed loop."""
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        kf = InertialFilter()
+        kf.reset(np.zeros(3), velocity_xyz=[2.5, 0.0, 0.0])
+        for _ in range(25):
+            for _ in range(30):  # 0.12 s between keyframes
+                kf.predict(np.zeros(3), DT)
+            e = np.radians(5.0) * rng.normal(size=2)
+            assert kf.update_direction(np.array([1.0, e[0], e[1]]), np.radians(5.0)).accepted
+            kf.clone()
+        assert kf.velocity_xyz[0] == pytest.approx(2.5, abs=0.05)
+
+
+def test_the_stack_gives_the_source_its_own_rotation_between_frames():
+    """What a visual-inertial front end holds as its rotation: the stack's attitude estimate between the
+    previous frame and this one, in camera axes (from the gyroscope; no true state)."""
+    from simvo.flight.sources import R_FLU_CAM
+    from simvo.flight.stack import FlightStack
+    from simvo.sim.drone import drone_from_model
+    from simvo.sim.scene import build_scene
+
+    seen = []
+
+    class Spy:
+        needs_truth = False
+
+        def reset(self, inputs, rng):
+            pass
+
+        def update(self, inputs):
+            seen.append(inputs.R_prev_cur_cam_est)
+            return []
+
+    drone = drone_from_model(build_scene("ci_small", render_size=(32, 32)).model)
+    stack = FlightStack(drone, 250, Spy())
+    stack.reset(np.zeros(3), 0.0, np.array([0, 0, 9.81]), SourceInputs(0.0, None), np.random.default_rng(0))
+    yaw_rate = 0.5  # rad/s, level
+    for k in range(1, 4):
+        for _ in range(10):
+            stack.on_imu(np.array([0, 0, 9.81]), np.array([0.0, 0.0, yaw_rate]), DT)
+        stack.on_frame(SourceInputs(k * 10 * DT, None))
+    R_cam = R_FLU_CAM.T @ geo.rot_z(yaw_rate * 10 * DT) @ R_FLU_CAM  # 2 deg left per frame, camera axes
+    for R in seen:
+        assert np.degrees(geo.rotation_angle(R.T @ R_cam)) < 0.01
+
+
 def test_a_delayed_measurement_is_fused_at_its_own_time():
     """Fusing a measurement 0.2 s late at its stamp equals fusing it on time (linear filter)."""
     def run(delay_steps):

@@ -41,11 +41,20 @@ Measured (low missions flown on ground truth at 128 px / 25 Hz and recorded, see
     low_start_west   6.53 deg   0.120 deg  10.52 %     209 of 213
 
 (Before: LK + RANSAC at 1 px and a rotation-only test that discarded the translation in 170 of
-207 pairs: t_rel 34.6 % on low_straight.) ``dir_sigma_scale`` (8) is measured in closed loop
-(``--nav vio``, low_straight and low_left_turn): the angle between the reported and the true
-direction over the reported sigma had a median of 3.3-3.5 and a 90th percentile of 8.4-8.9 with
-the refinement's covariance alone (scale 1); at 8 the 90th percentile is 1.4-2.1, the tails that a
-gated Gaussian filter must not read as inconsistency.
+207 pairs: t_rel 34.6 % on low_straight.)
+
+**A rotation from another sensor** (``push(frame, R_prev_cur_prior)``, the visual-inertial
+source's gyroscope): the direction is then solved with that rotation held
+(:func:`direction_with_known_rotation`). At 128 px the essential matrix's rotation errs by 0.5-1.7
+degrees in turns and its direction by 15-60 degrees with it (the rotation-translation ambiguity;
+closed loop, low_left_turn); held, the directions are 0.3-4 degrees off (low_straight,
+low_left_turn). The sigma scales are calibrated in closed loop (``--nav vio``, low_straight,
+low_left_turn, low_start_west, seed 0) so that the angle between the reported and the true
+direction over the reported sigma is Rayleigh-distributed (median 1.18, 90th percentile 2.15): the
+held solve's covariance alone gave medians of 4.4 and 90th percentiles of 6.7-9.8 (at 4: medians
+1.12-1.21, 90th percentiles 2.06-2.39); the essential matrix's refinement covariance medians of
+3.3-3.5 and 90th percentiles of 8.4-8.9 (3 and 4 by those two; 4 is kept, the tails a gated
+Gaussian filter must not read as inconsistency).
 
 Monocular scale is unobservable. :func:`run_classical_vo` spreads each measured keyframe direction
 over the frame pairs of its span (the direction held in the keyframe's axes, rotated into each
@@ -120,7 +129,9 @@ class ClassicalVOConfig:
         max_keyframe_frames: a keyframe older than this many frames without enough parallax is
             replaced by the current frame (no direction reported; hovering).
         min_keyframe_tracks: fewer tracks surviving since the keyframe -> new keyframe.
-        rot_sigma_scale, dir_sigma_scale: calibration factors on the least-squares covariances
+        rot_sigma_scale, dir_sigma_scale, held_dir_sigma_scale: calibration factors on the
+            least-squares covariances (of the rotation, of the essential matrix's direction, of the
+            direction solved with a held rotation)
             (measured, module docstring).
         seed: OpenCV's RNG seed (robust sampling), set at every reset for repeatable results.
     """
@@ -146,7 +157,8 @@ class ClassicalVOConfig:
     max_keyframe_frames: int = 25
     min_keyframe_tracks: int = 30
     rot_sigma_scale: float = 1.0
-    dir_sigma_scale: float = 8.0
+    dir_sigma_scale: float = 4.0
+    held_dir_sigma_scale: float = 4.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -394,6 +406,42 @@ def refine_relative_pose(R0: np.ndarray, t0: np.ndarray, x1: np.ndarray, x2: np.
     return R, t, r, cov[:3, :3], (None if fix_direction else cov[3:5, 3:5])
 
 
+def direction_with_known_rotation(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur: np.ndarray, f_px: float,
+                                  iterations: int = 5) -> tuple[np.ndarray, float] | None:
+    """The unit translation ``t`` (``X_cur = R X_kf + t``, current camera axes) of an epipolar geometry
+    whose rotation ``R_cur_kf`` is known, from normalised rays (n, 3) of the same points in both frames,
+    and its 1-sigma per tangent axis (rad); None when ill-posed.
+
+    With the rotation held the epipolar constraint ``t . (R x_kf  x  x_cur) = 0`` is linear in ``t``:
+    ``t`` is the null vector of the stacked ``a_i = R x_kf,i x x_cur,i`` (each residual has a noise
+    of about the tracking noise over the focal length), solved with Cauchy-weighted iterations
+    (scale: 1.4826 x the median residual); the sign puts most points in front of both cameras.
+    The covariance is the weighted least squares one on the unit sphere."""
+    Rx1 = x_kf @ R_cur_kf.T
+    a = np.cross(Rx1, x_cur)
+    if len(a) < 8 or not np.all(np.isfinite(a)):
+        return None
+    w = np.ones(len(a))
+    for _ in range(iterations):
+        _, _, vt = np.linalg.svd(a * np.sqrt(w)[:, None], full_matrices=False)
+        t = vt[-1]
+        r = a @ t
+        s = 1.4826 * float(np.median(np.abs(r))) + 1e-12
+        w = 1.0 / (1.0 + (r / (2.5 * s)) ** 2)
+    # cheirality: depth along x_kf of each point, lambda1 = -(x2 x t).(x2 x R x1) / |x2 x R x1|^2
+    c = np.cross(x_cur, Rx1)
+    depth = -np.einsum("ij,ij->i", np.cross(x_cur, t[None, :]), c) / np.maximum(np.einsum("ij,ij->i", c, c), 1e-18)
+    if np.sum(depth > 0) < np.sum(depth < 0):
+        t = -t
+    J = a @ _tangent_basis(t)  # (n, 2)
+    try:
+        cov = s ** 2 * np.linalg.inv((J * w[:, None]).T @ J)
+    except np.linalg.LinAlgError:
+        return None
+    sig = _sigma_from_cov(cov, 2)
+    return (t, sig) if np.isfinite(sig) else None
+
+
 def pair_rotation_sigma_rad(x_cur: np.ndarray, noise_px: float, f_px: float) -> float:
     """Per-axis 1-sigma (rad) of a rotation read from points ``x_cur`` (n, 3, normalised) with ``noise_px`` of flow noise.
 
@@ -459,13 +507,21 @@ class ClassicalFrontEnd:
         self.index = 0
         self.kf_index = 0
         self.R_kf_prev = np.eye(3)
+        self.R_kf_cur_prior = np.eye(3)
         self.last_R_prev_cur = None
         self.last_dir_kf = None  # last measured direction, expressed in the current keyframe's axes
         self.last_dir_frames = 1
         self._started = True
 
-    def push(self, frame_rgb) -> FrontEndStep:
-        """Read the next frame; returns its :class:`FrontEndStep` (never raises on bad imagery)."""
+    def push(self, frame_rgb, R_prev_cur_prior=None) -> FrontEndStep:
+        """Read the next frame; returns its :class:`FrontEndStep` (never raises on bad imagery).
+
+        ``R_prev_cur_prior``: (3, 3) the rotation since the previous frame from another sensor (a
+        visual-inertial caller's gyroscope, camera axes), or None. While every frame since the
+        keyframe has one, a measured translation direction is solved with that rotation held
+        (:func:`direction_with_known_rotation`) instead of the essential matrix's: at small fields
+        of view and baselines a rotation error of a degree turns into tens of degrees of direction
+        (the rotation-translation ambiguity); the reported rotations stay the images' own."""
         if not self._started:
             raise TrajectoryError("ClassicalFrontEnd.push before reset(first frame)")
         cfg = self.cfg
@@ -473,6 +529,8 @@ class ClassicalFrontEnd:
         if grey.shape != self.shape:
             raise TrajectoryError(f"frame size changed from {self.shape} to {grey.shape} within a sequence")
         self.index += 1
+        self.R_kf_cur_prior = (None if R_prev_cur_prior is None or self.R_kf_cur_prior is None
+                               else self.R_kf_cur_prior @ np.asarray(R_prev_cur_prior, float))
         good, q = self._tracker.track(self.prev, grey, self.pts)
         n_tracks = int(good.sum())
         pts, kf_pts = q[good], self.kf_pts[good]
@@ -492,6 +550,7 @@ class ClassicalFrontEnd:
     def _new_keyframe(self) -> None:
         self.kf_index = self.index
         self.R_kf_prev = np.eye(3)
+        self.R_kf_cur_prior = np.eye(3)
 
     def _estimate(self, p_cur: np.ndarray, p_kf: np.ndarray, n_tracks: int) -> FrontEndStep:
         import cv2
@@ -522,6 +581,13 @@ class ClassicalFrontEnd:
                 R_pc = self.R_kf_prev.T @ R_kf_cur
                 sig_r = cfg.rot_sigma_scale * pair_rotation_sigma_rad(x_cur[inl], noise_px, self.f_px)
                 sig_d = cfg.dir_sigma_scale * _sigma_from_cov(cov_d, 2)
+                held = (None if self.R_kf_cur_prior is None else
+                        direction_with_known_rotation(self.R_kf_cur_prior.T, x_kf[inl], x_cur[inl], self.f_px))
+                if held is not None:  # the other sensor's rotation resolves the ambiguity
+                    t_cur_kf_held, sig_held = held
+                    t_dir = -self.R_kf_cur_prior @ t_cur_kf_held
+                    t_dir /= np.linalg.norm(t_dir)
+                    sig_d = cfg.held_dir_sigma_scale * sig_held
                 kf = self.kf_index
                 self.last_dir_kf = R_cur_kf @ t_dir  # the same direction in the new keyframe's axes
                 self.last_dir_frames = max(i - kf, 1)

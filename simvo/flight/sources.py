@@ -11,8 +11,10 @@ the time its frame was taken and carrying **its own covariance**, so the filter
   pitch come from the accelerometer, the translation is rotated by the estimated attitude).
 * ``vio`` (:class:`ClassicalVIOSource`): the classical front end
   (:class:`simvo.baselines.classical_vo.ClassicalFrontEnd`): relative rotation each frame and the
-  up-to-scale translation direction between keyframes; metric scale comes from the IMU in the
-  filter (direction updates). No ground truth anywhere, scale included.
+  up-to-scale translation direction between keyframes, solved with the stack's own rotation
+  between the frames held (:attr:`SourceInputs.R_prev_cur_cam_est`, the gyroscope's); metric
+  scale comes from the IMU in the filter (direction updates). No ground truth anywhere, scale
+  included.
 * ``noisy`` (:class:`NoisyOdometrySource`): a *simulated* odometry sensor: the true motion between
   frames plus white noise per step **and** a velocity bias that random-walks in time, so it drifts
   while hovering too (``needs_truth``: it is a sensor model, not a navigation aid).
@@ -80,11 +82,15 @@ class SourceInputs:
         frame_rgb: (H, W, 3) uint8, the onboard camera's image.
         T_world_cam_true: (4, 4) the true camera pose, **only** for sources with ``needs_truth``
             (sensor models); None for every other source.
+        R_prev_cur_cam_est: (3, 3) the current camera's rotation in the previous frame's camera
+            axes from the flight stack's own attitude estimate (gyroscope), or None (first frame,
+            or a caller without a stack): what a visual-inertial front end uses as its rotation.
     """
 
     t_s: float
     frame_rgb: np.ndarray | None
     T_world_cam_true: np.ndarray | None = None
+    R_prev_cur_cam_est: np.ndarray | None = None
 
 
 def body_pose_from_camera(T_world_cam: np.ndarray) -> np.ndarray:
@@ -211,7 +217,7 @@ class ClassicalVIOSource:
         self._times = [float(inputs.t_s)]
 
     def update(self, inputs: SourceInputs) -> list[NavMeasurement]:
-        step = self.front_end.push(inputs.frame_rgb)
+        step = self.front_end.push(inputs.frame_rgb, R_prev_cur_prior=inputs.R_prev_cur_cam_est)
         t = float(inputs.t_s)
         t_prev = self._times[-1]
         self._times.append(t)

@@ -138,6 +138,7 @@ class FlightStack:
         self.log = FusionLog()
         self._attitude_at: dict[float, np.ndarray] = {self.t_s: self.ahrs.R_world_body.copy()}
         self._clone_t = self.t_s
+        self._frame_t = self.t_s
         self._last_accept_t = self.t_s
         if self.source is not None:
             self.source.reset(inputs, rng)
@@ -161,6 +162,12 @@ class FlightStack:
     def on_frame(self, inputs: SourceInputs) -> list[UpdateResult]:
         """One camera frame: the source's measurements fused (module docstring); returns the
         filter's update results."""
+        R_prev = self._attitude_at.get(self._frame_t)
+        if R_prev is not None:  # the gyroscope's rotation between the frames, in camera axes (no truth)
+            from dataclasses import replace
+
+            inputs = replace(inputs, R_prev_cur_cam_est=R_FLU_CAM.T @ R_prev.T @ self.ahrs.R_world_body @ R_FLU_CAM)
+        self._frame_t = float(inputs.t_s)
         self._attitude_at[float(inputs.t_s)] = self.ahrs.R_world_body.copy()
         if len(self._attitude_at) > 400:
             for t in sorted(self._attitude_at)[:100]:
