@@ -166,20 +166,21 @@ def test_the_learned_vo_that_reads_no_motion_is_caught_by_the_gate_and_held():
     assert report.distance_flown_m < VO_MAX_FLOWN_M
 
 
-#: low_straight (goal radius 1.5 m) flown on the classical visual-inertial source at 128 px from the
-#: suite's jittered start (seed 0, 0.5 m): measured on the 2-core AMD EPYC on 2026-12-23 (`simvo fly
-#: low_straight --nav vio --resolution 128 --jitter 0.5`): goal after 9.1 s, 0.72 m from it, the
-#: estimate 0.80 m off after 19.6 m flown. (From the nominal start, seed 0, it misses: 2.15 m from
-#: the goal, the estimate 2.69 m off; see the issue notes for what still limits the VIO.)
+#: low_start_west (goal radius 1.5 m, a turn to the north-west on the way) flown on the classical
+#: visual-inertial source at 128 px from the suite's jittered start (seed 0, 0.5 m): measured on the
+#: 2-core AMD EPYC on 2026-12-23 (`simvo fly low_start_west --nav vio --resolution 128 --jitter 0.5`):
+#: goal after 8.6 s, 0.42 m from it, the estimate 1.00 m off after 17.7 m flown. It is the mission the
+#: VIO completed from every start in both suite runs (3/3); the whole suite: 15/27 (issue notes).
 @pytest.mark.slow
 def test_the_visual_inertial_reference_reaches_a_low_missions_goal_on_vision_alone():
     """No ground truth in the stack: the classical front end's rotations and directions, the IMU's
     scale. The flight must end at the goal (true error under the goal radius)."""
-    report = fly_mission("low_straight", nav_source="vio", resolution_px=128, seed=0, start_jitter_m=0.5)
+    report = fly_mission("low_start_west", nav_source="vio", resolution_px=128, seed=0, start_jitter_m=0.5)
     assert report.reason == "goal" and report.success
     assert report.final_true_error_m < 1.5
     assert report.final_nav_error_m > 0.0  # the estimate is the stack's, not the truth
-    reference = fly_mission("low_straight", nav_source="groundtruth", resolution_px=32, seed=0)
+    reference = fly_mission("low_start_west", nav_source="groundtruth", resolution_px=32, seed=0,
+                            start_jitter_m=0.5)  # the same true start: the paths differ by the estimate alone
     n = min(len(report.true_xyz), len(reference.true_xyz))
     assert np.max(np.linalg.norm(report.true_xyz[:n] - reference.true_xyz[:n], axis=1)) > 0.05
 

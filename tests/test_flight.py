@@ -177,6 +177,23 @@ def test_directions_a_few_degrees_off_do_not_change_the_along_track_speed():
         assert kf.velocity_xyz[0] == pytest.approx(2.5, abs=0.05)
 
 
+def test_a_bearing_over_a_displacement_within_its_own_uncertainty_is_not_fused():
+    """Hovering: the displacement since the keyframe is smaller than three of its own standard deviations,
+    so its direction is undefined for the filter: not fused, not counted as a rejection; once the drone
+    has moved well beyond its uncertainty the same kind of direction is fused."""
+    kf = InertialFilter()
+    kf.reset(np.zeros(3), velocity_xyz=[0.2, 0.0, 0.0])
+    for _ in range(50):  # 0.2 s: 4 cm moved (above the 2 cm floor), the displacement's sigma 2 cm
+        kf.predict(np.zeros(3), DT)
+    assert 0.02 < np.linalg.norm(kf.position_xyz) < 3 * np.sqrt(kf.P[0, 0] + kf.P[9, 9] - 2 * kf.P[0, 9])
+    r = kf.update_direction(np.array([1.0, 0.0, 0.0]), np.radians(3.0))
+    assert not r.accepted and r.kind == "direction-baseline" and kf.rejected_streak_s == 0.0
+    kf.reset(np.zeros(3), velocity_xyz=[2.5, 0.0, 0.0])
+    for _ in range(50):  # 0.5 m
+        kf.predict(np.zeros(3), DT)
+    assert kf.update_direction(np.array([1.0, 0.0, 0.0]), np.radians(3.0)).accepted
+
+
 def test_the_stack_gives_the_source_its_own_rotation_between_frames():
     """What a visual-inertial front end holds as its rotation: the stack's attitude estimate between the
     previous frame and this one, in camera axes (from the gyroscope; no true state)."""

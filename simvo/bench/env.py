@@ -3,8 +3,10 @@
 One episode of ``simvo/VONav-v0`` on the ``ci_small_hop`` mission with the built-in waypoint
 policy, per navigation source: ground truth (physics + rendering only: the privileged path),
 noisy (physics + rendering + the onboard stack: IMU, Mahony attitude, Kalman filter at the
-control rate) and VO (all that plus the streaming engine with the committed CI checkpoint,
-preset small_64px: the 128 px camera frames are resized to 64 px for the model), at 128 px. Real-time factor = simulated
+control rate), VIO (the stack and the classical front end: KLT tracks, LMedS essential matrix,
+directions solved with the gyro's rotation) and VO (the stack plus the streaming engine with the
+committed CI checkpoint, preset small_64px: the 128 px camera frames are resized to 64 px for the
+model), at 128 px. Real-time factor = simulated
 seconds / wall seconds; one env step is one 25 Hz camera frame.
 """
 
@@ -23,7 +25,7 @@ def bench_env(quick: bool = False, resolution_px: int = 128, checkpoint: str | N
 
     ckpt = checkpoint or (str(CI_CHECKPOINT) if CI_CHECKPOINT.is_file() else None)
     rows = []
-    for nav in ("groundtruth", "noisy", "vo"):
+    for nav in ("groundtruth", "noisy", "vio", "vo"):
         if nav == "vo" and ckpt is None:
             rows.append({"nav_source": nav, "note": "no checkpoint (model/ci/selfattention_small.pt missing)"})
             continue

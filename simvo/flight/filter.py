@@ -56,6 +56,10 @@ from scipy.stats import chi2, norm
 from simvo.errors import ConfigError
 
 P, V, B, C = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+#: A bearing is fused only over a displacement at least this many of its own standard deviations
+#: long: below, the linearisation of ``(p - c) / |p - c|`` is not valid (a hovering drone's
+#: displacement is all uncertainty, and its direction says nothing the filter can use).
+BEARING_MIN_BASELINE_SIGMAS = 3.0
 N_STATE = 12
 
 
@@ -261,8 +265,9 @@ class InertialFilter:
         displacement (a linear ``basis (p - c) = 0`` form with a metric noise does: a direction a
         few degrees off, against a displacement far less certain along the flight than across it,
         pulls the along-track velocity down, measured: 1.8 m/s estimated at a true 9 m/s after 3 s).
-        Displacements under ``min_direction_baseline_m`` are not fused (no baseline: returns not accepted,
-        without counting as a rejection).
+        Displacements under ``min_direction_baseline_m``, or under :data:`BEARING_MIN_BASELINE_SIGMAS`
+        of their own standard deviation, are not fused (no baseline: returns not accepted, without
+        counting as a rejection).
         """
         d = np.asarray(direction_world, float)
         d = d / max(np.linalg.norm(d), 1e-12)
@@ -271,7 +276,9 @@ class InertialFilter:
         def update():
             disp = self.x[P] - self.x[C]
             dist = float(np.linalg.norm(disp))
-            if dist < self.noise.min_direction_baseline_m:
+            P_disp = self.P[P, P] + self.P[C, C] - self.P[P, C] - self.P[C, P]
+            sigma_disp = float(np.sqrt(max(np.linalg.eigvalsh(P_disp)[-1], 0.0)))
+            if dist < max(self.noise.min_direction_baseline_m, BEARING_MIN_BASELINE_SIGMAS * sigma_disp):
                 return UpdateResult(False, float("nan"), 2, "direction-baseline")
             u = disp / dist
             J = basis @ (np.eye(3) - np.outer(u, u)) / dist  # d(basis u)/d(p - c)
