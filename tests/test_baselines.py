@@ -245,6 +245,67 @@ def test_direction_with_known_rotation_resolves_what_the_images_alone_confuse(rn
     assert direction_with_known_rotation(R, x0[:5], x1[:5], 128.0) is None  # too few points
 
 
+def test_huber_gauss_newton_reaches_scipys_minimum(rng):
+    """The hand-written robust solver (why: speed, its docstring) lands where scipy's least_squares with
+    the same Huber loss does, outliers and all, and reports the same modified Jacobian's covariance."""
+    from scipy.optimize import least_squares
+
+    from simvo.baselines.classical_vo import _covariance, _normalised, huber_gauss_newton, refine_relative_pose
+
+    Ki = np.linalg.inv(K)
+    R = geo.so3_exp([0.004, -0.02, 0.003])
+    c = unit([0.2, -0.1, 1.0]) * 0.2
+    p0, p1 = projected(rng, R, -R @ c, noise_px=0.1)
+    p1[:15] += rng.normal(0.0, 3.0, (15, 2))  # 15 gross outliers
+    x0, x1 = _normalised(Ki, p0), _normalised(Ki, p1)
+
+    def res(w):
+        y = x0 @ (geo.so3_exp(w) @ R).T
+        return (128.0 * (y[:, :2] / y[:, 2:3] - x1[:, :2] / x1[:, 2:3])).ravel()
+
+    ours, J_ours = huber_gauss_newton(res, 3, 0.5)
+    ref = least_squares(res, np.zeros(3), loss="huber", f_scale=0.5, x_scale=1.0 / 128.0)
+    assert np.degrees(np.linalg.norm(ours - ref.x)) < 1e-4
+    cov_ours, cov_ref = _covariance(J_ours, res(ours), 3), _covariance(ref.jac, res(ref.x), 3)
+    np.testing.assert_allclose(np.sqrt(np.diag(cov_ours)), np.sqrt(np.diag(cov_ref)), rtol=0.05)
+    # the 5-parameter Sampson refinement through it: recovers the direction from a perturbed start
+    _, t_est, _, _, cov_d = refine_relative_pose(geo.so3_exp([0.001, 0.0, 0.0]) @ R, unit(-R @ c + [0.05, 0.0, 0.0]),
+                                                 x0[15:], x1[15:], 128.0)
+    assert angle_deg(t_est, -R @ c) < 1.0 and np.all(np.isfinite(cov_d))
+
+
+def test_front_end_with_a_held_rotation_needs_no_essential_matrix(rng, monkeypatch):
+    """Given the gyroscope's rotation every frame, the direction is solved with it held on every track (no
+    LMedS essential matrix: it took 24 ms of a 40 ms closed-loop frame) and reads the sub-pixel forward
+    motion as well as the essential-matrix path does."""
+    from simvo.baselines import ClassicalFrontEnd
+
+    T_true, _ = flight([0.001, 0.0, 0.0, 0.0, 0.0, 0.02], 16)
+    tex = textures(rng)
+    frames = [render_room(T, tex) for T in T_true]
+    R_rel = geo.relative_motions(T_true)[:, :3, :3]
+
+    def run(config):
+        fe = ClassicalFrontEnd(K, config)
+        fe.reset(frames[0])
+        return [fe.push(f, R_prev_cur_prior=R) for f, R in zip(frames[1:], R_rel)]
+
+    errors = {}
+    for with_e in (False, True):
+        calls = []
+        real = cv2.findEssentialMat
+        monkeypatch.setattr(cv2, "findEssentialMat", lambda *a, **k: calls.append(1) or real(*a, **k))
+        steps = run(ClassicalVOConfig(essential_with_prior=with_e))
+        monkeypatch.setattr(cv2, "findEssentialMat", real)
+        assert bool(calls) == with_e
+        directions = [s for s in steps if s.status == "direction"]
+        assert len(directions) >= 2
+        errors[with_e] = [angle_deg(s.t_dir_kf, geo.se3_relative(T_true[s.keyframe_index], T_true[s.frame_index])[:3, 3])
+                          for s in directions]
+        assert all(0 < s.dir_sigma_rad < np.radians(10) for s in directions)
+    assert max(errors[False]) < 3.0 and max(errors[True]) < 3.0
+
+
 def test_front_end_keyframes_read_sub_pixel_forward_motion(rng):
     """0.02 m forward per frame in the room (0.1-0.6 px of flow per frame): no pair alone has the parallax,
     so the front end keeps the keyframe and measures the direction over several frames."""

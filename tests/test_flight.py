@@ -227,6 +227,42 @@ def test_the_stack_gives_the_source_its_own_rotation_between_frames():
         assert np.degrees(geo.rotation_angle(R.T @ R_cam)) < 0.01
 
 
+@pytest.mark.parametrize("corrects", [True, False])
+def test_a_source_that_holds_the_gyro_rotation_does_not_steer_the_heading(corrects):
+    """A source whose rotations are 0.2 deg/frame off in yaw (a front end whose rotation absorbs its
+    translation): fused into the heading they pull the yaw and the z-gyro bias; a source that says it was
+    handed the gyroscope's rotation (``corrects_heading = False``, the VIO) leaves both to the gyroscope."""
+    from simvo.flight.stack import FlightStack
+    from simvo.sim.drone import drone_from_model
+    from simvo.sim.scene import build_scene
+
+    class Biased:
+        needs_truth = False
+        corrects_heading = corrects
+
+        def reset(self, inputs, rng):
+            self.t = 0.0
+
+        def update(self, inputs):
+            m = NavMeasurement(t_s=inputs.t_s, kind="rotation", t_ref_s=self.t,
+                               R_ref_cur=geo.so3_exp([0.0, np.radians(0.2), 0.0]), rot_sigma_rad=np.radians(0.05))
+            self.t = inputs.t_s
+            return [m]
+
+    drone = drone_from_model(build_scene("ci_small", render_size=(32, 32)).model)
+    stack = FlightStack(drone, 250, Biased())
+    stack.reset(np.zeros(3), 0.0, np.array([0, 0, 9.81]), SourceInputs(0.0, None), np.random.default_rng(0))
+    for k in range(1, 51):  # 2 s, level, not rotating
+        for _ in range(10):
+            stack.on_imu(np.array([0, 0, 9.81]), np.zeros(3), DT)
+        stack.on_frame(SourceInputs(k * 10 * DT, None))
+    yaw_deg = abs(np.degrees(yaw_of(stack.ahrs.R_world_body)))
+    if corrects:
+        assert yaw_deg > 1.0 and abs(stack.ahrs.gyro_bias_rad_s[2]) > 1e-3
+    else:
+        assert yaw_deg < 1e-6 and abs(stack.ahrs.gyro_bias_rad_s[2]) < 1e-9
+
+
 def test_a_delayed_measurement_is_fused_at_its_own_time():
     """Fusing a measurement 0.2 s late at its stamp equals fusing it on time (linear filter)."""
     def run(delay_steps):

@@ -45,16 +45,23 @@ Measured (low missions flown on ground truth at 128 px / 25 Hz and recorded, see
 
 **A rotation from another sensor** (``push(frame, R_prev_cur_prior)``, the visual-inertial
 source's gyroscope): the direction is then solved with that rotation held
-(:func:`direction_with_known_rotation`). At 128 px the essential matrix's rotation errs by 0.5-1.7
-degrees in turns and its direction by 15-60 degrees with it (the rotation-translation ambiguity;
-closed loop, low_left_turn); held, the directions are 0.3-4 degrees off (low_straight,
-low_left_turn). The sigma scales are calibrated in closed loop (``--nav vio``, low_straight,
-low_left_turn, low_start_west, seed 0) so that the angle between the reported and the true
-direction over the reported sigma is Rayleigh-distributed (median 1.18, 90th percentile 2.15): the
-held solve's covariance alone gave medians of 4.4 and 90th percentiles of 6.7-9.8 (at 4: medians
-1.12-1.21, 90th percentiles 2.06-2.39); the essential matrix's refinement covariance medians of
-3.3-3.5 and 90th percentiles of 8.4-8.9 (3 and 4 by those two; 4 is kept, the tails a gated
-Gaussian filter must not read as inconsistency).
+(:func:`direction_with_known_rotation`) on every track, without an essential matrix (its inliers:
+the tracks within 3 robust sigmas of the held epipolar constraint; the images' own rotation is
+then refined with the direction held, 3 parameters). At 128 px the essential matrix's rotation
+errs by 0.5-1.7 degrees in turns and its direction by 15-60 degrees with it (the
+rotation-translation ambiguity; closed loop, low_left_turn); held, the directions are 0.3-4
+degrees off (median 1.5 deg, 90th percentile 2.8 on low_straight in closed loop). Skipping LMedS
+(24 ms of a 40 ms frame) took ``simvo bench env``'s VIO episode from 15 to 33 env steps per second
+under a profiler (2-core EPYC). ``essential_with_prior=True`` keeps the older order (essential
+matrix, then the held solve on its inliers). The sigma scales are calibrated in closed loop
+(``--nav vio``, low_straight, low_left_turn, low_start_west, seed 0) so that the angle between the
+reported and the true direction over the reported sigma is Rayleigh-distributed (median 1.18, 90th
+percentile 2.15): the held solve on every track at a scale of 4 gave medians 0.76 / 0.89 / 0.91 and
+90th percentiles 1.40 / 1.76 / 1.67, hence ``held_dir_sigma_scale`` 3 (on the essential matrix's
+inliers the same solve needed 4: medians 1.12-1.21, 90th percentiles 2.06-2.39 - set it so with
+``essential_with_prior``); the essential matrix's own refinement covariance gave medians of 3.3-3.5
+and 90th percentiles of 8.4-8.9 (``dir_sigma_scale`` 4, the tails a gated Gaussian filter must not
+read as inconsistency).
 
 Monocular scale is unobservable. :func:`run_classical_vo` spreads each measured keyframe direction
 over the frame pairs of its span (the direction held in the keyframe's axes, rotated into each
@@ -133,6 +140,10 @@ class ClassicalVOConfig:
             least-squares covariances (of the rotation, of the essential matrix's direction, of the
             direction solved with a held rotation)
             (measured, module docstring).
+        essential_with_prior: with a rotation from another sensor (``push(frame, R_prev_cur_prior)``)
+            still run the essential matrix first and solve the held direction on its inliers
+            (False: the held solve on every track, its own inliers; no LMedS, which took 24 ms
+            of a 40 ms frame in closed loop).
         seed: OpenCV's RNG seed (robust sampling), set at every reset for repeatable results.
     """
 
@@ -158,7 +169,8 @@ class ClassicalVOConfig:
     min_keyframe_tracks: int = 30
     rot_sigma_scale: float = 1.0
     dir_sigma_scale: float = 4.0
-    held_dir_sigma_scale: float = 4.0
+    held_dir_sigma_scale: float = 3.0
+    essential_with_prior: bool = False
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -300,6 +312,65 @@ def _rotation_residuals_px(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur: np.nda
     return f_px * np.linalg.norm(y - x_cur[:, :2] / x_cur[:, 2:3], axis=1)
 
 
+def huber_gauss_newton(res, n_params: int, f_scale: float, *, max_iterations: int = 20,
+                        step: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+    """Minimise ``sum huber(res(x))`` from ``x = 0`` by Levenberg-damped Gauss-Newton with
+    iteratively reweighted residuals; returns ``(x, J)`` with ``J`` the Jacobian at the solution
+    with the rows beyond ``f_scale`` zeroed (what scipy's ``least_squares(loss="huber")`` reports
+    as its "modified" Jacobian, so ``s^2 (J^T J)^-1`` covariances read the same).
+
+    Why by hand: the front end solves 3-5 parameter problems on a few hundred residuals twice per
+    frame; ``scipy.optimize.least_squares`` (trust region, finite differences through its
+    wrappers) spent ~8 ms per call of the 40 ms a frame took (profile of ``simvo bench env``),
+    this loop ~0.5 ms for the same minimum (tests compare the two).
+
+    Args:
+        res: ``x (n_params,) -> residuals (m,)``.
+        f_scale: Huber's threshold, in the residuals' units.
+        step: forward-difference step of the Jacobian (the parameters are small angles).
+    """
+    def cost(r):
+        a = np.abs(r)
+        return float(np.sum(np.where(a <= f_scale, 0.5 * r * r, f_scale * (a - 0.5 * f_scale))))
+
+    def jac(x, r):
+        J = np.empty((len(r), n_params))
+        for k in range(n_params):
+            dx = np.zeros(n_params)
+            dx[k] = step
+            J[:, k] = (res(x + dx) - r) / step
+        return J
+
+    x = np.zeros(n_params)
+    r = res(x)
+    c = cost(r)
+    lam = 1e-4
+    for _ in range(max_iterations):
+        J = jac(x, r)
+        w = np.minimum(1.0, f_scale / np.maximum(np.abs(r), 1e-300))
+        A = J.T @ (J * w[:, None])
+        g = J.T @ (w * r)
+        improved = False
+        for _ in range(8):
+            try:
+                dx = -np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-18), g)
+            except np.linalg.LinAlgError:
+                break
+            r_new = res(x + dx)
+            c_new = cost(r_new)
+            if np.isfinite(c_new) and c_new <= c:
+                x, r, improved = x + dx, r_new, c - c_new > 1e-12 * max(c, 1e-30)
+                c = c_new
+                lam = max(lam / 10.0, 1e-9)
+                break
+            lam *= 10.0
+        if not improved or np.max(np.abs(dx)) < 1e-12:
+            break
+    J = jac(x, r)
+    J[np.abs(r) > f_scale] *= np.sqrt(np.finfo(float).eps)
+    return x, J
+
+
 def fit_rotation_only(x_kf: np.ndarray, x_cur: np.ndarray, f_px: float, R0: np.ndarray | None = None):
     """Robust rotation-only fit: ``R_cur_kf`` minimising the infinite-homography pixel residuals.
 
@@ -311,8 +382,6 @@ def fit_rotation_only(x_kf: np.ndarray, x_cur: np.ndarray, f_px: float, R0: np.n
     Returns:
         ``(R_cur_kf (3, 3), residuals_px (n,), inlier mask (n,), covariance of the rotation vector (3, 3))``.
     """
-    from scipy.optimize import least_squares
-
     b1 = x_kf / np.linalg.norm(x_kf, axis=1, keepdims=True)
     b2 = x_cur / np.linalg.norm(x_cur, axis=1, keepdims=True)
     if R0 is None:
@@ -326,14 +395,14 @@ def fit_rotation_only(x_kf: np.ndarray, x_cur: np.ndarray, f_px: float, R0: np.n
             y = xa @ (geo.so3_exp(w) @ R).T
             return (f_px * (y[:, :2] / np.maximum(y[:, 2:3], 1e-9) - xb[:, :2] / xb[:, 2:3])).ravel()
 
-        sol = least_squares(res, np.zeros(3), loss="huber", f_scale=0.5, x_scale=1.0 / f_px)
-        R = geo.so3_exp(sol.x) @ R
+        w_sol, J_sol = huber_gauss_newton(res, 3, 0.5)
+        R = geo.so3_exp(w_sol) @ R
         r = _rotation_residuals_px(R, x_kf, x_cur, f_px)
         s = 1.4826 * np.median(r[inl]) + 1e-6
         inl = r < max(3.0 * s, 0.05)
         if inl.sum() < 3:
             inl = np.ones(len(b1), bool)
-        cov = _covariance(sol.jac, res(np.zeros(3)), 3)
+        cov = _covariance(J_sol, res(np.zeros(3)), 3)
     return R, _rotation_residuals_px(R, x_kf, x_cur, f_px), inl, cov
 
 
@@ -380,8 +449,6 @@ def refine_relative_pose(R0: np.ndarray, t0: np.ndarray, x1: np.ndarray, x2: np.
         ``(R, t, residuals_px, cov_rot (3, 3), cov_dir (2, 2) or None)``; the covariances are of
         the left-multiplied rotation-vector correction and of ``t``'s tangent-plane angles.
     """
-    from scipy.optimize import least_squares
-
     t0 = t0 / np.linalg.norm(t0)
     B = _tangent_basis(t0)
 
@@ -399,10 +466,10 @@ def refine_relative_pose(R0: np.ndarray, t0: np.ndarray, x1: np.ndarray, x2: np.
         return _sampson_px(R, t, x1, x2, f_px)
 
     n_par = 3 if fix_direction else 5
-    sol = least_squares(res, np.zeros(n_par), loss="huber", f_scale=0.3, x_scale=1.0 / f_px)
-    R, t = unpack(sol.x)
-    r = res(sol.x)
-    cov = _covariance(sol.jac, r, n_par)
+    p_sol, J_sol = huber_gauss_newton(res, n_par, 0.3)
+    R, t = unpack(p_sol)
+    r = res(p_sol)
+    cov = _covariance(J_sol, r, n_par)
     return R, t, r, cov[:3, :3], (None if fix_direction else cov[3:5, 3:5])
 
 
@@ -568,9 +635,13 @@ class ClassicalFrontEnd:
         parallax = float(np.median(r_rot))
         found = None
         if parallax >= cfg.min_rotation_residual_px:
-            found = self._essential(cv2, p_kf, p_cur, x_kf, x_cur)
+            if self.R_kf_cur_prior is not None and not cfg.essential_with_prior:
+                found = self._held(x_kf, x_cur)
+            else:
+                found = self._essential(cv2, p_kf, p_cur, x_kf, x_cur)
+        found_held = found is not None and len(found) == 8
         if found is not None:
-            R_cur_kf, t_cur_kf, n_in, cov_r, cov_d, inl, noise_px = found
+            R_cur_kf, t_cur_kf, n_in, cov_r, cov_d, inl, noise_px = found[:7]
             # ... and the flow the translation explains (what the essential matrix's rotation leaves) must
             # give a baseline: sideways motion is largely absorbed by a rotation-only fit, not by this
             parallax = float(np.median(_rotation_residuals_px(R_cur_kf, x_kf[inl], x_cur[inl], self.f_px)))
@@ -580,8 +651,9 @@ class ClassicalFrontEnd:
                 t_dir /= np.linalg.norm(t_dir)
                 R_pc = self.R_kf_prev.T @ R_kf_cur
                 sig_r = cfg.rot_sigma_scale * pair_rotation_sigma_rad(x_cur[inl], noise_px, self.f_px)
-                sig_d = cfg.dir_sigma_scale * _sigma_from_cov(cov_d, 2)
+                sig_d = float("nan") if found_held else cfg.dir_sigma_scale * _sigma_from_cov(cov_d, 2)
                 held = (None if self.R_kf_cur_prior is None else
+                        (t_cur_kf, cov_d) if found_held else
                         direction_with_known_rotation(self.R_kf_cur_prior.T, x_kf[inl], x_cur[inl], self.f_px))
                 if held is not None:  # the other sensor's rotation resolves the ambiguity
                     t_cur_kf_held, sig_held = held
@@ -618,6 +690,30 @@ class ClassicalFrontEnd:
     def _rotate_direction(self, R_kf_newkf: np.ndarray) -> None:
         if self.last_dir_kf is not None:
             self.last_dir_kf = R_kf_newkf.T @ self.last_dir_kf
+
+    def _held(self, x_kf, x_cur):
+        """The :meth:`_essential` tuple without an essential matrix, where every frame since the
+        keyframe came with another sensor's rotation: the direction solved with that rotation held
+        (:func:`direction_with_known_rotation`, on every track, Cauchy-weighted), its inliers the
+        tracks within 3 robust sigmas of the epipolar constraint, then the images' own rotation
+        refined with the direction held (``cov_d`` is the held solve's sigma; an 8th element
+        marks the tuple). None when ill-posed."""
+        cfg = self.cfg
+        R_prior_cur_kf = self.R_kf_cur_prior.T
+        held = direction_with_known_rotation(R_prior_cur_kf, x_kf, x_cur, self.f_px)
+        if held is None:
+            return None
+        t, sig = held
+        r = np.cross(x_kf @ R_prior_cur_kf.T, x_cur) @ t
+        inl = np.abs(r) <= 3.0 * 1.4826 * float(np.median(np.abs(r))) + 1e-15
+        n_in = int(inl.sum())
+        if n_in < cfg.min_inliers:
+            return None
+        R, _, res_px, cov_r, _ = refine_relative_pose(R_prior_cur_kf, t, x_kf[inl], x_cur[inl], self.f_px,
+                                                      fix_direction=True)
+        if not np.all(np.isfinite(R)):
+            return None
+        return R, t, n_in, cov_r, sig, inl, 1.4826 * float(np.median(np.abs(res_px))), True
 
     def _essential(self, cv2, p_kf, p_cur, x_kf, x_cur):
         """(R_cur_kf, unit t_cur_kf, inlier count, cov_rot, cov_dir, inlier mask, noise_px) from an essential

@@ -206,6 +206,9 @@ class ClassicalVIOSource:
 
     needs_truth = False
     name = "vio"
+    #: its rotations are the images' re-reading of the gyroscope's (held) rotation: the stack keeps
+    #: the heading on the gyroscope (:mod:`simvo.flight.stack`, heading fusion)
+    corrects_heading = False
 
     def __init__(self, front_end_factory, max_silence_s: float = 8.0):
         self._factory = front_end_factory

@@ -21,7 +21,11 @@ Fusion of a measurement stamped ``t`` (its frame's time; a late one is fused at 
 * the relative rotation of every measurement corrects the heading gently: the yaw increment
   the source saw against the gyroscope's over the same interval, weighted by their variances,
   gated at ``gate_sigma``; the gyroscope's z bias follows slowly. Roll and pitch come from the
-  accelerometer alone.
+  accelerometer alone. Not for a source whose ``corrects_heading`` is False (``vio``: it is handed
+  the gyroscope's rotation and solves its directions with it held, so its own image rotations
+  would only feed back what the images' translation bends them by: fused, they drove the z-gyro
+  bias estimate to 0.023 rad/s on low_straight, 1.3 deg/s, against a true bias below 0.002, and
+  that error went back into every held rotation).
 
 **Fault detection**: when the filter finds the source's innovation sequence inconsistent with
 the IMU (:attr:`~simvo.flight.filter.InertialFilter.inconsistent`), has rejected translation
@@ -119,6 +123,7 @@ class FlightStack:
         self.controller = CascadedController(drone, control_rate_hz, self.settings.controller)
         self.shaper = VelocityShaper(control_rate_hz, self.settings.shaper)
         self.max_silence_s = float(getattr(source, "max_silence_s", 2.0))
+        self.fuses_heading = bool(getattr(source, "corrects_heading", True))
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self, position_xyz, yaw_rad: float, specific_force_body, inputs: SourceInputs, rng,
@@ -197,7 +202,7 @@ class FlightStack:
         if R_ref is None or R_cur is None:
             self.log.skipped += 1
             return out
-        if m.R_ref_cur is not None and m.rot_sigma_rad is not None:
+        if self.fuses_heading and m.R_ref_cur is not None and m.rot_sigma_rad is not None:
             self._fuse_heading(m, R_ref, R_cur)
         if m.kind in ("motion", "direction") and m.translation_ref is not None:
             if m.t_ref_s > self._clone_t + 1e-6 and m.t_ref_s >= self.filter.history_start_s - 1e-9:
