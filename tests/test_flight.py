@@ -50,6 +50,29 @@ def test_mahony_corrects_a_tilt_error_and_learns_the_gyro_bias():
     np.testing.assert_allclose(ahrs.gyro_bias_rad_s[:2], imu.gyr_bias[:2], atol=2e-4)
 
 
+def test_the_ground_alignment_weighs_the_gyro_mean_against_its_datasheet():
+    """1 s at rest (250 readings): a quiet gyroscope's mean is its bias; a noisy one's mean is mostly noise
+    and the datasheet's small initial bias wins (the drawn bias is never read)."""
+    from simvo.flight.attitude import gyro_bias_from_rest
+    from simvo.sensors.imu import OnboardImu
+
+    rng = np.random.default_rng(3)
+    for noise_std, prior_std in ((1e-4, 1e-3), (0.024, 2e-5)):
+        errors, raw = [], []
+        for _ in range(200):
+            bias = rng.normal(0.0, prior_std, 3)
+            mean = bias + rng.normal(0.0, noise_std / np.sqrt(250), 3)
+            errors.append(gyro_bias_from_rest(mean, 250, noise_std, prior_std) - bias)
+            raw.append(mean - bias)
+        rms, rms_raw = np.sqrt(np.mean(np.square(errors))), np.sqrt(np.mean(np.square(raw)))
+        assert rms <= rms_raw * 1.01
+        if noise_std > 0.01:  # the noisy case: the mean is 70x the prior, the posterior within 1.1x of it
+            assert rms_raw > 50 * prior_std and rms < 1.1 * prior_std
+    imu = OnboardImu(250.0, np.random.default_rng(0))
+    noise, prior = imu.gyro_datasheet()
+    assert noise == pytest.approx(imu.noise.gyr_noise_std * np.sqrt(2.5)) and prior == pytest.approx(10 * imu.noise.gyr_bias_walk_std)
+
+
 def test_mahony_follows_a_rotation_with_the_gyroscope():
     ahrs = MahonyAhrs()
     ahrs.reset(0.0)

@@ -281,15 +281,19 @@ class VONavEnv(gym.Env):
         return camera_pose_from_body(geo.se3_from_quat_pos(s.quat_wxyz, s.position_xyz))
 
     def _ground_alignment(self) -> tuple[np.ndarray, np.ndarray]:
-        """The mean accelerometer and gyroscope readings over :data:`GROUND_ALIGNMENT_S` at rest
-        before take-off (not logged: before t = 0), as flight stacks level and calibrate on the
+        """The mean accelerometer reading and the gyroscope bias over :data:`GROUND_ALIGNMENT_S` at
+        rest before take-off (not logged: before t = 0), as flight stacks level and calibrate on the
         ground: a single reading tilts the attitude estimate by its noise over g (Mid-Air's
         accelerometer noise reaches 0.3 m/s^2 per 250 Hz sample: 1.7 degrees, a 0.3 m/s^2 error
-        in every later acceleration); the mean of 250 does not."""
+        in every later acceleration); the mean of 250 does not. The gyroscope's mean is weighed
+        against the IMU's datasheet (its noise per reading and initial-bias spread, the sensor
+        model's parameters, not its drawn bias: :func:`simvo.flight.attitude.gyro_bias_from_rest`)."""
+        from simvo.flight.attitude import gyro_bias_from_rest
+
         n = max(1, int(round(GROUND_ALIGNMENT_S * self.control_rate_hz)))
         f_rest = self.sim.state.rotation.T @ np.array([0.0, 0.0, self.sim.drone.gravity_mps2])
         acc, gyr, _, _ = self.imu.read_many(np.tile(f_rest, (n, 1)), np.zeros((n, 3)))
-        return acc.mean(axis=0), gyr.mean(axis=0)
+        return acc.mean(axis=0), gyro_bias_from_rest(gyr.mean(axis=0), n, *self.imu.gyro_datasheet())
 
     def _sample_imu(self):
         """One IMU reading of the true motion (a sensor: the only way the truth enters the stack)."""

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 
 GRAVITY_NED = np.array([0.0, 0.0, 9.81])
+#: The initial bias std per axis, in random-walk steps (per 100 Hz sample) of the same sensor (module docstring).
+INITIAL_BIAS_WALK_STEPS = 10.0
 
 
 @dataclass(frozen=True)
@@ -105,9 +107,14 @@ class Imu:
         walk = np.sqrt(100.0 / self.rate_hz)
         self._acc_std, self._gyr_std = self.noise.acc_noise_std * white, self.noise.gyr_noise_std * white
         self._acc_walk, self._gyr_walk = self.noise.acc_bias_walk_std * walk, self.noise.gyr_bias_walk_std * walk
-        self.acc_bias = rng.normal(0.0, 10.0 * self.noise.acc_bias_walk_std, 3)
-        self.gyr_bias = rng.normal(0.0, 10.0 * self.noise.gyr_bias_walk_std, 3)
+        self.acc_bias = rng.normal(0.0, INITIAL_BIAS_WALK_STEPS * self.noise.acc_bias_walk_std, 3)
+        self.gyr_bias = rng.normal(0.0, INITIAL_BIAS_WALK_STEPS * self.noise.gyr_bias_walk_std, 3)
         self.acc_init_bias, self.gyr_init_bias = self.acc_bias.copy(), self.gyr_bias.copy()
+
+    def gyro_datasheet(self) -> tuple[float, float]:
+        """``(white noise std per reading at this rate, initial-bias std per axis)``, rad/s: the
+        gyroscope's specification (what an Allan-variance calibration states), not its drawn bias."""
+        return float(self._gyr_std), float(INITIAL_BIAS_WALK_STEPS * self.noise.gyr_bias_walk_std)
 
     def read_many(self, specific_force_mps2: np.ndarray, angular_rate_rad_s: np.ndarray):
         """N consecutive readings of (N, 3) true specific force and (N, 3) angular rate, sensor axes.
