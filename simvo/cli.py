@@ -41,13 +41,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """argparse's defaults formatter, without a second default when the help text gives one already
-    ("(default: ...)", "default ...") and without "(default: None)" / "(default: False)"."""
+    ("(default: ...)", "default ...") and without "(default: None)" / "(default: False)" (a default
+    of 0 is shown: it is a value). ``tests/test_cli_conventions.py`` checks every command's help."""
 
     def _get_help_string(self, action):
         text = action.help or ""
         if "%(default)" in text or "default" in text.lower():
             return text
-        if action.default in (None, False, argparse.SUPPRESS) or action.nargs == 0:
+        if action.default is None or action.default is False or action.default is argparse.SUPPRESS \
+                or action.nargs == 0:
             return text
         return super()._get_help_string(action)
 

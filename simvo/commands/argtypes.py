@@ -46,15 +46,41 @@ def nonnegative_float(text: str) -> float:
     return value
 
 
+def _comma_list(text: str, kind: type, what: str, example: str) -> tuple:
+    """The one reader of a comma-separated list (spaces around commas and empty items ignored): values of
+    ``kind``, at least one, none twice (a value given twice is a typo: it would train, fly or count twice)."""
+    parts = [v.strip() for v in text.split(",") if v.strip()]
+    if not parts:
+        raise argparse.ArgumentTypeError(f"expected comma-separated {what} (e.g. {example}), got {text!r}")
+    try:
+        vals = tuple(kind(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated {what} (e.g. {example}), got {text!r}") from None
+    twice = sorted({str(v) for v in vals if vals.count(v) > 1})
+    if twice:
+        raise argparse.ArgumentTypeError(f"{', '.join(twice)} given twice in {text!r}")
+    return vals
+
+
 def lengths_m(text: str) -> tuple[float, ...]:
     """Comma-separated positive lengths in metres (KITTI drift segments)."""
-    try:
-        vals = tuple(float(v) for v in text.replace(" ", "").split(",") if v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated metres, got {text!r}") from None
-    if not vals or any(not (v > 0 and math.isfinite(v)) for v in vals):
+    vals = _comma_list(text, float, "metres", "100,200,300")
+    if any(not (v > 0 and math.isfinite(v)) for v in vals):
         raise argparse.ArgumentTypeError(f"segment lengths must be positive metres, got {text!r}")
     return vals
+
+
+def widths_px(text: str) -> tuple[int, ...]:
+    """Comma-separated image widths in pixels, each >= 1 (``64,128``)."""
+    vals = _comma_list(text, int, "widths in pixels", "64,128")
+    if any(v < 1 for v in vals):
+        raise argparse.ArgumentTypeError(f"expected comma-separated widths in pixels, each >= 1, got {text!r}")
+    return vals
+
+
+def name_list(text: str) -> tuple[str, ...]:
+    """Comma-separated names (models, missions): at least one, none twice."""
+    return _comma_list(text, str, "names", "a,b")
 
 
 def probability(text: str) -> float:
@@ -71,14 +97,49 @@ def seed(text: str) -> int:
 
 
 def seed_list(text: str) -> tuple[int, ...]:
-    """Comma-separated seeds (``0,1,2``): one or more whole numbers >= 0."""
-    try:
-        seeds = tuple(int(v) for v in text.replace(" ", "").split(",") if v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
-    if not seeds or any(s < 0 for s in seeds):
+    """Comma-separated seeds (``0,1,2``): one or more whole numbers >= 0, none twice. The one parser
+    of every ``--seeds``."""
+    vals = _comma_list(text, int, "whole numbers", "0,1,2")
+    if any(s < 0 for s in vals):
         raise argparse.ArgumentTypeError(f"seeds must be whole numbers >= 0, got {text!r}")
-    return seeds
+    return vals
+
+
+#: What every ``--device`` accepts; ``auto`` is CUDA when available, else the CPU
+#: (:func:`simvo.models.devices.resolve_device`, the one place it is resolved).
+DEVICE_CHOICES = ("auto", "cpu", "cuda", "cuda:N")
+DEFAULT_DEVICE = "auto"
+
+
+def device_name(text: str) -> str:
+    """A torch device name: auto, cpu, cuda or cuda:N (N a GPU index)."""
+    import re
+
+    name = text.strip().lower()
+    if name in ("auto", "cpu", "cuda") or re.fullmatch(r"cuda:\d+", name):
+        return name
+    raise argparse.ArgumentTypeError(f"expected one of auto, cpu, cuda, cuda:N, got {text!r}")
+
+
+def device_option(parser, help: str = "torch device") -> None:
+    """The ``--device`` of every command that runs a model: :func:`device_name`, default ``auto``."""
+    parser.add_argument("--device", type=device_name, default=DEFAULT_DEVICE, metavar="{auto,cpu,cuda,cuda:N}",
+                        help=f"{help}: auto (CUDA when available, else CPU), cpu, cuda or cuda:N")
+
+
+class PathList(argparse.Action):
+    """Several paths (or other values that may hold commas) of one option: space-separated after it
+    (``--data a b``), and repeating the option adds more (``--data a --data b``); the first use
+    replaces the default."""
+
+    def __init__(self, option_strings, dest, nargs="+", **kwargs):
+        super().__init__(option_strings, dest, nargs=nargs, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        current = getattr(namespace, self.dest, None)
+        if current is self.default or not isinstance(current, list):
+            current = []
+        setattr(namespace, self.dest, [*current, *values])
 
 
 class _DeprecatedAlias(argparse.Action):
