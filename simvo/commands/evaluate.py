@@ -9,7 +9,7 @@ import argparse
 import math
 from pathlib import Path
 
-from simvo.commands.argtypes import lengths_m, nonnegative_int, positive_int
+from simvo.commands.argtypes import PathList, deprecated_alias, device_option, lengths_m, nonnegative_int, positive_int
 from simvo.commands.metrics import _max_length
 
 NAME = "evaluate"
@@ -20,8 +20,8 @@ DESCRIPTION = (
     "baselines (zero motion; classical OpenCV VO), and write to --out: KITTI and TUM pose files of every "
     "estimate and the ground truth, metrics.json (KITTI drift, ATE, RPE per trajectory and means), report.md "
     "with Table 1/2 style tables, trajectory and drift plots, the motion diagnostics (each model on static, reversed "
-    "and stride-2 clips beside the zero-motion and mean-motion predictors), and with --rerun a rerun recording per "
-    "trajectory."
+    "and stride-2 clips beside the zero-motion and mean-motion predictors), and with --rerun-per-trajectory a rerun "
+    "recording per trajectory."
 )
 
 
@@ -60,8 +60,8 @@ def _clip_frames(text: str) -> int | None:
 def add_arguments(parser) -> None:
     from simvo.io.output_policy import output_option
 
-    parser.add_argument("--checkpoint", type=Path, action="append", default=argparse.SUPPRESS, metavar="CKPT",
-                        help="simvo checkpoint to evaluate; repeat for several models side by side (none: baselines only)")
+    parser.add_argument("--checkpoint", type=Path, action=PathList, default=argparse.SUPPRESS, metavar="CKPT",
+                        help="simvo checkpoint(s) to evaluate, several models side by side (none: baselines only)")
     parser.add_argument("--data", type=Path, required=True, default=argparse.SUPPRESS, metavar="DIR",
                         help="Mid-Air-format root (every climate and trajectory) or KITTI sequence folder")
     output_option(parser, "--out", kind="evaluation", folder=True, type=Path, required=True, default=argparse.SUPPRESS,
@@ -75,10 +75,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-length", type=_max_length, default=1000.0, metavar="METRES",
                         help="truncate trajectories at this ground-truth path length (paper: 1000); 0/none disables")
     parser.add_argument("--lengths", type=lengths_m, default="100,200,300,400,500,600,700,800", metavar="M,M,...",
-                        help="KITTI drift segment lengths in metres (the default is the devkit's; short synthetic "
-                             "flights need e.g. 10,20,30,40,50 - the report states which were used)")
-    parser.add_argument("--step", type=positive_int, default=argparse.SUPPRESS, metavar="FRAMES",
-                        help="frames between drift segment starts (default: one second of frames, 25 at 25 Hz)")
+                        help="KITTI drift segment lengths in metres (the devkit's; short synthetic flights need e.g. "
+                             "10,20,30,40,50 - the report states which were used)")
+    parser.add_argument("--segment-every", type=positive_int, default=argparse.SUPPRESS, metavar="N",
+                        help="a KITTI drift segment starts every N-th frame (default: one second of frames, 25 at 25 Hz)")
+    deprecated_alias(parser, "--step", "--segment-every", dest="segment_every", type=positive_int, metavar="N")
     parser.add_argument("--align", choices=("se3", "sim3"), default="se3",
                         help="alignment before ATE/RPE (se3 for metric-scale models; drift is never aligned)")
     parser.add_argument("--rpe-delta", type=positive_int, default=1, metavar="FRAMES", help="RPE frame step")
@@ -90,15 +91,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("--intrinsics", type=_intrinsics, default=argparse.SUPPRESS, metavar="FX,FY,CX,CY",
                         help="camera intrinsics in pixels at native resolution for the classical baseline (default: "
                              "Mid-Air 90 degree FOV, f = W/2; KITTI calib.txt P2)")
-    parser.add_argument("--corrupt", action="append", default=argparse.SUPPRESS, metavar="SPEC",
-                        help="also evaluate the models on corrupted inputs (extra rows): 'train' (the training "
-                             "augmentation) or e.g. 'brightness=0.3,contrast=0.3,saturation=0.3,holes=0.5'; repeatable")
-    parser.add_argument("--rerun", action="store_true", help="write a rerun recording (.rrd) per trajectory")
+    parser.add_argument("--corrupt", action=PathList, default=argparse.SUPPRESS, metavar="SPEC",
+                        help="also evaluate the models on corrupted inputs (extra rows), one SPEC each: 'train' (the "
+                             "training augmentation) or e.g. 'brightness=0.3,contrast=0.3,saturation=0.3,holes=0.5'")
+    parser.add_argument("--rerun-per-trajectory", action="store_true",
+                        help="also write a rerun recording per trajectory, OUT/rerun/<trajectory>.rrd (a --rerun of "
+                             "the other commands names one .rrd file)")
+    deprecated_alias(parser, "--rerun", "--rerun-per-trajectory", dest="rerun_per_trajectory", flag=True)
     parser.add_argument("--no-plots", dest="plots", action="store_false", default=argparse.SUPPRESS,
                         help="skip the PNG figures (written by default)")
     parser.add_argument("--batch-windows", type=positive_int, default=8, metavar="N",
                         help="windows per forward pass")
-    parser.add_argument("--device", default="auto", help="torch device: auto (CUDA if available), cpu, cuda, cuda:1")
+    device_option(parser)
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the input corruptions")
     parser.add_argument("--motion-clips", type=_clip_frames, default=60, metavar="FRAMES",
                         help="motion diagnostics: frames per static / reversed / stride-2 clip cut from the "
@@ -112,10 +116,10 @@ def run(args) -> int:
 
     opts = EvaluateOptions(
         window_frames=args.window, overlap_frames=args.overlap, max_length_m=args.max_length,
-        lengths_m=args.lengths, step_frames=getattr(args, "step", None), align=args.align,
+        lengths_m=args.lengths, step_frames=getattr(args, "segment_every", None), align=args.align,
         rpe_delta_frames=args.rpe_delta, baselines=args.baselines, classical_scale=args.classical_scale,
         intrinsics_px=getattr(args, "intrinsics", None), corruptions=tuple(getattr(args, "corrupt", ())),
-        rerun=args.rerun, plots=getattr(args, "plots", True), batch_windows=args.batch_windows, device=args.device,
+        rerun=args.rerun_per_trajectory, plots=getattr(args, "plots", True), batch_windows=args.batch_windows, device=args.device,
         seed=args.seed, motion_clip_frames=args.motion_clips,
         motion_clips_per_trajectory=args.motion_clips_per_trajectory,
     )

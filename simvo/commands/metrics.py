@@ -13,7 +13,7 @@ import math
 import sys
 from pathlib import Path
 
-from simvo.commands.argtypes import lengths_m, positive_float, positive_int, rate_hz
+from simvo.commands.argtypes import deprecated_alias, lengths_m, positive_float, positive_int, rate_hz
 
 NAME = "metrics"
 HELP = "KITTI drift (t_rel, r_rel), ATE and RPE of an estimated trajectory against ground truth"
@@ -48,14 +48,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("est", type=Path, metavar="EST", help="estimated pose file, same format as GT")
     parser.add_argument("--format", choices=("auto", "kitti", "tum"), default="auto",
                         help="file format; auto picks by column count (12 = KITTI, 8 = TUM)")
-    parser.add_argument("--step", type=positive_int, default=argparse.SUPPRESS,
-                        help="KITTI drift: frames between segment starts (default: one second of frames, "
+    parser.add_argument("--segment-every", type=positive_int, default=argparse.SUPPRESS, metavar="N",
+                        help="KITTI drift: a segment starts every N-th frame (default: one second of frames, "
                              "round(rate), i.e. 10 at 10 Hz like the devkit, 25 at 25 Hz)")
+    deprecated_alias(parser, "--step", "--segment-every", dest="segment_every", type=positive_int, metavar="N")
     parser.add_argument("--rate", type=rate_hz, default=argparse.SUPPRESS,
                         help="frame rate in Hz (default: KITTI files: from times.txt beside GT, as simvo "
                              "evaluate writes it, else 10; TUM: 1 / median time step)")
     parser.add_argument("--lengths", type=lengths_m, default="100,200,300,400,500,600,700,800", metavar="M,M,...",
-                        help="KITTI drift segment lengths in metres (the devkit's by default; as simvo evaluate --lengths)")
+                        help="KITTI drift segment lengths in metres (the devkit's, as simvo evaluate --lengths)")
     parser.add_argument("--align", choices=("se3", "sim3", "none"), default="se3",
                         help="alignment of the estimate before ATE/RPE (Umeyama on positions). se3 suits "
                              "metric-scale estimates such as the learned VO models here; use sim3 for "
@@ -173,7 +174,7 @@ def evaluate(args) -> dict:
     T_gt, T_est, fmt, rate_hz, note = _load_pair(args)
     num_total = len(T_gt)
     T_gt, T_est = truncate_at_path_length(T_gt, T_est, args.max_length)
-    step = getattr(args, "step", None) or default_step_frames(rate_hz)
+    step = getattr(args, "segment_every", None) or default_step_frames(rate_hz)
     drift = kitti_drift(T_gt, T_est, lengths_m=args.lengths, step_frames=step, rate_hz=rate_hz)
     abs_err = ate(T_gt, T_est, align=args.align)
     rel_err = rpe(T_gt, T_est, delta_frames=args.rpe_delta, align=args.align)

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from simvo.commands.argtypes import (check_threads, deprecated_alias, nonnegative_float, nonnegative_int, positive_float,
+from simvo.commands.argtypes import (check_threads, deprecated_alias, device_option, nonnegative_float, nonnegative_int, positive_float,
                                      positive_int, rate_hz)
 from simvo.rates import MIDAIR_CAMERA_RATE_HZ
 
@@ -50,7 +50,7 @@ def add_arguments(parser) -> None:
                         help="--out file format: jsonl (every field, one JSON object per pose), tum (t tx ty tz qx qy qz "
                              "qw per final pose) or kitti (12 numbers per final pose): the files evo reads "
                              "(evo_ape tum / kitti)")
-    output_option(parser, "--rerun", kind="stream-recording", folder=False, type=Path, default=None, metavar="FILE.rrd",
+    output_option(parser, "--rerun", kind="stream-recording", folder=False, default=None, metavar="FILE.rrd",
                   help="also write a rerun recording")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing --out / --rerun file that simvo did not write (never an input)")
@@ -78,8 +78,8 @@ def add_arguments(parser) -> None:
                              "Poses do not depend on it; --compile uses 1")
     parser.add_argument("--max-frames", type=positive_int, default=None, metavar="N", help="stop after N frames")
     parser.add_argument("--drop-policy", choices=DROP_POLICIES, default="auto",
-                        help="when inference falls behind: none (wait; default for files/folders), oldest (keep the "
-                             "latest frames; default for cameras and network streams), newest; auto picks")
+                        help="when inference falls behind: none (wait), oldest (keep the latest frames), newest; "
+                             "auto picks none for files and folders, oldest for cameras and network streams")
     parser.add_argument("--queue", type=positive_int, default=16, metavar="FRAMES",
                         help="frames buffered between the reader thread and inference")
     parser.add_argument("--timeout", type=positive_float, default=5.0, metavar="S",
@@ -95,7 +95,7 @@ def add_arguments(parser) -> None:
                         help="torch CPU threads (default: one fewer than the CPUs this process may use, at least "
                              "1: the reader thread decodes on the remaining one; on a 2-core machine one torch "
                              "thread measured faster than two, see BENCHMARKS.md)")
-    parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, auto")
+    device_option(parser)
 
 
 def run(args) -> int:

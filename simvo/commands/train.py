@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import (deprecated_alias, nonnegative_int, output_option, positive_float, positive_int,
+from simvo.commands.argtypes import (PathList, deprecated_alias, device_option, nonnegative_int, output_option, positive_float, positive_int,
                                      probability)
 
 NAME = "train"
@@ -25,9 +25,9 @@ def add_arguments(parser) -> None:
                              "(needs depth; the preset gives the input size and widths; Adam; the VO-only options "
                              "--model, --freeze-encoder, --optimizer, --patience are refused or unused; --init takes a FlowNetS "
                              "file, e.g. one trained at another input size)")
-    parser.add_argument("--data", nargs="+", default=["data"], metavar="ROOT",
+    parser.add_argument("--data", action=PathList, default=["data"], metavar="ROOT",
                         help="training data root(s); several are pooled (e.g. a recipe's train split and closed-loop "
-                             "recordings from `simvo fly --record`)")
+                             "recordings from `simvo fly --record`) (default: data)")
     parser.add_argument("--val", default=None, help="validation data root; unset: split off --data")
     parser.add_argument("--model", choices=("selfattention", "deepvo"), default="selfattention")
     parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")
@@ -43,7 +43,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--freeze-encoder", action="store_true", help="do not train the FlowNetS encoder")
     parser.add_argument("--seed", type=nonnegative_int, default=0)
     parser.add_argument("--batch-size", type=positive_int, default=None,
-                        help="segments per (global) batch (default 15; flow: pairs per batch, default 16)")
+                        help="segments per (global) batch (default 15; flow: 16 pairs per batch)")
     parser.add_argument("--lr", type=positive_float, default=None,
                         help="learning rate (default 0.0005; flow: 0.001; at most 1: MAX_LR in simvo/training/trainer.py)")
     parser.add_argument("--pairs-per-epoch", type=positive_int, default=None, metavar="N",
@@ -70,7 +70,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-stride", type=positive_int, default=None, metavar="N",
                         help="frame skipping: each segment takes every s-th frame, s uniform in 1..N, targets "
                              "composed (default 1 = off, or 3 with --motion-augment)")
-    parser.add_argument("--device", default=None, choices=("cpu", "cuda"), help="default: CUDA when available")
+    device_option(parser, help="torch device of --task vo (flow trains on the CPU; under torchrun each process takes GPU "
+                                "LOCAL_RANK: give cuda, not cuda:N)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     deprecated_alias(parser, "--no-progress", "--quiet", dest="quiet", flag=True)
 
@@ -111,6 +112,11 @@ def run(args) -> int:
     from simvo.training.trainer import TrainConfig, train
 
     check_threads(args.loader_workers, "--loader-workers")
+    if args.device.startswith("cuda:"):
+        from simvo.errors import ConfigError
+
+        raise ConfigError(f"--device {args.device}: train takes GPU LOCAL_RANK (0 without torchrun); give --device "
+                          "cuda and pick the GPU with CUDA_VISIBLE_DEVICES")
     if args.task == "flow":
         return _run_flow(args)
     if args.pairs_per_epoch is not None:

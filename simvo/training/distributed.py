@@ -38,17 +38,15 @@ def init_distributed(device: str | None = None) -> DistContext:
     """Read the torchrun environment, join the process group if there is one, pick the device.
 
     Args:
-        device: "cpu", "cuda" or None (CUDA when available). Under torchrun each process
-            takes GPU ``LOCAL_RANK``.
+        device: "auto" or None (CUDA when available), "cpu" or "cuda", resolved by
+            :func:`simvo.models.devices.resolve_device`. Under torchrun each process takes GPU ``LOCAL_RANK``.
     """
+    from simvo.models.devices import resolve_device
+
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     local = int(os.environ.get("LOCAL_RANK", str(rank)))
-    use_cuda = torch.cuda.is_available() if device is None else device.startswith("cuda")
-    if use_cuda and not torch.cuda.is_available():
-        from simvo.errors import ConfigError
-
-        raise ConfigError("--device cuda requested but CUDA is not available")
+    use_cuda = resolve_device(device).type == "cuda"
     if use_cuda:
         torch.cuda.set_device(local)
         dev = torch.device("cuda", local)
