@@ -17,7 +17,7 @@ BENCHES = {
 
 
 def add_arguments(p) -> None:
-    from simvo.commands.argtypes import output_option
+    from simvo.commands.argtypes import PathList, output_option
 
     p.add_argument("what", choices=sorted(BENCHES), help="which benchmark")
     output_option(p, "--out", kind="benchmarks", folder=False, policy="sections", default="BENCHMARKS.md",
@@ -26,8 +26,8 @@ def add_arguments(p) -> None:
                    help="start --out anew when it is a file simvo did not begin")
     p.add_argument("--quick", action="store_true", help="fewer frames/iterations (a smoke run; figures are noisier)")
     p.add_argument("--data", default=None, help="flow: held-out colour + depth data (default data/ci_v2/test)")
-    p.add_argument("--checkpoint", action="append", default=None,
-                   help="flow: a FlowNetS file, repeatable (default runs/flow64/ and runs/flow128/flownets_bn.pth.tar)")
+    p.add_argument("--checkpoint", action=PathList, default=None, metavar="CKPT",
+                   help="flow: FlowNetS file(s) (default runs/flow64/ and runs/flow128/flownets_bn.pth.tar)")
 
 
 def run(args) -> int:

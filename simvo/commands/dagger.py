@@ -3,7 +3,7 @@ fine-tune on the recordings plus the recipe's data, repeat; keep the best round)
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import (nonnegative_float, nonnegative_int, output_option, positive_float, positive_int,
+from simvo.commands.argtypes import (PathList, name_list, nonnegative_float, nonnegative_int, output_option, positive_float, positive_int,
                                      probability, resolution_px, seed_list)
 
 NAME = "dagger"
@@ -22,7 +22,7 @@ DESCRIPTION = (
 def add_arguments(p) -> None:
     p.add_argument("--checkpoint", default=None,
                    help="model of round 0 (default: the shipped model/ci/selfattention_small.pt)")
-    p.add_argument("--data", nargs="+", required=True, metavar="ROOT",
+    p.add_argument("--data", action=PathList, required=True, metavar="ROOT",
                    help="training data root(s) mixed into every round (e.g. the recipe's train splits)")
     p.add_argument("--val", required=True, help="validation data root of the fine-tuning runs")
     output_option(p, "--out", kind="dagger-run", folder=True, default="runs/dagger",
@@ -30,17 +30,22 @@ def add_arguments(p) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="use an existing --out folder that simvo did not write (never the data)")
     p.add_argument("--rounds", type=positive_int, default=3, help="fine-tuning rounds")
-    p.add_argument("--missions", default=None, help="comma-separated suite missions (default: all)")
-    p.add_argument("--seeds", type=seed_list, default=(0, 1, 2), help="seeds of the jittered starts (every round)")
+    p.add_argument("--missions", type=name_list, default=None, metavar="NAME,NAME,...",
+                   help="comma-separated suite missions (default: all)")
+    p.add_argument("--seeds", type=seed_list, default="0,1,2", metavar="N,N,...",
+                   help="seeds of the jittered starts (every round)")
     p.add_argument("--jitter", type=nonnegative_float, default=0.5,
                    help="true start displaced up to this many metres per axis, unknown to the drone")
     p.add_argument("--resolution", type=resolution_px, default=128, help="onboard camera size in pixels (16..4096)")
     p.add_argument("--epochs", type=positive_int, default=3, help="fine-tuning epochs per round")
     p.add_argument("--lr", type=positive_float, default=1e-4, help="fine-tuning learning rate")
-    p.add_argument("--optimizer", choices=("adam", "adagrad"), default="adam")
-    p.add_argument("--batch-size", type=positive_int, default=15)
+    p.add_argument("--optimizer", choices=("adagrad", "adam"), default="adam",
+                   help="adam, unlike train's adagrad: the shipped CI models were trained with Adam, as the paper's "
+                        "Adagrad did not learn on these flights (model/ci/README.md)")
+    p.add_argument("--batch-size", type=positive_int, default=15, help="segments per batch (as simvo train)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the fine-tuning runs (round k: seed + k)")
-    p.add_argument("--loader-workers", type=nonnegative_int, default=0, help="DataLoader worker processes")
+    p.add_argument("--loader-workers", type=nonnegative_int, default=0,
+                   help="DataLoader worker processes (0, unlike train's 2: the flights and fine-tuning share the cores)")
     p.add_argument("--reverse-prob", type=probability, default=0.25, metavar="P",
                    help="motion augmentation: chance a segment is played backwards")
     p.add_argument("--static-prob", type=probability, default=0.1, metavar="P",
@@ -57,7 +62,7 @@ def run(args) -> int:
     from simvo.resources import data_dir
 
     checkpoint = args.checkpoint or data_dir("model") / "ci" / "selfattention_small.pt"
-    missions = tuple(m for m in args.missions.split(",") if m) if args.missions else None
+    missions = args.missions
     cfg = DaggerConfig(checkpoint=checkpoint, data=tuple(args.data), val=args.val, out=args.out, rounds=args.rounds,
                        missions=missions, seeds=args.seeds, start_jitter_m=args.jitter, resolution_px=args.resolution,
                        epochs=args.epochs, lr=args.lr, optimizer=args.optimizer, batch_size=args.batch_size,

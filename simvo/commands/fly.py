@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import (nonnegative_float, nonnegative_int, output_option, positive_int, resolution_px,
+from simvo.commands.argtypes import (name_list, nonnegative_float, nonnegative_int, output_option, positive_int, resolution_px,
                                      seed_list)
 
 NAME = "fly"
@@ -25,7 +25,7 @@ def add_arguments(p) -> None:
                    help="navigation source fused by the flight stack: the learned VO's motion (vo; vo_tilt is the "
                         "same); the classical front end's directions with the IMU's scale (vio); ground truth "
                         "(privileged, bypasses the stack); or simulated odometry that drifts in time (noisy)")
-    p.add_argument("--fault", default=None,
+    p.add_argument("--fault", type=name_list, default=None, metavar="NAME[:VALUE],...",
                    help="inject faults into the nav source: NAME[:VALUE] (scale, latency, dropout, diverge, jump, "
                         "freeze; simvo/flight/faults.py); with --suite a comma-separated list gives a table of "
                         "success under each fault beside the fault-free suite (suite_faults.md)")
@@ -35,8 +35,9 @@ def add_arguments(p) -> None:
                    help="true start displaced up to this many metres per axis, unknown to the drone "
                         "(default 0, or 0.5 with --suite)")
     p.add_argument("--suite", action="store_true", help="fly every mission of flights/missions/ (or --missions)")
-    p.add_argument("--missions", default=None, help="with --suite: comma-separated mission names")
-    p.add_argument("--seeds", type=seed_list, default=(0, 1, 2), help="with --suite: seeds of the starts (default 0,1,2)")
+    p.add_argument("--missions", type=name_list, default=None, metavar="NAME,NAME,...",
+                   help="with --suite: comma-separated mission names")
+    p.add_argument("--seeds", type=seed_list, default="0,1,2", metavar="N,N,...", help="with --suite: seeds of the starts")
     output_option(p, "--out", kind=REPORT_KIND, folder=True, default="fly_out",
                   help="folder for report.json and path.png (suite: suite.json, suite.md): new, empty or simvo's")
     output_option(p, "--record", kind="dataset", folder=True, policy="dataset", default=None, metavar="DIR",
@@ -88,8 +89,8 @@ def _run_suite(args) -> int:
     from simvo.jobs.fly import fault_table_md, fly_suite, write_suite
 
     jitter = 0.5 if args.jitter is None else args.jitter
-    missions = [m for m in args.missions.split(",") if m] if args.missions else None
-    faults = [parse_fault(f) for f in args.fault.split(",") if f] if args.fault else []
+    missions = list(args.missions) if args.missions else None
+    faults = [parse_fault(f) for f in args.fault] if args.fault else []
     kw = dict(seeds=args.seeds, start_jitter_m=jitter, nav_source=args.nav_source, checkpoint=args.checkpoint,
               show_progress=not args.quiet, resolution_px=args.resolution)
     rows, reports = fly_suite(missions, measure_flow=args.flow, record_dir=args.record,
@@ -125,6 +126,8 @@ def run(args) -> int:
 
     if args.record_depth and not args.record:
         raise ConfigError("--record-depth needs --record DIR")
+    if args.fault and len(args.fault) > 1 and not args.suite:
+        raise ConfigError(f"--fault {','.join(args.fault)}: one mission flies one fault; a list is a --suite option")
     if args.flow and not args.suite:
         raise ConfigError("--flow is a --suite option (one mission: `simvo fly M --record DIR --record-depth`, "
                           "then `simvo stats --data DIR --flow-only`)")
@@ -138,7 +141,7 @@ def run(args) -> int:
 
     report = fly_mission(args.mission, nav_source=args.nav_source, checkpoint=args.checkpoint, seed=args.seed,
                          record_dir=args.record, record_depth=args.record_depth, rerun_path=args.rerun,
-                         show_progress=not args.quiet, fault=args.fault,
+                         show_progress=not args.quiet, fault=args.fault[0] if args.fault else None,
                          resolution_px=args.resolution, start_jitter_m=args.jitter or 0.0)
     if args.rerun is not None:
         with os_errors(f"--rerun {args.rerun}"):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import deprecated_alias, nonnegative_int, positive_int
+from simvo.commands.argtypes import PathList, deprecated_alias, name_list, nonnegative_int, positive_int, resolution_px
 
 NAME = "generate"
 HELP = "render synthetic flights into a Mid-Air-format dataset (default: a short ci_small flight into ./data)"
@@ -20,16 +20,19 @@ def add_arguments(p) -> None:
     p.add_argument("--scene", default=None,
                    help="scene name under scenes/ (ci_small, outdoor, urban); default: the scene the flight specs "
                         "name, else ci_small. A spec written for another scene is an error")
-    p.add_argument("--flight", dest="flights", action="append", default=None,
-                   help="flight spec name under flights/ or a YAML path; repeat for several (default: the scene's own "
-                        "flight: ci_small_short, outdoor_survey, urban_canyon)")
-    p.add_argument("--climates", "--conditions", dest="climates", default="sunny",
+    p.add_argument("--flight", dest="flights", action=PathList, default=None, metavar="SPEC",
+                   help="flight spec name(s) under flights/ or YAML path(s) (default: the scene's own flight: "
+                        "ci_small_short, outdoor_survey, urban_canyon)")
+    p.add_argument("--climates", type=name_list, default="sunny", metavar="NAME,NAME,...",
                    help="comma-separated Mid-Air climates: sunny,sunset,foggy,cloudy and seasons spring,fall,winter")
-    p.add_argument("--seasons", default="", help="extra season climates to add (spring,fall,winter)")
-    p.add_argument("--resolution", type=positive_int, default=256, help="square image size in pixels (Mid-Air: 1024)")
+    deprecated_alias(p, "--conditions", "--climates", dest="climates", type=name_list)
+    p.add_argument("--seasons", type=name_list, default=None, metavar="NAME,NAME,...",
+                   help="comma-separated season climates to add (spring,fall,winter)")
+    p.add_argument("--resolution", type=resolution_px, default=256,
+                   help="square image size in pixels, 16..4096 (Mid-Air: 1024)")
     p.add_argument("--quality", choices=("full", "fast"), default="full",
                    help="full: the scene's shadows and multisampling (Mid-Air look); fast: neither (outdoor ~4x faster)")
-    p.add_argument("--views", default=",".join(("color_left", "depth", "segmentation")),
+    p.add_argument("--views", type=name_list, default="color_left,depth,segmentation", metavar="NAME,NAME,...",
                    help="comma-separated views, or 'all' (adds color_right, color_down, normals, stereo_disparity, stereo_occlusion)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of flight i is seed + i (random flights, sensor noise)")
     p.add_argument("--count", type=positive_int, default=1, help="flights per flight spec (random specs draw a new path each)")
@@ -53,18 +56,13 @@ def run(args) -> int:
                                      write_shard_manifest)
     from simvo.io.output_policy import check_dataset_root
 
-    from simvo.errors import ConfigError
-
-    climates = [c.strip() for c in args.climates.split(",") if c.strip()] + [
-        s.strip() for s in args.seasons.split(",") if s.strip()]
-    if not climates and not args.recipe:
-        raise ConfigError(f"--climates {args.climates!r} names no climate; give e.g. sunny or sunny,foggy")
+    climates = [*args.climates, *(args.seasons or ())]
     shard = parse_shard(args.shard)
     if args.recipe:
         all_jobs = plan_recipe(args.recipe, args.out)
     else:
         all_jobs = plan_jobs(scene=args.scene, flights=args.flights, climates=climates,
-                             count=args.count, seed=args.seed, resolution_px=args.resolution, views=args.views,
+                             count=args.count, seed=args.seed, resolution_px=args.resolution, views=list(args.views),
                              out_root=args.out, quality=args.quality)
     jobs = all_jobs[shard[0]::shard[1]]
     from simvo.commands.argtypes import check_threads

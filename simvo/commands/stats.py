@@ -3,9 +3,7 @@ per-pair optical-flow distribution the network must read (``--flow``)."""
 
 from __future__ import annotations
 
-import argparse
-
-from simvo.commands.argtypes import deprecated_alias, output_option, positive_int
+from simvo.commands.argtypes import deprecated_alias, output_option, positive_int, widths_px
 
 NAME = "stats"
 #: Output-policy kind of the --json file.
@@ -19,16 +17,6 @@ DESCRIPTION = (HELP + ". The dataset is a folder of Mid-Air climate folders (as 
                "the per-pair median flow (total, translational part, rotational part) in pixels at each --input-size.")
 
 
-def _widths(text: str) -> tuple[int, ...]:
-    try:
-        vals = tuple(int(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        vals = ()
-    if not vals or any(v < 1 for v in vals):
-        raise argparse.ArgumentTypeError(f"expected comma-separated widths in pixels, e.g. 64,128; got {text!r}")
-    return vals
-
-
 def add_arguments(parser) -> None:
     parser.add_argument("--data", default="data", help="dataset root (Mid-Air climates or KITTI sequences)")
     parser.add_argument("--every", type=positive_int, default=1, metavar="N", help="use every N-th frame of each trajectory")
@@ -38,7 +26,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--flow", action="store_true",
                         help="also report the per-pair optical-flow distribution (needs a depth view)")
     parser.add_argument("--flow-only", action="store_true", help="only the flow report (no RGB stats, nothing written)")
-    parser.add_argument("--input-size", type=_widths, default="64,128", metavar="PX,PX",
+    parser.add_argument("--input-size", type=widths_px, default="64,128", metavar="PX,PX",
                         help="network input widths (square, 90 degree field of view) to give the flow at")
     parser.add_argument("--flow-every", type=positive_int, default=1, metavar="N", help="flow: every N-th frame pair")
     deprecated_alias(parser, "--flow-stride", "--flow-every", dest="flow_every", type=positive_int)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from simvo.commands.argtypes import (check_threads, deprecated_alias, lengths_m, nonnegative_int, output_option,
+from simvo.commands.argtypes import (check_threads, deprecated_alias, lengths_m, name_list, nonnegative_int, output_option,
                                      positive_float, positive_int, seed_list)
 
 NAME = "study"
@@ -17,17 +17,6 @@ DESCRIPTION = (
 )
 
 
-def _csv(kind):
-    def parse(text: str):
-        import argparse
-
-        try:
-            return tuple(kind(v) for v in text.split(",") if v.strip())
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected comma-separated values, got {text!r}") from None
-    return parse
-
-
 def add_arguments(parser) -> None:
     parser.add_argument("--data", required=True, help="training data root (Mid-Air format or KITTI)")
     parser.add_argument("--val", required=True, help="validation data root (the early-stopping signal)")
@@ -36,18 +25,21 @@ def add_arguments(parser) -> None:
                   help="study folder: new, empty or a simvo study (finished runs are kept, unfinished ones resumed)")
     parser.add_argument("--overwrite", action="store_true",
                         help="use an existing --out folder that simvo did not write (never the data)")
-    parser.add_argument("--models", type=_csv(str), default=("selfattention", "deepvo"), help="comma-separated")
-    parser.add_argument("--seeds", type=seed_list, default=(0, 1, 2), help="comma-separated training seeds")
+    parser.add_argument("--models", type=name_list, default="selfattention,deepvo", metavar="NAME,NAME,...",
+                        help="comma-separated model kinds (selfattention, deepvo)")
+    parser.add_argument("--seeds", type=seed_list, default="0,1,2", metavar="N,N,...", help="comma-separated training seeds")
     parser.add_argument("--preset", default="small", help="model preset: paper, small, or a YAML file")
     parser.add_argument("--epochs", type=positive_int, default=100, help="epoch cap per run")
     parser.add_argument("--patience", type=positive_int, default=15, help="early stopping (the paper: 15)")
-    parser.add_argument("--lengths", type=lengths_m, default=(5.0, 10.0, 15.0, 20.0, 25.0),
-                        help="KITTI drift segment lengths in metres for the test metrics")
+    parser.add_argument("--lengths", type=lengths_m, default="5,10,15,20,25", metavar="M,M,...",
+                        help="KITTI drift segment lengths in metres for the test metrics; shorter than the devkit's "
+                             "100..800 that evaluate and metrics use, since a study's test flights are tens of metres")
     parser.add_argument("--optimizer", choices=("adagrad", "adam"), default="adagrad",
-                        help="adagrad: the paper's; adam: a stated deviation")
+                        help="adagrad: the paper's (as simvo train); adam: a stated deviation")
     parser.add_argument("--lr", type=positive_float, default=0.0005, help="learning rate (the paper: Adagrad 0.0005)")
     parser.add_argument("--jobs", type=positive_int, default=1, help="runs at a time (each gets cores / jobs threads)")
-    parser.add_argument("--loader-workers", type=nonnegative_int, default=0, help="DataLoader worker processes per run")
+    parser.add_argument("--loader-workers", type=nonnegative_int, default=0,
+                        help="DataLoader worker processes per run (0, unlike train's 2: --jobs runs share the cores)")
     deprecated_alias(parser, "--workers", "--loader-workers", dest="loader_workers", type=nonnegative_int)
     parser.add_argument("--summary-only", action="store_true", help="do not train; summarise the runs there are")
 

@@ -19,7 +19,7 @@ def add_arguments(p) -> None:
                    help="replace an existing --out file that simvo did not write (never a file of the dataset)")
     p.add_argument("--trajectory", default=None, help="only this trajectory, e.g. trajectory_0000")
     p.add_argument("--max-frames", type=positive_int, default=None, help="at most this many frames per trajectory")
-    p.add_argument("--every", type=positive_int, default=1, help="log every n-th frame")
+    p.add_argument("--every", type=positive_int, default=1, metavar="N", help="log every N-th frame")
     p.add_argument("--spawn", action="store_true", help="open a rerun viewer instead of writing a file (needs a display)")
 
 
