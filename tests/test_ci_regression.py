@@ -2,7 +2,7 @@
 
 Renders the test split of model/ci/recipe.yaml from its fixed seeds, evaluates
 model/ci/{selfattention,deepvo}_small.pt and compares with model/ci/goldens.json
-(update on purpose with ``python -m simvo.jobs.regression --update``).
+(update on purpose with ``simvo regression --update``).
 """
 
 from __future__ import annotations

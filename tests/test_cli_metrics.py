@@ -75,7 +75,7 @@ def test_json_output_has_the_keys_and_the_library_numbers(kitti_pair, capsys):
 def test_truncation_and_options(kitti_pair, capsys):
     gt_path, est_path, _, _ = kitti_pair
     assert main(["metrics", str(gt_path), str(est_path), "--json", "--max-length", "500",
-                 "--step", "5", "--rpe-delta", "10", "--segments"]) == 0
+                 "--segment-every", "5", "--rpe-delta", "10", "--segments"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["path_length_m"] <= 500.0 and res["num_poses"] < res["num_poses_before_truncation"]
     assert res["per_length"]["500"] is None and res["per_length"]["400"] is not None

@@ -50,7 +50,8 @@ def test_evaluate_writes_every_promised_file(tmp_path, tiny):
     data, ckpts = tiny
     out = tmp_path / "out"
     rc = run_cli("--checkpoint", ckpts[0], "--checkpoint", ckpts[1], "--data", data, "--out", out,
-                 "--window", 8, "--overlap", 3, "--lengths", "0.2,0.4", "--step", 2, "--rerun", "--corrupt", "train")
+                 "--window", 8, "--overlap", 3, "--lengths", "0.2,0.4", "--segment-every", 2, "--rerun-per-trajectory",
+                 "--corrupt", "train")
     assert rc == 0
     doc = json.loads((out / "metrics.json").read_text())
     names = list(doc["estimators"])
@@ -88,7 +89,7 @@ def test_metrics_agree_with_the_written_pose_files_and_the_dataset(tmp_path, tin
     data, ckpts = tiny
     out = tmp_path / "out"
     assert run_cli("--checkpoint", ckpts[1], "--data", data, "--out", out, "--window", 6, "--overlap", 2,
-                   "--lengths", "0.2", "--step", 1, "--baselines", "zero", "--no-plots") == 0
+                   "--lengths", "0.2", "--segment-every", 1, "--baselines", "zero", "--no-plots") == 0
     doc = json.loads((out / "metrics.json").read_text())
     with midair.open_climate(data / "Synth" / "sunny") as climate:
         truth = climate.trajectory("trajectory_0000").kitti_poses()

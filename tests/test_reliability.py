@@ -794,7 +794,7 @@ def test_every_output_option_of_every_command_is_tagged_for_the_output_policy():
     for name, parser in _parsers():
         for action in parser._actions:
             if action.nargs == 0 or action.help == "==SUPPRESS==" or not action.option_strings:
-                continue  # flags (--rerun in evaluate, --json in metrics), hidden deprecated aliases, positionals
+                continue  # flags (--rerun-per-trajectory in evaluate, --json in metrics), hidden deprecated aliases, positionals
             words = " ".join(action.option_strings + [str(action.metavar or ""), action.dest]).lower()
             if getattr(action, OUTPUT_ATTR, None) is not None:
                 tagged.append((name, action.option_strings[0]))

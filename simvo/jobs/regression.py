@@ -1,8 +1,8 @@
 """VO regression on the CI scene: render the CI test flights, evaluate the committed checkpoints,
 compare with the versioned goldens.
 
-    python -m simvo.jobs.regression                 # check (what tests/test_ci_regression.py runs)
-    python -m simvo.jobs.regression --update        # re-measure and rewrite model/ci/goldens.json on purpose
+    simvo regression                 # check (what tests/test_ci_regression.py runs)
+    simvo regression --update        # re-measure and rewrite model/ci/goldens.json on purpose
 
 The test flights come from ``model/ci/recipe.yaml`` (its ``test`` split, re-rendered from the
 fixed seeds every time, colour only, so a change to the scene or renderer shows up here): the
@@ -165,7 +165,7 @@ def compare(measured: dict, goldens: dict) -> list[str]:
                 problems.append(f"{est} {m} = {v:.4g} regressed past {g + tol:.4g} (golden {g:.4g})")
             elif v < g - tol:
                 problems.append(f"{est} {m} = {v:.4g} improved past {g - tol:.4g} (golden {g:.4g}): update the "
-                                "goldens on purpose (python -m simvo.jobs.regression --update)")
+                                "goldens on purpose (simvo regression --update)")
     return problems
 
 
@@ -176,7 +176,7 @@ def compare_motion(motion: dict, goldens: dict) -> list[str]:
     problems = []
     for est in CHECKPOINTS:
         if est not in gold:
-            problems.append(f"{est}: no motion-diagnostic goldens (python -m simvo.jobs.regression --update)")
+            problems.append(f"{est}: no motion-diagnostic goldens (simvo regression --update)")
             continue
         if est not in motion:
             problems.append(f"{est}: motion diagnostics not measured")
@@ -190,7 +190,7 @@ def compare_motion(motion: dict, goldens: dict) -> list[str]:
             tol = abs(g) * MOTION_TOLERANCE_REL + MOTION_TOLERANCE_ABS
             if abs(v - g) > tol:
                 problems.append(f"{est} {k} = {v:.4g} moved past its golden {g:.4g} +- {tol:.3g}; update the goldens "
-                                "on purpose if this is meant (python -m simvo.jobs.regression --update)")
+                                "on purpose if this is meant (simvo regression --update)")
     return problems
 
 
@@ -206,7 +206,7 @@ def motion_target_misses(figures: dict) -> list[str]:
 
 
 def motion_report(motion: dict) -> str:
-    """The motion diagnostics as printed by ``python -m simvo.jobs.regression`` (a markdown table), with the
+    """The motion diagnostics as printed by ``simvo regression`` (a markdown table), with the
     targets each model misses."""
     from simvo.metrics.motion_diagnostics import diagnostics_table
 
@@ -249,7 +249,7 @@ def read_goldens(path: Path = None) -> dict:
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ConfigError(f"goldens {path} not found (python -m simvo.jobs.regression --update writes it)") from None
+        raise ConfigError(f"goldens {path} not found (simvo regression --update writes it)") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ConfigError(f"goldens {path}: not a JSON file ({exc.__class__.__name__})") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("metrics"), dict) or not all(
