@@ -15,6 +15,10 @@ with :func:`simvo.sensors.camera.zdepth_from_range`) or ``"z"`` (planar z-depth,
 datasets before it followed Mid-Air's definition). A trajectory without depth is listed in
 ``no_depth`` and contributes nothing; a dataset without any depth gets no figures.
 
+The per-pair figures of one flight come from :func:`pair_flow_figures`, pure numpy on the flight's
+depth frames and KITTI camera poses, so a flight held in memory (``simvo fly --flow``:
+:func:`simvo.jobs.fly.mission_flow`) is measured by the same code as a dataset read from disk.
+
 Climates of one flight (Mid-Air renders the same path once per condition, the thousands digit of
 the trajectory number naming the condition) share their geometry, so each physical flight is
 measured once (the first climate folder, by name, that has its depth).
@@ -67,8 +71,6 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
     """
     from simvo import geometry as geo
     from simvo.io import midair
-    from simvo.io.images import check_frame_size, read_depth
-    from simvo.sensors.optical_flow import flow_from_z_depth, pair_flow_summary, range_to_z_depth, surface_mask
 
     if depth_kind not in DEPTH_KINDS:
         raise ConfigError(f"depth kind must be one of {', '.join(DEPTH_KINDS)}, got {depth_kind!r}")
@@ -98,23 +100,16 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
                 depth_paths = traj.image_paths("depth")
                 if len(depth_paths) != len(T):
                     raise FormatError(f"{name}: {len(depth_paths)} depth images for {len(T)} frames")
-                K = None
                 first = len(per_pair["median_px"])
-                for i in range(0, len(T) - 1, pair_stride):
-                    d = read_depth(depth_paths[i])
-                    if K is not None:
-                        check_frame_size(depth_paths[i], d, (h, w), depth_paths[0])
-                    if K is None:
-                        h, w = d.shape
-                        K = geo.intrinsics_from_fov(w, h, 90.0)
-                        widths_native.append(w)
-                    z = range_to_z_depth(d, K) if depth_kind == "range" else d
-                    flow, flow_rot, valid = flow_from_z_depth(z, K, geo.se3_relative(T[i], T[i + 1]))
-                    s = pair_flow_summary(flow, flow_rot, surface_mask(z, valid))
-                    # per-pair figures in units of the native width (scaled per input width below)
+                if len(T) > 1:
+                    depths = _DepthFiles(depth_paths)
+                    h, w = depths.first.shape
+                    widths_native.append(w)
+                    figures = pair_flow_figures(depths, T, geo.intrinsics_from_fov(w, h, 90.0),
+                                                depth_kind=depth_kind, pair_stride=pair_stride)
                     for k in FIGURES:
-                        per_pair[k].append(s[k] / w)
-                    surface.append(s["mask_fraction"])
+                        per_pair[k].extend(figures[k].tolist())
+                    surface.extend(figures["surface_fraction"].tolist())
                 measured.append(name)
                 if per_trajectory:
                     mine = {k: np.array(v[first:]) for k, v in per_pair.items()}
@@ -131,6 +126,105 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
     if per_trajectory:
         doc["per_trajectory"] = own
     return doc
+
+
+def pair_flow_figures(depths_m, T_cam0_cam, K, *, depth_kind: DepthKind = "range",
+                      pair_stride: int = 1) -> dict[str, np.ndarray]:
+    """The per-pair flow figures of one flight, from its depth and camera poses (module docstring).
+
+    Pure numpy: the one implementation behind :func:`dataset_flow_stats` (depth read from a dataset)
+    and :func:`simvo.jobs.fly.mission_flow` (depth kept in memory during the flight). Pair ``(i, i + 1)``
+    for every ``i = 0, pair_stride, 2 pair_stride, ...`` below ``N - 1`` gets the exact flow of frame
+    i's pixels (:func:`simvo.sensors.optical_flow.flow_from_z_depth`) and its summary over the pixels
+    that see a surface (:func:`simvo.sensors.optical_flow.pair_flow_summary`).
+
+    Args:
+        depths_m: the flight's N depth frames, (H, W) each, metres, meaning ``depth_kind``: an (N, H, W)
+            array or a sequence (indexed: only the frames that start a pair are taken) or any other
+            iterable of N frames (consumed once, in order).
+        T_cam0_cam: (N, 4, 4) camera poses in the KITTI convention (camera-to-first-camera, x right, y down,
+            z forward), as ``MidAirTrajectory.kitti_poses(view).as_matrices()`` gives.
+        K: (3, 3) intrinsics of the depth frames, pixels.
+        depth_kind: ``"range"`` (Euclidean range, Mid-Air's depth) or ``"z"`` (planar z-depth).
+        pair_stride: use every N-th consecutive pair.
+
+    Returns:
+        ``{figure: (P,) float64}`` for the figures of :data:`FIGURES` in units of the native image width
+        (multiply by an input width for pixels at that width; NaN for a pair without surface pixels) and
+        ``"surface_fraction"``: (P,) the fraction of pixels that see a surface, for the P pairs.
+
+    Raises:
+        ConfigError: a bad depth kind or pair stride.
+        FormatError: not N depth frames for N poses, or frames of different sizes.
+    """
+    from simvo import geometry as geo
+    from simvo.sensors.optical_flow import flow_from_z_depth, pair_flow_summary, range_to_z_depth, surface_mask
+
+    if depth_kind not in DEPTH_KINDS:
+        raise ConfigError(f"depth kind must be one of {', '.join(DEPTH_KINDS)}, got {depth_kind!r}")
+    if pair_stride < 1:
+        raise ConfigError(f"pair stride must be positive, got {pair_stride}")
+    T = np.asarray(T_cam0_cam, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise FormatError(f"camera poses must be (N, 4, 4), got {T.shape}")
+    n = len(T)
+    starts = range(0, n - 1, pair_stride)
+    if hasattr(depths_m, "__getitem__") and hasattr(depths_m, "__len__"):
+        if len(depths_m) != n:
+            raise FormatError(f"{len(depths_m)} depth frames for {n} camera poses")
+        frames = ((i, depths_m[i]) for i in starts)
+    else:
+        frames = _pair_starts(depths_m, n, pair_stride)
+    per_pair: dict[str, list[float]] = {k: [] for k in (*FIGURES, "surface_fraction")}
+    hw = None
+    for i, d in frames:
+        d = np.asarray(d)
+        if hw is None:
+            hw = d.shape
+        elif d.shape != hw:
+            raise FormatError(f"depth frame {i} is {d.shape}, frame 0 {hw}: every frame of a flight must have one size")
+        w = d.shape[1]
+        z = range_to_z_depth(d, K) if depth_kind == "range" else d
+        flow, flow_rot, valid = flow_from_z_depth(z, K, geo.se3_relative(T[i], T[i + 1]))
+        s = pair_flow_summary(flow, flow_rot, surface_mask(z, valid))
+        for k in FIGURES:  # in units of the native width (scaled per input width by the callers)
+            per_pair[k].append(s[k] / w)
+        per_pair["surface_fraction"].append(s["mask_fraction"])
+    return {k: np.array(v, dtype=np.float64) for k, v in per_pair.items()}
+
+
+def _pair_starts(frames, n: int, pair_stride: int):
+    """``(i, frame)`` for the frames of an iterable that start a pair; FormatError unless it holds ``n`` frames."""
+    count = 0
+    for i, d in enumerate(frames):
+        count += 1
+        if i < n - 1 and i % pair_stride == 0:
+            yield i, d
+    if count != n:
+        raise FormatError(f"{count} depth frames for {n} camera poses")
+
+
+class _DepthFiles:
+    """A trajectory's depth images as a sequence read on indexing (only the frames that start a pair
+    are read), each checked to have the first frame's size (which is read at once, for K)."""
+
+    def __init__(self, paths: Sequence[Path]):
+        from simvo.io.images import read_depth
+
+        self.paths = list(paths)
+        self.first = read_depth(self.paths[0])
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        from simvo.io.images import check_frame_size, read_depth
+
+        if i == 0:
+            return self.first
+        d = read_depth(self.paths[i])
+        check_frame_size(self.paths[i], d, self.first.shape, self.paths[0])
+        return d
 
 
 def format_flow_stats(doc: dict) -> str:
