@@ -98,6 +98,7 @@ from simvo.io.midair.reader import (  # noqa: F401
     _row_text,
     find_climates,
     has_trajectory,
+    kitti_camera_poses,
     linked_group,
     open_climate,
     read_settings,

@@ -229,13 +229,28 @@ class MidAirTrajectory:
 
     def T_body_cam(self, view: str = "color_left") -> np.ndarray:
         """(4, 4) camera pose in the body frame: body-aligned axes (FACTS 1) at ``local_position``."""
-        return geo.se3_from_rt(geo.R_BODY_CAM, self.camera_local_position(view))
+        return _T_body_cam(self.camera_local_position(view))
 
     def kitti_poses(self, view: str = "color_left") -> Trajectory:
         """Camera-rate poses of ``view`` in the KITTI convention (camera-to-world of its first frame)."""
-        gt = self.groundtruth("camera").trajectory
-        T = geo.midair_to_kitti_poses(gt.as_matrices(), self.T_body_cam(view))
-        return Trajectory.from_matrices(T, gt.timestamps_s)
+        return kitti_camera_poses(self.groundtruth("camera").trajectory, self.camera_local_position(view))
+
+
+def _T_body_cam(local_position_frd_m) -> np.ndarray:
+    """(4, 4) pose in the body frame of a camera at ``local_position_frd_m`` ((3,) FRD offset, metres),
+    its axes body-aligned (FACTS 1): Mid-Air's camera mounting."""
+    return geo.se3_from_rt(geo.R_BODY_CAM, np.asarray(local_position_frd_m, dtype=np.float64))
+
+
+def kitti_camera_poses(gt_camera: Trajectory, local_position_frd_m) -> Trajectory:
+    """Camera-rate Mid-Air ground truth (body poses, Mid-Air's NED world, FRD body) -> the KITTI poses
+    (camera-to-world of its first frame) of the camera at ``local_position_frd_m``.
+
+    The one conversion behind :meth:`MidAirTrajectory.kitti_poses` (a file's ground truth) and
+    :meth:`simvo.envs.vonav_v0.VONavEnv.depth_flight` (a flight's, in memory, before it is written).
+    """
+    T = geo.midair_to_kitti_poses(gt_camera.as_matrices(), _T_body_cam(local_position_frd_m))
+    return Trajectory.from_matrices(T, gt_camera.timestamps_s)
 
 
 class MidAirClimate:
