@@ -9,7 +9,7 @@ import pytest
 
 from simvo import geometry as geo
 from simvo.cli import main as cli_main
-from simvo.data.flow_stats import dataset_flow_stats, format_flow_stats
+from simvo.data.flow_stats import dataset_flow_stats, format_flow_stats, pair_flow_figures
 from simvo.io import midair
 from simvo.io.images import write_color_jpeg, write_depth_png
 from simvo.sensors.optical_flow import (SKY_DEPTH_M, flow_from_z_depth, pair_flow_summary, pixel_rays,
@@ -101,6 +101,39 @@ def test_range_to_z_depth():
     zz = plane_z_depth(K64, np.eye(4), np.array([0.0, 0.0, 1.0]), 3.0, 64)
     rng_m = zz * np.linalg.norm(pixel_rays(K64, 64, 64), axis=-1)
     np.testing.assert_allclose(range_to_z_depth(rng_m, K64), zz, atol=1e-12)
+
+
+def test_pair_flow_figures_of_one_flight_from_an_array_a_list_or_a_stream():
+    """One flight in memory: the camera steps right by 0.1 m, then 0.2 m, then 0.3 m per frame before a wall
+    4 m ahead (0.8, 1.6, 2.4 px at 64 px); an array, a list and a one-pass stream of range frames give the
+    same figures, in units of the native width; a stride skips pairs; bad input is one clear error each."""
+    from simvo.errors import ConfigError, FormatError
+
+    x_m = np.array([0.0, 0.1, 0.3, 0.6])
+    T = np.stack([geo.se3_from_rt(np.eye(3), [x, 0.0, 0.0]) for x in x_m])
+    range_m = np.stack([np.full((64, 64), 4.0) * np.linalg.norm(pixel_rays(K64, 64, 64), axis=-1)] * 4)
+    figs = pair_flow_figures(range_m, T, K64)
+    np.testing.assert_allclose(figs["median_px"] * 64, [0.8, 1.6, 2.4], rtol=1e-9)
+    np.testing.assert_allclose(figs["translation_median_px"] * 64, [0.8, 1.6, 2.4], rtol=1e-9)
+    np.testing.assert_allclose(figs["rotation_median_px"], 0.0, atol=1e-12)
+    np.testing.assert_array_equal(figs["surface_fraction"], 1.0)
+    for same in (list(range_m), (d for d in range_m)):
+        got = pair_flow_figures(same, T, K64)
+        for k, v in figs.items():
+            np.testing.assert_array_equal(got[k], v)
+    np.testing.assert_array_equal(pair_flow_figures(iter(range_m), T, K64, pair_stride=2)["median_px"],
+                                  figs["median_px"][[0, 2]])
+    assert pair_flow_figures(range_m[:1], T[:1], K64)["median_px"].shape == (0,)
+    with pytest.raises(FormatError, match="3 depth frames for 4 camera poses"):
+        pair_flow_figures(range_m[:3], T, K64)
+    with pytest.raises(FormatError, match="3 depth frames for 4 camera poses"):
+        pair_flow_figures(iter(range_m[:3]), T, K64)
+    with pytest.raises(FormatError, match="one size"):
+        pair_flow_figures([range_m[0], range_m[1][:32]] + list(range_m[2:]), T, K64)
+    with pytest.raises(ConfigError, match="depth kind"):
+        pair_flow_figures(range_m, T, K64, depth_kind="disparity")
+    with pytest.raises(ConfigError, match="pair stride"):
+        pair_flow_figures(range_m, T, K64, pair_stride=0)
 
 
 def write_sideways_climate(climate_dir, number: int, num_frames: int, step_m: float, wall_m: float,
