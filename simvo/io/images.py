@@ -110,6 +110,12 @@ def write_depth_png(path, range_m: np.ndarray) -> Path:
     return atomic_write_bytes(Path(path), _encode_float16_png(np.minimum(range_m, 65504.0), "depth"))
 
 
+def depth_as_stored(range_m: np.ndarray) -> np.ndarray:
+    """The (H, W) float32 range a depth PNG holds for ``range_m``: what :func:`write_depth_png` then
+    :func:`read_depth` give (one rounding to float16, far values saturated at 65504), without a file."""
+    return np.minimum(range_m, 65504.0).astype(np.float16).astype(np.float32)
+
+
 def read_disparity(path) -> np.ndarray:
     """Read a stereo disparity PNG (float16 bits, pixels at Mid-Air's 1024 px scale) as (H, W) float32."""
     return _read_float16_png(path, "disparity")
