@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -25,6 +26,21 @@ def default_checkpoint() -> Path:
     from simvo.resources import data_dir
 
     return data_dir("model").joinpath(*DEFAULT_CHECKPOINT)
+
+
+class DepthFlight(NamedTuple):
+    """One episode's depth and camera ground truth (:meth:`VONavEnv.depth_flight`).
+
+    Attributes:
+        range_m: N (H, W) float32 range depth frames of the onboard camera (Mid-Air's depth definition), metres.
+        T_cam0_cam: (N, 4, 4) the camera's poses in the KITTI convention (camera-to-first-camera, x right,
+            y down, z forward), as the recording's ``kitti_poses("color_left")`` gives.
+        K: (3, 3) the camera's intrinsics, pixels.
+    """
+
+    range_m: list
+    T_cam0_cam: np.ndarray
+    K: np.ndarray
 
 
 class VONavEnv(gym.Env):
@@ -103,6 +119,11 @@ class VONavEnv(gym.Env):
     **Arguments**: see ``__init__``; ``checkpoint`` defaults to the shipped CI checkpoint.
     ``render_mode="rgb_array"`` returns the last onboard frame; ``render_fps`` is the camera rate.
 
+    **Recording**: with ``record_dir`` the episode is written at its end as a Mid-Air-format trajectory
+    (:meth:`write_recording`), with each frame's range depth when ``record_depth``. ``collect_depth``
+    keeps that range depth in memory instead, writing nothing: :meth:`depth_flight` gives the episode's
+    depth frames and camera poses as its recording would hold them (for ``simvo fly --flow``).
+
     :meth:`graded` gives the graded figures of the flight (time to the first 1 m / 3 m navigation
     error, fraction of the distance flown within 1 m / 3 m of the planned path, mean NEES per axis).
 
@@ -147,6 +168,7 @@ class VONavEnv(gym.Env):
         vo_precision: str = "fp32",
         record_dir: str | None = None,
         record_depth: bool = False,
+        collect_depth: bool = False,
         render_mode: str | None = None,
     ):
         from simvo.sim.flight_spec import check_rates, load_mission
@@ -206,7 +228,9 @@ class VONavEnv(gym.Env):
         #: views written by :meth:`write_recording`: the onboard colour, and depth when asked (for
         #: measuring the optical flow of the flight: ``simvo stats --flow``)
         self.record_views = ("color_left", "depth") if record_depth else ("color_left",)
-        if record_depth:
+        #: each frame's range depth is rendered and kept (for the recording's depth view or :meth:`depth_flight`)
+        self.collect_depth = bool(record_depth or collect_depth)
+        if self.collect_depth:
             from simvo.sim.cameras import FOV_DEG
 
             self._K_depth = geo.intrinsics_from_fov(resolution_px, resolution_px, FOV_DEG)  # range from z-depth
@@ -267,8 +291,8 @@ class VONavEnv(gym.Env):
         return self.renderer
 
     def _render(self) -> np.ndarray:
-        """The onboard colour frame; with ``record_depth`` its range depth is logged beside it."""
-        want_depth = "depth" in self.record_views
+        """The onboard colour frame; with ``record_depth`` or ``collect_depth`` its range depth is logged beside it."""
+        want_depth = self.collect_depth
         view = self._ensure_renderer().render(self.sim.data, "color_left", color=True, depth=want_depth)
         if want_depth:
             from simvo.sensors.camera import range_from_zdepth
@@ -527,10 +551,7 @@ class VONavEnv(gym.Env):
 
         climate = self.condition if self.season == "summer" else self.season
         climate_dir = Path(root) / self.scene_name / climate
-        rows_per_frame = midair.gt_rows_per_frame(self.camera_rate_hz)
-        # a collision ends the step early: keep only frames with all their ground-truth rows
-        n_frames = min(len(self._log["frames"]), (len(self._log["gt_pos"]) - 1) // rows_per_frame + 1)
-        g_rows = rows_per_frame * (n_frames - 1) + 1
+        n_frames, g_rows = self._recorded_frames()
         pos = np.array(self._log["gt_pos"][:g_rows])
         quat = np.array(self._log["gt_quat"][:g_rows])
         seed = int(self.np_random.integers(1 << 31))
@@ -566,6 +587,46 @@ class VONavEnv(gym.Env):
                                                  stereo_baseline_m=baseline_m, generator=settings["source"]))
             midair.finish_climate(climate_dir, lock=False)  # the recording is complete: a self-contained file
         return climate_dir / name
+
+    def _recorded_frames(self) -> tuple[int, int]:
+        """``(frames, ground-truth rows)`` of the episode so far that a recording holds."""
+        from simvo.io import midair
+
+        rows_per_frame = midair.gt_rows_per_frame(self.camera_rate_hz)
+        # a collision ends the step early: keep only frames with all their ground-truth rows
+        n_frames = min(len(self._log["frames"]), (len(self._log["gt_pos"]) - 1) // rows_per_frame + 1)
+        return n_frames, rows_per_frame * (n_frames - 1) + 1
+
+    def depth_flight(self) -> DepthFlight:
+        """The episode so far as its recording's depth and ground truth, in memory (nothing is written).
+
+        The frames and poses are those :meth:`write_recording` would write and
+        :meth:`simvo.io.midair.MidAirTrajectory.kitti_poses` read back: the same frames (a collision's
+        last partial step dropped), the range depth before its float16 storage
+        (:func:`simvo.io.images.depth_as_stored` gives the stored values), and the onboard camera's poses
+        from the same ground-truth conversion (:func:`simvo.sensors.groundtruth.midair_groundtruth`, then
+        :func:`simvo.io.midair.kitti_camera_poses`).
+
+        Raises:
+            ConfigError: the env keeps no depth (make it with ``collect_depth=True`` or ``record_depth=True``).
+        """
+        from simvo.io import midair
+        from simvo.sensors.groundtruth import midair_groundtruth
+        from simvo.sim.cameras import camera_local_positions
+        from simvo.trajectory import Trajectory
+
+        if not self.collect_depth:
+            raise ConfigError("depth_flight needs the env made with collect_depth=True (or record_depth=True)")
+        n_frames, g_rows = self._recorded_frames()
+        gt = midair_groundtruth(np.array(self._log["gt_pos"][:g_rows]), np.array(self._log["gt_quat"][:g_rows]),
+                                MIDAIR_GT_RATE_HZ)
+        rows = np.arange(n_frames) * midair.gt_rows_per_frame(self.camera_rate_hz)
+        at_camera = Trajectory(np.arange(n_frames) / float(self.camera_rate_hz), gt.position_ned[rows],
+                               gt.attitude_wxyz[rows])
+        local_frd_m = camera_local_positions(self.bundle.model)["color_left"]
+        return DepthFlight(range_m=self._depth_log[:n_frames],
+                           T_cam0_cam=midair.kitti_camera_poses(at_camera, local_frd_m).as_matrices(),
+                           K=self._K_depth.copy())
 
     def recording_settings(self, climate: str) -> dict:
         """What every closed-loop recording of one climate folder shares (see :mod:`simvo.io.midair`):
