@@ -556,6 +556,53 @@ def test_recorded_depth_gives_the_flow_a_mission_flies_in(tmp_path):
     assert low["translation_median_px"] > 2.0 * high["translation_median_px"] > 0.0
 
 
+def test_mission_flow_in_memory_equals_the_recorded_flights_flow_and_writes_nothing(tmp_path, monkeypatch):
+    """`fly --flow` measures the flight in memory: the env's kept depth and poses are the recording's
+    (depth at its float16 storage, KITTI poses as the reader gives them), and mission_flow's figures
+    equal `stats --flow` on the flight recorded with depth, while nothing is written anywhere."""
+    import os
+    import tempfile
+
+    from simvo.data.flow_stats import FIGURES, dataset_flow_stats
+    from simvo.envs.vonav_v0 import VONavEnv
+    from simvo.io import images, midair
+    from simvo.jobs.fly import mission_flow
+
+    # the old path: the flight recorded with its depth, read back by the dataset reader
+    rec_dir = tmp_path / "recorded"
+    report = fly_mission("ci_small_hop", nav_source="groundtruth", seed=0, resolution_px=32,
+                         record_dir=str(rec_dir), record_depth=True, collect_depth=True)
+    kept = report.depth_flight
+    with midair.open_climate(rec_dir / "ci_small" / "sunny") as climate:
+        traj = climate.trajectory(report.recorded.rsplit("/", 1)[-1])
+        paths = traj.image_paths("depth")
+        assert len(kept.range_m) == len(paths) == traj.num_frames
+        for i in (0, len(paths) // 2, len(paths) - 1):
+            np.testing.assert_array_equal(images.depth_as_stored(kept.range_m[i]), images.read_depth(paths[i]))
+        np.testing.assert_array_equal(kept.T_cam0_cam, traj.kitti_poses("color_left").as_matrices())
+    recorded = dataset_flow_stats(rec_dir, input_widths_px=(64,))
+
+    # the new path writes nothing: no temporary folder, no recording, no image, and the cwd stays empty
+    def refuse(*a, **k):
+        raise AssertionError("mission_flow wrote to disk")
+
+    for owner, name in ((tempfile, "TemporaryDirectory"), (tempfile, "mkdtemp"), (tempfile, "mkstemp"),
+                        (VONavEnv, "write_recording"), (midair, "commit_trajectory"), (images, "write_depth_png"),
+                        (images, "write_color_jpeg")):
+        monkeypatch.setattr(owner, name, refuse)
+    work = tmp_path / "cwd"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    flow = mission_flow("ci_small_hop", resolution_px=32, input_width_px=64)
+    assert os.listdir(work) == []
+    assert flow["num_pairs"] == recorded["num_pairs"] == len(paths) - 1 and flow["input_width_px"] == 64
+    for k in FIGURES:
+        assert flow[k] == pytest.approx(recorded["per_input_width"]["64"][k]["p50"], rel=1e-12, abs=1e-15)
+    assert flow["median_px"] > 0
+    with pytest.raises(ConfigError, match="collect_depth"):
+        make(nav_source="groundtruth").depth_flight()
+
+
 @pytest.mark.slow
 def test_fly_suite_cli_writes_the_table_with_each_missions_flow(tmp_path, capsys):
     """`simvo fly --suite --flow`: suite.json and suite.md with the mission's flow figures (from its ground-truth

@@ -39,7 +39,8 @@ PERCENTILES = (10, 50, 90)
 FIGURES = ("median_px", "translation_median_px", "rotation_median_px")
 
 
-def _distribution(values: np.ndarray) -> dict[str, float]:
+def distribution(values: np.ndarray) -> dict[str, float | None]:
+    """10th, 50th, 90th percentile and mean of the finite ``values`` (all None when there are none)."""
     v = values[np.isfinite(values)]
     if v.size == 0:
         return {"p10": None, "p50": None, "p90": None, "mean": None}
@@ -114,15 +115,15 @@ def dataset_flow_stats(root, *, input_widths_px: Sequence[int] = (64, 128), pair
                 if per_trajectory:
                     mine = {k: np.array(v[first:]) for k, v in per_pair.items()}
                     own[name] = {"num_pairs": int(len(mine["median_px"])), "per_input_width": {
-                        str(int(wd)): {k: _distribution(mine[k] * int(wd)) for k in FIGURES} for wd in input_widths_px}}
+                        str(int(wd)): {k: distribution(mine[k] * int(wd)) for k in FIGURES} for wd in input_widths_px}}
                 progress(f"{name}: {len(range(0, len(T) - 1, pair_stride))} pairs")
     arrays = {k: np.array(v) for k, v in per_pair.items()}
     doc = {"depth_kind": depth_kind, "pair_stride": pair_stride, "num_pairs": int(len(arrays["median_px"])),
            "trajectories": measured, "no_depth": no_depth, "native_width_px": sorted(set(widths_native)),
-           "surface_fraction": _distribution(np.array(surface)), "per_input_width": {}}
+           "surface_fraction": distribution(np.array(surface)), "per_input_width": {}}
     if measured:
         for width in input_widths_px:
-            doc["per_input_width"][str(int(width))] = {k: _distribution(arrays[k] * int(width)) for k in FIGURES}
+            doc["per_input_width"][str(int(width))] = {k: distribution(arrays[k] * int(width)) for k in FIGURES}
     if per_trajectory:
         doc["per_trajectory"] = own
     return doc

@@ -33,6 +33,8 @@ class FlightReport:
             first 1 m / 3 m nav error, fraction of the path within 1 m / 3 m of the plan, mean NEES.
         nav_fault: the stack's fault reason, or None.
         fault: the injected fault's label, or None.
+        depth_flight: with ``collect_depth``, the flight's range depth frames and camera poses in memory
+            (:meth:`simvo.envs.vonav_v0.VONavEnv.depth_flight`); else None.
     """
 
     mission: str
@@ -53,6 +55,7 @@ class FlightReport:
     graded: dict = field(default_factory=dict)
     nav_fault: str | None = None
     fault: str | None = None
+    depth_flight: object | None = field(default=None, repr=False)
 
     def summary(self) -> dict:
         keys = ("mission", "nav_source", "success", "reason", "final_true_error_m", "final_nav_error_m",
@@ -79,14 +82,18 @@ def waypoint_policy(obs: dict, *, cruise_speed_mps: float, max_speed_mps: float,
 
 def fly_mission(mission: str = "ci_small_hop", *, nav_source: str = "vo", checkpoint: str | None = None,
                 seed: int = 0, record_dir: str | None = None, rerun_path: str | None = None,
-                show_progress: bool = False, **env_kwargs) -> FlightReport:
-    """Fly one episode of ``simvo/VONav-v0`` with the waypoint policy; returns the report."""
+                show_progress: bool = False, collect_depth: bool = False, **env_kwargs) -> FlightReport:
+    """Fly one episode of ``simvo/VONav-v0`` with the waypoint policy; returns the report.
+
+    With ``collect_depth`` the report also holds the flight's range depth and camera poses in memory
+    (``report.depth_flight``, :meth:`simvo.envs.vonav_v0.VONavEnv.depth_flight`; no colour frames kept).
+    """
     from tqdm import tqdm
 
     from simvo.envs.vonav_v0 import VONavEnv
 
     env = VONavEnv(mission=mission, nav_source=nav_source, checkpoint=checkpoint, record_dir=record_dir,
-                   render_mode="rgb_array", **env_kwargs)
+                   collect_depth=collect_depth, render_mode="rgb_array", **env_kwargs)
     try:
         obs, info = env.reset(seed=seed)
         lim = env.limits
@@ -116,6 +123,7 @@ def fly_mission(mission: str = "ci_small_hop", *, nav_source: str = "vo", checkp
             true_xyz=np.array(true_xyz), est_xyz=np.array(est_xyz), waypoints_xyz=env.mission.waypoints_xyz.copy(),
             recorded=info.get("recorded"), graded=env.graded(), nav_fault=info.get("nav_fault"),
             fault=None if env.fault is None else env.fault.label,
+            depth_flight=env.depth_flight() if collect_depth else None,
         )
         if rerun_path:
             _log_rerun(report, frames, rerun_path)
@@ -219,24 +227,28 @@ class SuiteRow:
 
 
 def mission_flow(mission: str, *, resolution_px: int = 128, input_width_px: int | None = None) -> dict:
-    """The optical flow a VO network must read on ``mission``: the mission flown on ground truth
-    (seed 0, no start jitter), its range depth recorded with every frame, and the exact per-pair flow
-    of that flight (:func:`simvo.data.flow_stats.dataset_flow_stats`) in pixels at ``input_width_px``
-    (default: the camera's ``resolution_px``). Returns ``{"num_pairs", "median_px",
-    "translation_median_px", "rotation_median_px"}`` (medians over pairs of the per-pair figures).
-    """
-    import tempfile
+    """The optical flow a VO network must read on ``mission``, measured in memory (nothing is written).
 
-    from simvo.data.flow_stats import FIGURES, dataset_flow_stats
+    The mission is flown on ground truth (seed 0, no start jitter) keeping each frame's range depth
+    and camera pose (``fly_mission(collect_depth=True)``); each consecutive frame pair gets its exact
+    flow (:func:`simvo.data.flow_stats.pair_flow_figures`, the code behind ``simvo stats --flow``), in
+    pixels at ``input_width_px`` (default: the camera's ``resolution_px``). The depth is taken at the
+    precision a recording stores it (float16: :func:`simvo.io.images.depth_as_stored`), so the figures
+    are those ``simvo stats --flow`` gives on the flight recorded with ``--record-depth``.
+
+    Returns:
+        ``{"num_pairs", "input_width_px", "median_px", "translation_median_px", "rotation_median_px"}``:
+        medians over pairs of the per-pair figures (None without pairs).
+    """
+    from simvo.data.flow_stats import FIGURES, distribution, pair_flow_figures
+    from simvo.io.images import depth_as_stored
 
     width = int(input_width_px or resolution_px)
-    with tempfile.TemporaryDirectory(prefix="simvo-flow-") as tmp:
-        fly_mission(mission, nav_source="groundtruth", seed=0, record_dir=tmp, record_depth=True,
-                    resolution_px=resolution_px)
-        doc = dataset_flow_stats(tmp, input_widths_px=(width,))
-    figures = doc["per_input_width"].get(str(width), {})
-    return {"num_pairs": doc["num_pairs"], "input_width_px": width,
-            **{k: (figures[k]["p50"] if k in figures else float("nan")) for k in FIGURES}}
+    flight = fly_mission(mission, nav_source="groundtruth", seed=0, resolution_px=resolution_px,
+                         collect_depth=True).depth_flight
+    figures = pair_flow_figures((depth_as_stored(d) for d in flight.range_m), flight.T_cam0_cam, flight.K)
+    return {"num_pairs": int(len(figures["median_px"])), "input_width_px": width,
+            **{k: distribution(figures[k] * width)["p50"] for k in FIGURES}}
 
 
 def fly_suite(missions: Sequence[str] | None = None, *, seeds: Sequence[int] = (0, 1, 2), start_jitter_m: float = 0.5,
