@@ -304,6 +304,12 @@ def test_front_end_with_a_held_rotation_needs_no_essential_matrix(rng, monkeypat
                           for s in directions]
         assert all(0 < s.dir_sigma_rad < np.radians(10) for s in directions)
     assert max(errors[False]) < 3.0 and max(errors[True]) < 3.0
+    # a held rotation the images disagree with (0.3 deg/frame of yaw the camera did not make, a gyroscope
+    # gone wrong): its spans give no direction, and the front end counts them
+    fe = ClassicalFrontEnd(K, ClassicalVOConfig())
+    fe.reset(frames[0])
+    wrong = [fe.push(f, R_prev_cur_prior=R @ geo.so3_exp([0.0, np.radians(0.3), 0.0])) for f, R in zip(frames[1:], R_rel)]
+    assert not any(s.status == "direction" for s in wrong) and fe.rejected_spans >= 2
 
 
 def test_front_end_keyframes_read_sub_pixel_forward_motion(rng):

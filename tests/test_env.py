@@ -668,3 +668,42 @@ def test_a_recording_holds_the_imu_readings_the_drone_flew_on(tmp_path):
         f.visititems(lambda n, o: names.append(n))
         assert f"{path.name}/groundtruth/position" in names
         assert sorted(f[path.name]["camera_data"]) == sorted(midair.VIEW_EXTENSIONS)
+
+
+def test_the_gyroscope_reads_each_control_periods_rotation_not_a_point_sample():
+    """A noiseless IMU's rates, integrated over a camera frame as the attitude estimator does, give the
+    true rotation of the frame in a fast manoeuvre (the mean rate per period, as a delta-angle IMU outputs
+    it); a point sample of the rate at each period's start, integrated forward, does not."""
+    from simvo.sensors.imu import ImuNoiseModel, OnboardImu
+
+    env = make(nav_source="noisy", control_rate_hz=250, physics_rate_hz=500, action_mode="thrust_rates")
+    env.reset(seed=0)
+    env.imu = OnboardImu(env.control_rate_hz, np.random.default_rng(0), ImuNoiseModel(0.0, 0.0, 0.0, 0.0))
+    errors_deg, point_errors_deg = [], []
+    for k in range(12):
+        R0 = env.sim.state.rotation.copy()
+        start = len(env.imu.log)
+        rates = []  # the body rate before every physics step
+        orig = env.sim.step_physics
+
+        def stepped():
+            rates.append(env.sim.state.angular_velocity_body_xyz.copy())
+            orig()
+
+        env.sim.step_physics = stepped
+        env.step(np.array([0.0, 0.8, -0.6, 0.7]) * (1 if k % 4 < 2 else -1))  # rolling, pitching, yawing hard
+        env.sim.step_physics = orig
+        R1 = env.sim.state.rotation
+        R_imu = np.eye(3)
+        for _, _, w in env.imu.log[start:]:
+            R_imu = R_imu @ geo.so3_exp(w / env.control_rate_hz)
+        R_point = np.eye(3)
+        for w in rates[::env.steps_per_control]:  # the rate at each control period's start
+            R_point = R_point @ geo.so3_exp(w / env.control_rate_hz)
+        R_true = R0.T @ R1
+        errors_deg.append(np.degrees(geo.rotation_angle(R_true.T @ R_imu)))
+        point_errors_deg.append(np.degrees(geo.rotation_angle(R_true.T @ R_point)))
+        assert np.degrees(geo.rotation_angle(R_true)) > 0.5  # a fast manoeuvre
+    env.close()
+    assert max(errors_deg) < 1e-4  # float round-off of composing the periods
+    assert max(point_errors_deg) > 100 * max(max(errors_deg), 1e-4)

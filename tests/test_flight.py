@@ -215,6 +215,14 @@ def test_a_bearing_over_a_displacement_within_its_own_uncertainty_is_not_fused()
     for _ in range(50):  # 0.5 m
         kf.predict(np.zeros(3), DT)
     assert kf.update_direction(np.array([1.0, 0.0, 0.0]), np.radians(3.0)).accepted
+    # cruising with the speed uncertain (along-track velocity sigma 1 m/s: the IMU's scale drifted) but the
+    # direction known: the length's uncertainty does not make the direction undefined - fused
+    kf.reset(np.zeros(3), velocity_xyz=[2.5, 0.0, 0.0])
+    kf.P[3, 3] = 1.0
+    for _ in range(40):  # 0.16 s, 0.4 m: along sigma 0.16 m (more than a third of it), across 0.008 m
+        kf.predict(np.zeros(3), DT)
+    assert 3 * np.sqrt(kf.P[0, 0] + kf.P[9, 9] - 2 * kf.P[0, 9]) > np.linalg.norm(kf.position_xyz - kf.x[9:12])
+    assert kf.update_direction(np.array([1.0, 0.02, 0.0]), np.radians(3.0)).accepted
 
 
 def test_the_stack_gives_the_source_its_own_rotation_between_frames():

@@ -140,6 +140,14 @@ class ClassicalVOConfig:
             least-squares covariances (of the rotation, of the essential matrix's direction, of the
             direction solved with a held rotation)
             (measured, module docstring).
+        rot_check_sigma_scale, rotation_gate_sigma: with a held rotation, the images' own rotation
+            (refined with the held direction) must agree with it within a chi-square gate (3 dof) of
+            the tail probability of a ``rotation_gate_sigma`` Gaussian (5: the filter's gate), the
+            images' rotation sigma scaled by ``rot_check_sigma_scale`` (calibrated in closed loop:
+            disagreement over the uncalibrated sigma had medians 5.5-7.2 on low_start_west,
+            low_straight, ci_small_hop, low_left_turn, seed 0, against a chi(3) median of 1.54);
+            else the span gives no direction (rejected: 2-3 per flight, those with 15-110 deg
+            direction errors).
         essential_with_prior: with a rotation from another sensor (``push(frame, R_prev_cur_prior)``)
             still run the essential matrix first and solve the held direction on its inliers
             (False: the held solve on every track, its own inliers; no LMedS, which took 24 ms
@@ -171,6 +179,8 @@ class ClassicalVOConfig:
     dir_sigma_scale: float = 4.0
     held_dir_sigma_scale: float = 3.0
     essential_with_prior: bool = False
+    rot_check_sigma_scale: float = 4.0
+    rotation_gate_sigma: float = 5.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -528,6 +538,13 @@ def pair_rotation_sigma_rad(x_cur: np.ndarray, noise_px: float, f_px: float) -> 
     return float(np.sqrt(max(np.trace(cov), 0.0) / 3))
 
 
+def _chi3_limit(gate_sigma: float) -> float:
+    """The norm a 3-D standard normal exceeds with the two-sided tail probability of ``gate_sigma``."""
+    from scipy.stats import chi2, norm
+
+    return float(np.sqrt(chi2.ppf(1.0 - 2.0 * norm.sf(gate_sigma), 3)))
+
+
 def _sigma_from_cov(cov: np.ndarray | None, dims: int) -> float:
     if cov is None or not np.all(np.isfinite(cov)):
         return float("nan")
@@ -575,12 +592,14 @@ class ClassicalFrontEnd:
         self.kf_index = 0
         self.R_kf_prev = np.eye(3)
         self.R_kf_cur_prior = np.eye(3)
+        self.kf_prior_var = 0.0
+        self.rejected_spans = 0  # keyframe spans whose images disagreed with the held rotation
         self.last_R_prev_cur = None
         self.last_dir_kf = None  # last measured direction, expressed in the current keyframe's axes
         self.last_dir_frames = 1
         self._started = True
 
-    def push(self, frame_rgb, R_prev_cur_prior=None) -> FrontEndStep:
+    def push(self, frame_rgb, R_prev_cur_prior=None, prior_sigma_rad: float | None = None) -> FrontEndStep:
         """Read the next frame; returns its :class:`FrontEndStep` (never raises on bad imagery).
 
         ``R_prev_cur_prior``: (3, 3) the rotation since the previous frame from another sensor (a
@@ -588,7 +607,12 @@ class ClassicalFrontEnd:
         keyframe has one, a measured translation direction is solved with that rotation held
         (:func:`direction_with_known_rotation`) instead of the essential matrix's: at small fields
         of view and baselines a rotation error of a degree turns into tens of degrees of direction
-        (the rotation-translation ambiguity); the reported rotations stay the images' own."""
+        (the rotation-translation ambiguity); the reported rotations stay the images' own.
+        ``prior_sigma_rad``: that rotation's 1-sigma per axis (the gyroscope's angle random walk
+        over the frame interval); summed in variance over the keyframe span, it enters the held
+        direction's sigma as the direction error a rotation error gives, ``f sigma / parallax``
+        (a rotation error shifts the flow by ``f sigma`` pixels against ``parallax`` pixels of
+        translational flow)."""
         if not self._started:
             raise TrajectoryError("ClassicalFrontEnd.push before reset(first frame)")
         cfg = self.cfg
@@ -598,6 +622,7 @@ class ClassicalFrontEnd:
         self.index += 1
         self.R_kf_cur_prior = (None if R_prev_cur_prior is None or self.R_kf_cur_prior is None
                                else self.R_kf_cur_prior @ np.asarray(R_prev_cur_prior, float))
+        self.kf_prior_var += 0.0 if prior_sigma_rad is None else float(prior_sigma_rad) ** 2
         good, q = self._tracker.track(self.prev, grey, self.pts)
         n_tracks = int(good.sum())
         pts, kf_pts = q[good], self.kf_pts[good]
@@ -618,6 +643,7 @@ class ClassicalFrontEnd:
         self.kf_index = self.index
         self.R_kf_prev = np.eye(3)
         self.R_kf_cur_prior = np.eye(3)
+        self.kf_prior_var = 0.0
 
     def _estimate(self, p_cur: np.ndarray, p_kf: np.ndarray, n_tracks: int) -> FrontEndStep:
         import cv2
@@ -660,6 +686,8 @@ class ClassicalFrontEnd:
                     t_dir = -self.R_kf_cur_prior @ t_cur_kf_held
                     t_dir /= np.linalg.norm(t_dir)
                     sig_d = cfg.held_dir_sigma_scale * sig_held
+                    if self.kf_prior_var > 0.0:  # what the held rotation's own error bends the direction by
+                        sig_d = float(np.hypot(sig_d, self.f_px * np.sqrt(self.kf_prior_var) / max(parallax, 1e-6)))
                 kf = self.kf_index
                 self.last_dir_kf = R_cur_kf @ t_dir  # the same direction in the new keyframe's axes
                 self.last_dir_frames = max(i - kf, 1)
@@ -712,6 +740,14 @@ class ClassicalFrontEnd:
         R, _, res_px, cov_r, _ = refine_relative_pose(R_prior_cur_kf, t, x_kf[inl], x_cur[inl], self.f_px,
                                                       fix_direction=True)
         if not np.all(np.isfinite(R)):
+            return None
+        # the images must agree with the rotation they were solved with: tracks that a rotation other than
+        # the gyroscope's explains better (a bad keyframe span) give no direction
+        noise = 1.4826 * float(np.median(np.abs(res_px)))
+        sig_img = cfg.rot_check_sigma_scale * pair_rotation_sigma_rad(x_cur[inl], noise, self.f_px)
+        disagreement = geo.rotation_angle(R.T @ R_prior_cur_kf)
+        if disagreement > _chi3_limit(cfg.rotation_gate_sigma) * float(np.hypot(sig_img, np.sqrt(self.kf_prior_var))):
+            self.rejected_spans += 1
             return None
         return R, t, n_in, cov_r, sig, inl, 1.4826 * float(np.median(np.abs(res_px))), True
 

@@ -55,8 +55,8 @@ class VONavEnv(gym.Env):
 
     | loop / signal | rate | fed by (``vo``, ``vio``, ``noisy``) | ``groundtruth`` |
     |---|---|---|---|
-    | IMU (accelerometer, gyroscope) | control | true specific force and body rates + Mid-Air noise model (:class:`~simvo.sensors.imu.OnboardImu`) | same |
-    | attitude estimate | control | Mahony filter on the IMU, levelled and gyro-bias-calibrated on 1 s of readings at rest before take-off; heading: gyroscope, gently corrected by the source's relative rotations (gated) | true attitude |
+    | IMU (accelerometer, gyroscope) | control | at the end of each control period: the true specific force and the mean body rate over the period (a delta-angle IMU) + Mid-Air noise model (:class:`~simvo.sensors.imu.OnboardImu`) | same |
+    | attitude estimate | control | Mahony filter on the IMU, levelled and gyro-bias-calibrated on 1 s of readings at rest before take-off (the bias weighed against the IMU's datasheet); heading: gyroscope, gently corrected by the source's relative rotations (gated; not ``vio``'s, which holds the gyroscope's) | true attitude |
     | position, velocity, accel bias | control | Kalman filter (:mod:`simvo.flight.filter`): IMU prediction; each frame the source's *motion* (``vo``, ``noisy``: metric translation since the last frame) or *direction* (``vio``: up-to-scale translation since the keyframe, scale from the IMU), rotated by the estimated attitude, chi-square gated (5 sigma), fused at its frame's time | true state |
     | nav source | camera | ``vo``/``vo_tilt``: the learned VO on the camera frames, covariance calibrated on validation flights; ``vio``: the classical front end on the frames, its translation directions solved with the stack's own rotation between frames (gyroscope); ``noisy``: simulated odometry (truth + white noise + a time-driven bias walk); ``fault``: any of them with an injected fault (:mod:`simvo.flight.faults`) | - |
     | fault detection | camera | rejected measurements for 1 s, an innovation sequence inconsistent with its covariances over 1 s, or none accepted for the source's silence limit -> hold on the IMU, outcome ``nav fault`` | - |
@@ -319,13 +319,26 @@ class VONavEnv(gym.Env):
         acc, gyr, _, _ = self.imu.read_many(np.tile(f_rest, (n, 1)), np.zeros((n, 3)))
         return acc.mean(axis=0), gyro_bias_from_rest(gyr.mean(axis=0), n, *self.imu.gyro_datasheet())
 
-    def _sample_imu(self):
-        """One IMU reading of the true motion (a sensor: the only way the truth enters the stack)."""
+    def _sample_imu(self, instantaneous: bool = False):
+        """One IMU reading of the true motion (a sensor: the only way the truth enters the stack), at
+        the end of the control period just simulated: the accelerometer's specific force then, and
+        the gyroscope's **mean** body rate over the period (its attitude change over the period, as
+        MEMS IMUs give it: they integrate the rate internally at kHz and output the delta angle per
+        sample). A point sample of the rate at the period's start, integrated forward, erred by up to
+        0.15 deg per camera frame in a waypoint turn (angular accelerations of ~30 rad/s^2; ci_small_hop),
+        and the visual-inertial front end holds that rotation to solve its directions.
+        ``instantaneous``: the rate at this instant (the first reading, t = 0)."""
         s = self.sim.state
         adr = self.sim.drone.qvel_adr
         acc_world = self.sim.data.qacc[adr:adr + 3]
-        self._imu_reading = self.imu.sample(s.rotation, acc_world, s.angular_velocity_body_xyz,
-                                            self.sim.drone.gravity_mps2, time_s=self.sim.time_s)  # logged
+        R = s.rotation
+        if instantaneous or self._R_imu_start is None:
+            w_body = s.angular_velocity_body_xyz
+        else:
+            w_body = geo.so3_log(self._R_imu_start.T @ R) * self.control_rate_hz
+        self._R_imu_start = R.copy()
+        self._imu_reading = self.imu.sample(R, acc_world, w_body, self.sim.drone.gravity_mps2,
+                                            time_s=self.sim.time_s)  # logged
         return self._imu_reading
 
     def _estimate(self):
@@ -381,14 +394,17 @@ class VONavEnv(gym.Env):
         self._prev_true_pos = self.sim.state.position_xyz.copy()
         self.imu = OnboardImu(self.control_rate_hz, self.np_random)
         f_rest, w_rest = self._ground_alignment()
-        self._sample_imu()  # the first logged reading (t = 0)
+        self._R_imu_start = None
+        self._sample_imu(instantaneous=True)  # the first logged reading (t = 0)
         self._depth_log: list[np.ndarray] = []
         self._frame = self._render()
         from simvo.flight.stack import FlightStack
 
         self.stack = FlightStack(self.sim.drone, self.control_rate_hz, self._make_source(), privileged=self.privileged)
         # the nominal start: the jitter is unknown to the drone
-        self.stack.reset(m.start_xyz, m.start_yaw_rad, f_rest, self._source_inputs(), self.np_random, w_rest)
+        gyro_std_per_reading, _ = self.imu.gyro_datasheet()
+        self.stack.reset(m.start_xyz, m.start_yaw_rad, f_rest, self._source_inputs(), self.np_random, w_rest,
+                         gyro_noise_density_rad_sqrt_s=gyro_std_per_reading / np.sqrt(self.control_rate_hz))
         self._grades = {"nees": [], "t_1m": None, "t_3m": None, "within_1m": 0.0, "within_3m": 0.0}
         self._plan_xyz = np.vstack([m.start_xyz[None], m.waypoints_xyz])
         self._prev_dist = self._true_distance()
@@ -403,10 +419,13 @@ class VONavEnv(gym.Env):
         self._log["gt_pos"].append(s.position_xyz.copy())
         self._log["gt_quat"].append(s.quat_wxyz.copy())
 
-    def _control(self, a: np.ndarray) -> None:
-        """One control period's flight software: IMU -> flight stack -> rotor thrusts."""
+    def _imu_step(self) -> None:
+        """The control period just simulated, as the flight stack hears it: its IMU reading."""
         f, w = self._sample_imu()
         self.stack.on_imu(f, w, 1.0 / self.control_rate_hz)
+
+    def _control(self, a: np.ndarray) -> None:
+        """One control period's flight software: the estimate (IMU up to now) -> rotor thrusts."""
         if self.privileged:
             self.stack.set_true_state(self.sim.state)
         if self.action_mode == "velocity":
@@ -427,6 +446,8 @@ class VONavEnv(gym.Env):
             if k % self.steps_per_control == 0:
                 self._control(a)
             self.sim.step_physics()
+            if (k + 1) % self.steps_per_control == 0:
+                self._imu_step()
             if (k + 1) % self.steps_per_gt == 0:
                 self._record_gt()
             if self.sim.collision is not None:

@@ -57,9 +57,15 @@ from simvo.errors import ConfigError
 
 P, V, B, C = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 #: A bearing is fused only over a displacement at least this many of its own standard deviations
-#: long: below, the linearisation of ``(p - c) / |p - c|`` is not valid (a hovering drone's
-#: displacement is all uncertainty, and its direction says nothing the filter can use).
+#: *across* it long: below, the estimated direction ``(p - c) / |p - c|`` is itself uncertain and
+#: its linearisation not valid (a hovering drone's displacement is all uncertainty, and its
+#: direction says nothing the filter can use). Only the uncertainty across counts: the length's
+#: (along the displacement, the IMU's scale) scales the update's gain, not its direction; counted
+#: too, it stopped every bearing once the along-track velocity's uncertainty reached a third of the
+#: speed (high_survey: 11 s into the flight, then "no measurement accepted for 8 s").
 BEARING_MIN_BASELINE_SIGMAS = 3.0
+#: ... and at least this many standard deviations along it (its sign is known).
+BEARING_MIN_LENGTH_SIGMAS = 1.0
 N_STATE = 12
 
 
@@ -265,8 +271,9 @@ class InertialFilter:
         displacement (a linear ``basis (p - c) = 0`` form with a metric noise does: a direction a
         few degrees off, against a displacement far less certain along the flight than across it,
         pulls the along-track velocity down, measured: 1.8 m/s estimated at a true 9 m/s after 3 s).
-        Displacements under ``min_direction_baseline_m``, or under :data:`BEARING_MIN_BASELINE_SIGMAS`
-        of their own standard deviation, are not fused (no baseline: returns not accepted, without
+        Displacements under ``min_direction_baseline_m``, under :data:`BEARING_MIN_BASELINE_SIGMAS`
+        of their own standard deviation across them or under :data:`BEARING_MIN_LENGTH_SIGMAS` along
+        them, are not fused (no baseline: returns not accepted, without
         counting as a rejection).
         """
         d = np.asarray(direction_world, float)
@@ -277,10 +284,13 @@ class InertialFilter:
             disp = self.x[P] - self.x[C]
             dist = float(np.linalg.norm(disp))
             P_disp = self.P[P, P] + self.P[C, C] - self.P[P, C] - self.P[C, P]
-            sigma_disp = float(np.sqrt(max(np.linalg.eigvalsh(P_disp)[-1], 0.0)))
-            if dist < max(self.noise.min_direction_baseline_m, BEARING_MIN_BASELINE_SIGMAS * sigma_disp):
+            u = disp / max(dist, 1e-12)
+            across = _normal_basis(u)
+            sigma_across = float(np.sqrt(max(np.linalg.eigvalsh(across @ P_disp @ across.T)[-1], 0.0)))
+            sigma_along = float(np.sqrt(max(u @ P_disp @ u, 0.0)))
+            if dist < max(self.noise.min_direction_baseline_m, BEARING_MIN_BASELINE_SIGMAS * sigma_across,
+                          BEARING_MIN_LENGTH_SIGMAS * sigma_along):
                 return UpdateResult(False, float("nan"), 2, "direction-baseline")
-            u = disp / dist
             J = basis @ (np.eye(3) - np.outer(u, u)) / dist  # d(basis u)/d(p - c)
             H = np.zeros((2, N_STATE))
             H[:, P], H[:, C] = J, -J

@@ -85,12 +85,15 @@ class SourceInputs:
         R_prev_cur_cam_est: (3, 3) the current camera's rotation in the previous frame's camera
             axes from the flight stack's own attitude estimate (gyroscope), or None (first frame,
             or a caller without a stack): what a visual-inertial front end uses as its rotation.
+        rot_sigma_prev_cur_rad: 1-sigma per axis (rad) of ``R_prev_cur_cam_est`` from the
+            gyroscope's datasheet (its angle random walk over the frame interval), or None.
     """
 
     t_s: float
     frame_rgb: np.ndarray | None
     T_world_cam_true: np.ndarray | None = None
     R_prev_cur_cam_est: np.ndarray | None = None
+    rot_sigma_prev_cur_rad: float | None = None
 
 
 def body_pose_from_camera(T_world_cam: np.ndarray) -> np.ndarray:
@@ -220,7 +223,8 @@ class ClassicalVIOSource:
         self._times = [float(inputs.t_s)]
 
     def update(self, inputs: SourceInputs) -> list[NavMeasurement]:
-        step = self.front_end.push(inputs.frame_rgb, R_prev_cur_prior=inputs.R_prev_cur_cam_est)
+        step = self.front_end.push(inputs.frame_rgb, R_prev_cur_prior=inputs.R_prev_cur_cam_est,
+                                   prior_sigma_rad=inputs.rot_sigma_prev_cur_rad)
         t = float(inputs.t_s)
         t_prev = self._times[-1]
         self._times.append(t)

@@ -127,13 +127,18 @@ class FlightStack:
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self, position_xyz, yaw_rad: float, specific_force_body, inputs: SourceInputs, rng,
-              gyro_at_rest_rad_s=None) -> None:
+              gyro_at_rest_rad_s=None, gyro_noise_density_rad_sqrt_s: float | None = None) -> None:
         """Take-off at the nominal pose (a displaced true start stays unknown), tilt from the
         accelerometer at rest (``specific_force_body``: the mean of a ground alignment) and the
         gyroscope's bias from its mean at rest (``gyro_at_rest_rad_s``, optional); the source
         starts on the first frame."""
         self.t_s = float(inputs.t_s)
         self.ahrs.reset(yaw_rad, specific_force_body, gyro_at_rest_rad_s)
+        # the gyroscope's angle random walk (its datasheet's; the settings' assumption without one): the
+        # sigma of the rotation handed to the source. (The heading fusion keeps the settings' value: the
+        # learned VO's heading correction was tuned on it.)
+        self.gyro_noise_density = float(gyro_noise_density_rad_sqrt_s if gyro_noise_density_rad_sqrt_s is not None
+                                        else self.settings.gyro_noise_rad_sqrt_s)
         self.filter.reset(position_xyz, t_s=self.t_s)
         self.controller.reset()
         self.shaper.reset()
@@ -171,7 +176,9 @@ class FlightStack:
         if R_prev is not None:  # the gyroscope's rotation between the frames, in camera axes (no truth)
             from dataclasses import replace
 
-            inputs = replace(inputs, R_prev_cur_cam_est=R_FLU_CAM.T @ R_prev.T @ self.ahrs.R_world_body @ R_FLU_CAM)
+            dt = max(float(inputs.t_s) - self._frame_t, 0.0)
+            inputs = replace(inputs, R_prev_cur_cam_est=R_FLU_CAM.T @ R_prev.T @ self.ahrs.R_world_body @ R_FLU_CAM,
+                             rot_sigma_prev_cur_rad=self.gyro_noise_density * float(np.sqrt(dt)))
         self._frame_t = float(inputs.t_s)
         self._attitude_at[float(inputs.t_s)] = self.ahrs.R_world_body.copy()
         if len(self._attitude_at) > 400:
