@@ -169,8 +169,8 @@ def test_the_learned_vo_that_reads_no_motion_is_caught_by_the_gate_and_held():
 #: low_start_west (goal radius 1.5 m, a turn to the north-west on the way) flown on the classical
 #: visual-inertial source at 128 px from the suite's jittered start (seed 0, 0.5 m): measured on the
 #: 2-core AMD EPYC on 2026-12-23 (`simvo fly low_start_west --nav vio --resolution 128 --jitter 0.5`):
-#: goal after 8.6 s, 0.42 m from it, the estimate 1.00 m off after 17.7 m flown. It is the mission the
-#: VIO completed from every start in both suite runs (3/3); the whole suite: 15/27 (issue notes).
+#: goal after 8.6 s, 0.39 m from it, the estimate 0.66 m off after 17.5 m flown. It is the mission the
+#: VIO completed from every start in the suite runs (3/3); the whole suite: 15/27 (issue notes).
 @pytest.mark.slow
 def test_the_visual_inertial_reference_reaches_a_low_missions_goal_on_vision_alone():
     """No ground truth in the stack: the classical front end's rotations and directions, the IMU's
