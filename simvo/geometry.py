@@ -89,6 +89,8 @@ def rotmat_to_quat(R) -> np.ndarray:
     diagonal and the others from off-diagonal sums, which is stable for every rotation.
     """
     R = _as_float(R)
+    if R.shape == (3, 3):
+        return _rotmat_to_quat_one(R)
     m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
     trace = m00 + m11 + m22
     # 4*w^2, 4*x^2, 4*y^2, 4*z^2 up to a common factor
@@ -113,6 +115,26 @@ def rotmat_to_quat(R) -> np.ndarray:
     return quat_normalize(q)
 
 
+def _rotmat_to_quat_one(R: np.ndarray) -> np.ndarray:
+    """:func:`rotmat_to_quat` of one (3, 3) matrix in plain floats (the same method and choice): the flight
+    stack converts its attitude every control step, and the array version costs 0.17 ms a call."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
+    trace = m00 + m11 + m22
+    cand = (1 + trace, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22)
+    pick = max(range(4), key=cand.__getitem__)  # the first maximum, as np.argmax
+    if pick == 0:
+        q = (cand[0], m21 - m12, m02 - m20, m10 - m01)
+    elif pick == 1:
+        q = (m21 - m12, cand[1], m10 + m01, m02 + m20)
+    elif pick == 2:
+        q = (m02 - m20, m10 + m01, cand[2], m21 + m12)
+    else:
+        q = (m10 - m01, m02 + m20, m21 + m12, cand[3])
+    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
+    s = -1.0 / n if q[0] / n < 0.0 else 1.0 / n
+    return np.array([q[0] * s, q[1] * s, q[2] * s, q[3] * s])
+
+
 def quat_rotate(quat_wxyz, vectors) -> np.ndarray:
     """Rotate vectors (..., 3) by quaternions (..., 4): ``R(q) v``."""
     return np.einsum("...ij,...j->...i", quat_to_rotmat(quat_wxyz), _as_float(vectors))
@@ -134,6 +156,18 @@ def skew(v) -> np.ndarray:
 def so3_exp(rotvec) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) in radians (Rodrigues)."""
     v = _as_float(rotvec)
+    if v.shape == (3,):  # one vector in plain floats (the solvers call this thousands of times a frame)
+        x, y, z = v.tolist()
+        t2 = x * x + y * y + z * z
+        if t2 < 1e-16:
+            a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+        else:
+            t = t2 ** 0.5
+            a, b = np.sin(t) / t, (1.0 - np.cos(t)) / t2
+        # I + a K + b K^2 with K = skew(v): K^2 = v v^T - |v|^2 I
+        return np.array([[1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+                         [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+                         [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)]])
     theta = np.linalg.norm(v, axis=-1)[..., None, None]
     K = skew(v)
     small = theta < 1e-8

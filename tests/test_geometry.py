@@ -145,3 +145,22 @@ def test_roll_pitch_yaw_inverts_the_zyx_composition_and_yaw_is_vectorised():
         np.testing.assert_allclose(geo.roll_pitch_yaw(R), (r, p, y), atol=1e-12)
     np.testing.assert_allclose(geo.yaw_of(Rs), angles[:, 2], atol=1e-12)
     assert isinstance(geo.yaw_of(Rs[0]), float)
+
+
+def test_rotmat_to_quat_of_one_matrix_equals_the_batch_path():
+    """The plain-float path for a single matrix gives the batch path's quaternion (same branch, w >= 0),
+    near every branch of Shepperd's method and at half turns."""
+    from scipy.spatial.transform import Rotation
+
+    Rs = np.concatenate([Rotation.random(500, random_state=1).as_matrix(), np.eye(3)[None],
+                         geo.so3_exp(np.array([[np.pi, 0, 0], [0, np.pi - 1e-9, 0], [0, 0, -np.pi], [1e-12, 0, 0]]))])
+    one = np.stack([geo.rotmat_to_quat(R) for R in Rs])
+    np.testing.assert_allclose(one, geo.rotmat_to_quat(Rs), atol=1e-15)
+    assert np.all(one[:, 0] >= 0.0)
+
+
+def test_so3_exp_of_one_vector_equals_the_batch_path():
+    rng = np.random.default_rng(0)
+    V = np.concatenate([rng.normal(0.0, 1.0, (300, 3)), rng.normal(0.0, 1e-9, (5, 3)), np.zeros((1, 3)),
+                        [[np.pi, 0.0, 0.0]]])
+    np.testing.assert_allclose(np.stack([geo.so3_exp(v) for v in V]), geo.so3_exp(V), atol=1e-15)
