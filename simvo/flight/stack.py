@@ -149,6 +149,7 @@ class FlightStack:
         self._attitude_at: dict[float, np.ndarray] = {self.t_s: self.ahrs.R_world_body.copy()}
         self._clone_t = self.t_s
         self._frame_t = self.t_s
+        self._R_gyro_since_frame = np.eye(3)  # the bias-corrected gyroscope's rotation since the last frame
         self._last_accept_t = self.t_s
         if self.source is not None:
             self.source.reset(inputs, rng)
@@ -167,18 +168,22 @@ class FlightStack:
         # the reference's acceleration (what the stack asked the controller for) compensates the
         # accelerometer's "up" (zero in rate mode, where the stack commands no acceleration)
         self.ahrs.update(gyro_body_rad_s, f, dt_s, acceleration_world_mps2=self.shaper.acceleration_xyz)
+        self._R_gyro_since_frame = self._R_gyro_since_frame @ geo.so3_exp(self.ahrs.rate_body_rad_s * float(dt_s))
         self.filter.predict(self.ahrs.R_world_body @ f - self.drone.gravity_mps2 * E_Z, dt_s)
 
     def on_frame(self, inputs: SourceInputs) -> list[UpdateResult]:
         """One camera frame: the source's measurements fused (module docstring); returns the
         filter's update results."""
-        R_prev = self._attitude_at.get(self._frame_t)
-        if R_prev is not None:  # the gyroscope's rotation between the frames, in camera axes (no truth)
+        if self._frame_t in self._attitude_at:
+            # the gyroscope's rotation between the frames (bias-corrected, integrated on its own: the
+            # attitude estimate's accelerometer corrections are not rotations of the camera and reached
+            # 0.01-0.02 deg per frame in decelerations), in camera axes (no truth)
             from dataclasses import replace
 
             dt = max(float(inputs.t_s) - self._frame_t, 0.0)
-            inputs = replace(inputs, R_prev_cur_cam_est=R_FLU_CAM.T @ R_prev.T @ self.ahrs.R_world_body @ R_FLU_CAM,
+            inputs = replace(inputs, R_prev_cur_cam_est=R_FLU_CAM.T @ self._R_gyro_since_frame @ R_FLU_CAM,
                              rot_sigma_prev_cur_rad=self.gyro_noise_density * float(np.sqrt(dt)))
+        self._R_gyro_since_frame = np.eye(3)
         self._frame_t = float(inputs.t_s)
         self._attitude_at[float(inputs.t_s)] = self.ahrs.R_world_body.copy()
         if len(self._attitude_at) > 400:
