@@ -3,8 +3,8 @@
 One episode of ``simvo/VONav-v0`` on the ``ci_small_hop`` mission with the built-in waypoint
 policy, per navigation source: ground truth (physics + rendering only: the privileged path),
 noisy (physics + rendering + the onboard stack: IMU, Mahony attitude, Kalman filter at the
-control rate), VIO (the stack and the classical front end: KLT tracks, LMedS essential matrix,
-directions solved with the gyro's rotation) and VO (the stack plus the streaming engine with the
+control rate), VIO (the stack and the classical front end: KLT tracks, a rotation-only fit each
+frame, directions solved with the gyro's rotation held, no essential matrix) and VO (the stack plus the streaming engine with the
 committed CI checkpoint, preset small_64px: the 128 px camera frames are resized to 64 px for the
 model), at 128 px. Real-time factor = simulated
 seconds / wall seconds; one env step is one 25 Hz camera frame.
