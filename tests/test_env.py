@@ -556,6 +556,7 @@ def test_recorded_depth_gives_the_flow_a_mission_flies_in(tmp_path):
     assert low["translation_median_px"] > 2.0 * high["translation_median_px"] > 0.0
 
 
+@pytest.mark.slow
 def test_mission_flow_in_memory_equals_the_recorded_flights_flow_and_writes_nothing(tmp_path, monkeypatch):
     """`fly --flow` measures the flight in memory: the env's kept depth and poses are the recording's
     (depth at its float16 storage, KITTI poses as the reader gives them), and mission_flow's figures
