@@ -393,3 +393,29 @@ def test_onboard_imu_noise_keeps_the_midair_density_at_another_rate():
     f = np.array([imu.sample(np.eye(3), np.zeros(3), np.zeros(3))[0] for _ in range(20000)])
     assert np.std(f[:, 0]) == pytest.approx(0.02 * 2.0, rel=0.05)  # sqrt(400 / 100)
     assert np.mean(f[:, 2]) == pytest.approx(G, abs=1e-3)
+
+
+def test_the_filters_acceleration_error_state_follows_the_imus_datasheet():
+    """The bias state's prior is the accelerometer's initial-bias spread and the tilt the ground alignment's
+    mean leaves (noise over sqrt(n), as an acceleration); its walk the accelerometer's bias walk and the
+    gyroscope's angle random walk times g. The env hands the stack its own IMU's figures (not its biases)."""
+    import gymnasium as gym
+
+    import simvo.envs  # noqa: F401
+    from simvo.flight.filter import bias_noise_from_datasheet
+
+    prior, walk = bias_noise_from_datasheet(0.2, 250, 0.005, 0.001, 1e-3, 9.81)
+    assert prior == pytest.approx(np.hypot(0.005, 0.2 / np.sqrt(250)), rel=1e-12)  # 0.0136 m/s^2
+    assert walk == pytest.approx(np.hypot(0.001, 9.81e-3), rel=1e-12)
+    env = gym.make("simvo/VONav-v0", nav_source="noisy", resolution_px=32).unwrapped
+    env.reset(seed=4)
+    acc_noise, acc_bias0, acc_walk = env.imu.accel_datasheet()
+    gyro_density = env.imu.gyro_datasheet()[0] / np.sqrt(env.control_rate_hz)
+    n = env.stack.filter.noise
+    from simvo.envs.vonav_v0 import GROUND_ALIGNMENT_S
+
+    n_align = round(GROUND_ALIGNMENT_S * env.control_rate_hz)
+    expected = bias_noise_from_datasheet(acc_noise, n_align, acc_bias0, acc_walk, gyro_density)
+    assert (n.initial_bias_mps2, n.sigma_bias_walk_mps2_sqrt_s) == pytest.approx(expected, rel=1e-9)
+    assert n.initial_bias_mps2 != FilterNoise().initial_bias_mps2
+    env.close()

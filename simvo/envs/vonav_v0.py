@@ -402,9 +402,16 @@ class VONavEnv(gym.Env):
 
         self.stack = FlightStack(self.sim.drone, self.control_rate_hz, self._make_source(), privileged=self.privileged)
         # the nominal start: the jitter is unknown to the drone
+        from simvo.flight.filter import bias_noise_from_datasheet
+
         gyro_std_per_reading, _ = self.imu.gyro_datasheet()
+        gyro_density = gyro_std_per_reading / np.sqrt(self.control_rate_hz)
+        acc_noise, acc_bias0, acc_walk = self.imu.accel_datasheet()
+        n_align = max(1, int(round(GROUND_ALIGNMENT_S * self.control_rate_hz)))
         self.stack.reset(m.start_xyz, m.start_yaw_rad, f_rest, self._source_inputs(), self.np_random, w_rest,
-                         gyro_noise_density_rad_sqrt_s=gyro_std_per_reading / np.sqrt(self.control_rate_hz))
+                         gyro_noise_density_rad_sqrt_s=gyro_density,
+                         accel_bias_noise=bias_noise_from_datasheet(acc_noise, n_align, acc_bias0, acc_walk, gyro_density,
+                                                                    self.sim.drone.gravity_mps2))
         self._grades = {"nees": [], "t_1m": None, "t_3m": None, "within_1m": 0.0, "within_3m": 0.0}
         self._plan_xyz = np.vstack([m.start_xyz[None], m.waypoints_xyz])
         self._prev_dist = self._true_distance()

@@ -332,6 +332,24 @@ class InertialFilter:
         return self.P[P, P].copy()
 
 
+def bias_noise_from_datasheet(accel_noise_per_reading_mps2: float, alignment_readings: int,
+                              accel_initial_bias_mps2: float, accel_bias_walk_mps2_sqrt_s: float,
+                              gyro_noise_density_rad_sqrt_s: float, gravity_mps2: float = 9.81) -> tuple[float, float]:
+    """``(initial_bias_mps2, sigma_bias_walk_mps2_sqrt_s)`` of the filter's bias state for one IMU.
+
+    The state is the world-axes acceleration error: the accelerometer's bias **and** the attitude
+    estimate's tilt error times g. At take-off the tilt error is what the ground alignment's mean
+    leaves (its noise per reading over ``sqrt(n)``, as an acceleration); then it random-walks with
+    the gyroscope (angle random walk times g) while the bias walks with the accelerometer's own
+    walk. Both from the IMU's datasheet. The fixed defaults of :class:`FilterNoise` (0.05, 0.02/sqrt(s))
+    cover the worst IMU of the family; for a given IMU they let the bearings move the along-track
+    acceleration error by what they cannot see (measured on the VIO suite at 128 px: 15/27, final
+    error 2.59 m, drift 6.2 %; with this IMU's figures: see the issue notes)."""
+    prior = float(np.hypot(accel_initial_bias_mps2, accel_noise_per_reading_mps2 / np.sqrt(max(alignment_readings, 1))))
+    walk = float(np.hypot(accel_bias_walk_mps2_sqrt_s, gravity_mps2 * gyro_noise_density_rad_sqrt_s))
+    return prior, walk
+
+
 def _cov3(cov) -> np.ndarray:
     c = np.asarray(cov, float)
     if c.ndim == 0:

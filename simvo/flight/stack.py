@@ -127,11 +127,14 @@ class FlightStack:
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self, position_xyz, yaw_rad: float, specific_force_body, inputs: SourceInputs, rng,
-              gyro_at_rest_rad_s=None, gyro_noise_density_rad_sqrt_s: float | None = None) -> None:
+              gyro_at_rest_rad_s=None, gyro_noise_density_rad_sqrt_s: float | None = None,
+              accel_bias_noise: tuple[float, float] | None = None) -> None:
         """Take-off at the nominal pose (a displaced true start stays unknown), tilt from the
         accelerometer at rest (``specific_force_body``: the mean of a ground alignment) and the
         gyroscope's bias from its mean at rest (``gyro_at_rest_rad_s``, optional); the source
-        starts on the first frame."""
+        starts on the first frame. ``accel_bias_noise``: ``(prior, walk)`` of the filter's
+        acceleration-error state for this IMU (:func:`simvo.flight.filter.bias_noise_from_datasheet`;
+        None: the settings' worst-case values)."""
         self.t_s = float(inputs.t_s)
         self.ahrs.reset(yaw_rad, specific_force_body, gyro_at_rest_rad_s)
         # the gyroscope's angle random walk (its datasheet's; the settings' assumption without one): the
@@ -139,6 +142,13 @@ class FlightStack:
         # learned VO's heading correction was tuned on it.)
         self.gyro_noise_density = float(gyro_noise_density_rad_sqrt_s if gyro_noise_density_rad_sqrt_s is not None
                                         else self.settings.gyro_noise_rad_sqrt_s)
+        noise = self.settings.filter
+        if accel_bias_noise is not None:
+            from dataclasses import replace
+
+            noise = replace(noise, initial_bias_mps2=float(accel_bias_noise[0]),
+                            sigma_bias_walk_mps2_sqrt_s=float(accel_bias_noise[1]))
+        self.filter.noise = noise
         self.filter.reset(position_xyz, t_s=self.t_s)
         self.controller.reset()
         self.shaper.reset()

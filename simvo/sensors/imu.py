@@ -111,6 +111,12 @@ class Imu:
         self.gyr_bias = rng.normal(0.0, INITIAL_BIAS_WALK_STEPS * self.noise.gyr_bias_walk_std, 3)
         self.acc_init_bias, self.gyr_init_bias = self.acc_bias.copy(), self.gyr_bias.copy()
 
+    def accel_datasheet(self) -> tuple[float, float, float]:
+        """``(white noise std per reading at this rate (m/s^2), initial-bias std per axis (m/s^2), bias
+        random walk (m/s^2 per sqrt(s)))``: the accelerometer's specification, not its drawn bias."""
+        return (float(self._acc_std), float(INITIAL_BIAS_WALK_STEPS * self.noise.acc_bias_walk_std),
+                float(self._acc_walk * np.sqrt(self.rate_hz)))
+
     def gyro_datasheet(self) -> tuple[float, float]:
         """``(white noise std per reading at this rate, initial-bias std per axis)``, rad/s: the
         gyroscope's specification (what an Allan-variance calibration states), not its drawn bias."""
