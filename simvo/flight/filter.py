@@ -79,6 +79,8 @@ class FilterNoise:
             (a 3 degree tilt error) per 250 Hz sample.
         sigma_bias_walk_mps2_sqrt_s: random walk of the world-axes bias, per sqrt(s).
         initial_position_m, initial_velocity_mps, initial_bias_mps2: prior std at reset.
+            (The bias prior and walk defaults cover the worst IMU of Mid-Air's family; the env sets
+            both from its own IMU's datasheet: :func:`bias_noise_from_datasheet`.)
         gate_sigma: innovation gate, in standard deviations of a 1-dof Gaussian (the chi-square
             quantile of the same tail probability is used for more dof).
         min_direction_baseline_m: a direction is fused only over a displacement ``|p - c|`` of at least this (m).
