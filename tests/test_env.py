@@ -372,6 +372,7 @@ def test_step_after_the_end_raises_and_the_mission_limits_the_episode():
     env.close()
 
 
+@pytest.mark.slow
 def test_time_limit_truncates_at_the_missions_own_limit():
     env = make(nav_source="groundtruth", mission="low_hover")
     env.reset(seed=0)
@@ -386,6 +387,7 @@ def test_time_limit_truncates_at_the_missions_own_limit():
     env.close()
 
 
+@pytest.mark.slow
 def test_async_vector_env_with_the_default_fork_start_method():
     """AsyncVectorEnv forks after building a throwaway env in the parent; the GL context is made on
     first use in each worker, so the workers no longer block in Mesa (they hung forever before).

@@ -155,6 +155,7 @@ def test_fast_quality_drops_shadows_and_multisampling_only():
     assert build_scene("urban", quality="fast", shadow_size=512).model.vis.quality.shadowsize == 512
 
 
+@pytest.mark.slow
 def test_outdoor_ground_height_matches_the_rendered_terrain():
     """The planner's ground height, the physics hfield and the drawn terrain tiles agree (rays)."""
     b = scene("outdoor")
