@@ -81,6 +81,7 @@ metric using the ground truth:
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from typing import Iterable, Literal, get_args
 
 import numpy as np
@@ -322,6 +323,12 @@ def _rotation_residuals_px(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur: np.nda
     return f_px * np.linalg.norm(y - x_cur[:, :2] / x_cur[:, 2:3], axis=1)
 
 
+def _huber_cost(r: np.ndarray, f_scale: float) -> float:
+    """Huber's cost of residuals ``r`` with threshold ``f_scale`` (scipy's ``loss="huber"`` scaled the same)."""
+    a = np.abs(r)
+    return float(np.sum(np.where(a <= f_scale, 0.5 * r * r, f_scale * (a - 0.5 * f_scale))))
+
+
 def huber_gauss_newton(res, n_params: int, f_scale: float, *, max_iterations: int = 20,
                         step: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
     """Minimise ``sum huber(res(x))`` from ``x = 0`` by Levenberg-damped Gauss-Newton with
@@ -340,8 +347,7 @@ def huber_gauss_newton(res, n_params: int, f_scale: float, *, max_iterations: in
         step: forward-difference step of the Jacobian (the parameters are small angles).
     """
     def cost(r):
-        a = np.abs(r)
-        return float(np.sum(np.where(a <= f_scale, 0.5 * r * r, f_scale * (a - 0.5 * f_scale))))
+        return _huber_cost(r, f_scale)
 
     def jac(x, r):
         J = np.empty((len(r), n_params))
@@ -427,8 +433,7 @@ def _rotation_gauss_newton(R0: np.ndarray, x_a: np.ndarray, x_b: np.ndarray, f_p
         return y, z, (f_px * (y[:, :2] / z[:, None] - xb)).ravel()
 
     def cost(r):
-        a = np.abs(r)
-        return float(np.sum(np.where(a <= f_scale, 0.5 * r * r, f_scale * (a - 0.5 * f_scale))))
+        return _huber_cost(r, f_scale)
 
     def jacobian(y, z):
         n = len(y)
@@ -587,6 +592,7 @@ def pair_rotation_sigma_rad(x_cur: np.ndarray, noise_px: float, f_px: float) -> 
     return float(np.sqrt(max(np.trace(cov), 0.0) / 3))
 
 
+@lru_cache(maxsize=8)
 def _chi3_limit(gate_sigma: float) -> float:
     """The norm a 3-D standard normal exceeds with the two-sided tail probability of ``gate_sigma``."""
     from scipy.stats import chi2, norm
@@ -709,14 +715,12 @@ class ClassicalFrontEnd:
         R_rot, r_rot, inl_rot, cov_rot = fit_rotation_only(x_kf, x_cur, self.f_px, R0=self.R_kf_prev.T)
         parallax = float(np.median(r_rot))
         found = None
+        held_path = self.R_kf_cur_prior is not None and not cfg.essential_with_prior
         if parallax >= cfg.min_rotation_residual_px:
-            if self.R_kf_cur_prior is not None and not cfg.essential_with_prior:
-                found = self._held(x_kf, x_cur)
-            else:
-                found = self._essential(cv2, p_kf, p_cur, x_kf, x_cur)
-        found_held = found is not None and len(found) == 8
+            found = self._held(x_kf, x_cur) if held_path else self._essential(cv2, p_kf, p_cur, x_kf, x_cur)
         if found is not None:
-            R_cur_kf, t_cur_kf, n_in, cov_r, cov_d, inl, noise_px = found[:7]
+            # cov_d: the essential matrix's direction covariance, or on the held path the held solve's sigma
+            R_cur_kf, t_cur_kf, n_in, cov_r, cov_d, inl, noise_px = found
             # ... and the flow the translation explains (what the essential matrix's rotation leaves) must
             # give a baseline: sideways motion is largely absorbed by a rotation-only fit, not by this
             parallax = float(np.median(_rotation_residuals_px(R_cur_kf, x_kf[inl], x_cur[inl], self.f_px)))
@@ -726,10 +730,12 @@ class ClassicalFrontEnd:
                 t_dir /= np.linalg.norm(t_dir)
                 R_pc = self.R_kf_prev.T @ R_kf_cur
                 sig_r = cfg.rot_sigma_scale * pair_rotation_sigma_rad(x_cur[inl], noise_px, self.f_px)
-                sig_d = float("nan") if found_held else cfg.dir_sigma_scale * _sigma_from_cov(cov_d, 2)
-                held = (None if self.R_kf_cur_prior is None else
-                        (t_cur_kf, cov_d) if found_held else
-                        direction_with_known_rotation(self.R_kf_cur_prior.T, x_kf[inl], x_cur[inl], self.f_px))
+                if held_path:
+                    held, sig_d = (t_cur_kf, cov_d), float("nan")
+                else:
+                    sig_d = cfg.dir_sigma_scale * _sigma_from_cov(cov_d, 2)
+                    held = (None if self.R_kf_cur_prior is None else
+                            direction_with_known_rotation(self.R_kf_cur_prior.T, x_kf[inl], x_cur[inl], self.f_px))
                 if held is not None:  # the other sensor's rotation resolves the ambiguity
                     t_cur_kf_held, sig_held = held
                     t_dir = -self.R_kf_cur_prior @ t_cur_kf_held
@@ -773,8 +779,8 @@ class ClassicalFrontEnd:
         keyframe came with another sensor's rotation: the direction solved with that rotation held
         (:func:`direction_with_known_rotation`, on every track, Cauchy-weighted), its inliers the
         tracks within 3 robust sigmas of the epipolar constraint, then the images' own rotation
-        refined with the direction held (``cov_d`` is the held solve's sigma; an 8th element
-        marks the tuple). None when ill-posed."""
+        refined with the direction held (in ``cov_d``'s place the held solve's sigma). None when
+        ill-posed."""
         cfg = self.cfg
         R_prior_cur_kf = self.R_kf_cur_prior.T
         held = direction_with_known_rotation(R_prior_cur_kf, x_kf, x_cur, self.f_px)
@@ -792,13 +798,13 @@ class ClassicalFrontEnd:
             return None
         # the images must agree with the rotation they were solved with: tracks that a rotation other than
         # the gyroscope's explains better (a bad keyframe span) give no direction
-        noise = 1.4826 * float(np.median(np.abs(res_px)))
-        sig_img = cfg.rot_check_sigma_scale * pair_rotation_sigma_rad(x_cur[inl], noise, self.f_px)
+        noise_px = 1.4826 * float(np.median(np.abs(res_px)))
+        sig_img = cfg.rot_check_sigma_scale * pair_rotation_sigma_rad(x_cur[inl], noise_px, self.f_px)
         disagreement = geo.rotation_angle(R.T @ R_prior_cur_kf)
         if disagreement > _chi3_limit(cfg.rotation_gate_sigma) * float(np.hypot(sig_img, np.sqrt(self.kf_prior_var))):
             self.rejected_spans += 1
             return None
-        return R, t, n_in, cov_r, sig, inl, 1.4826 * float(np.median(np.abs(res_px))), True
+        return R, t, n_in, cov_r, sig, inl, noise_px
 
     def _essential(self, cv2, p_kf, p_cur, x_kf, x_cur):
         """(R_cur_kf, unit t_cur_kf, inlier count, cov_rot, cov_dir, inlier mask, noise_px) from an essential

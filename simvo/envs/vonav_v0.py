@@ -304,6 +304,11 @@ class VONavEnv(gym.Env):
         s = self.sim.state
         return camera_pose_from_body(geo.se3_from_quat_pos(s.quat_wxyz, s.position_xyz))
 
+    @property
+    def _alignment_readings(self) -> int:
+        """IMU readings of the ground alignment (:data:`GROUND_ALIGNMENT_S` at the control rate)."""
+        return max(1, int(round(GROUND_ALIGNMENT_S * self.control_rate_hz)))
+
     def _ground_alignment(self) -> tuple[np.ndarray, np.ndarray]:
         """The mean accelerometer reading and the gyroscope bias over :data:`GROUND_ALIGNMENT_S` at
         rest before take-off (not logged: before t = 0), as flight stacks level and calibrate on the
@@ -314,7 +319,7 @@ class VONavEnv(gym.Env):
         model's parameters, not its drawn bias: :func:`simvo.flight.attitude.gyro_bias_from_rest`)."""
         from simvo.flight.attitude import gyro_bias_from_rest
 
-        n = max(1, int(round(GROUND_ALIGNMENT_S * self.control_rate_hz)))
+        n = self._alignment_readings
         f_rest = self.sim.state.rotation.T @ np.array([0.0, 0.0, self.sim.drone.gravity_mps2])
         acc, gyr, _, _ = self.imu.read_many(np.tile(f_rest, (n, 1)), np.zeros((n, 3)))
         return acc.mean(axis=0), gyro_bias_from_rest(gyr.mean(axis=0), n, *self.imu.gyro_datasheet())
@@ -407,7 +412,7 @@ class VONavEnv(gym.Env):
         gyro_std_per_reading, _ = self.imu.gyro_datasheet()
         gyro_density = gyro_std_per_reading / np.sqrt(self.control_rate_hz)
         acc_noise, acc_bias0, acc_walk = self.imu.accel_datasheet()
-        n_align = max(1, int(round(GROUND_ALIGNMENT_S * self.control_rate_hz)))
+        n_align = self._alignment_readings
         self.stack.reset(m.start_xyz, m.start_yaw_rad, f_rest, self._source_inputs(), self.np_random, w_rest,
                          gyro_noise_density_rad_sqrt_s=gyro_density,
                          accel_bias_noise=bias_noise_from_datasheet(acc_noise, n_align, acc_bias0, acc_walk, gyro_density,

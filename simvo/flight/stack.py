@@ -40,7 +40,7 @@ outcome ``"nav fault"``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -144,8 +144,6 @@ class FlightStack:
                                         else self.settings.gyro_noise_rad_sqrt_s)
         noise = self.settings.filter
         if accel_bias_noise is not None:
-            from dataclasses import replace
-
             noise = replace(noise, initial_bias_mps2=float(accel_bias_noise[0]),
                             sigma_bias_walk_mps2_sqrt_s=float(accel_bias_noise[1]))
         self.filter.noise = noise
@@ -184,15 +182,12 @@ class FlightStack:
     def on_frame(self, inputs: SourceInputs) -> list[UpdateResult]:
         """One camera frame: the source's measurements fused (module docstring); returns the
         filter's update results."""
-        if self._frame_t in self._attitude_at:
-            # the gyroscope's rotation between the frames (bias-corrected, integrated on its own: the
-            # attitude estimate's accelerometer corrections are not rotations of the camera and reached
-            # 0.01-0.02 deg per frame in decelerations), in camera axes (no truth)
-            from dataclasses import replace
-
-            dt = max(float(inputs.t_s) - self._frame_t, 0.0)
-            inputs = replace(inputs, R_prev_cur_cam_est=R_FLU_CAM.T @ self._R_gyro_since_frame @ R_FLU_CAM,
-                             rot_sigma_prev_cur_rad=self.gyro_noise_density * float(np.sqrt(dt)))
+        # the gyroscope's rotation since the previous frame (or reset: bias-corrected, integrated on its
+        # own: the attitude estimate's accelerometer corrections are not rotations of the camera and
+        # reached 0.01-0.02 deg per frame in decelerations), in camera axes (no truth)
+        dt = max(float(inputs.t_s) - self._frame_t, 0.0)
+        inputs = replace(inputs, R_prev_cur_cam_est=R_FLU_CAM.T @ self._R_gyro_since_frame @ R_FLU_CAM,
+                         rot_sigma_prev_cur_rad=self.gyro_noise_density * float(np.sqrt(dt)))
         self._R_gyro_since_frame = np.eye(3)
         self._frame_t = float(inputs.t_s)
         self._attitude_at[float(inputs.t_s)] = self.ahrs.R_world_body.copy()
