@@ -11,6 +11,8 @@
     <texture name="foliage_noise" type="cube" file="textures/foliage.png"/>
     <texture name="bark_noise" type="cube" file="textures/bark.png"/>
     <texture name="rock_noise" type="cube" file="textures/rock.png"/>
+    <!-- ci_small's ground: high-contrast noise at every scale (tinted by the seasons' ground_detail) -->
+    <texture name="ground_detail" type="2d" file="textures/ground_detail.png"/>
 
     <!-- Facades: one tile = 4 bays x 4 floors = 12 m x 14 m of wall (2D texture, texuniform:
          texrepeat is tiles per metre along the face). A roof slab covers each building's top. -->

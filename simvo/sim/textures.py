@@ -61,6 +61,41 @@ def ground_texture(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
     return base * lum[..., None]
 
 
+def _smoothstep(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    t = np.clip((x - lo) / (hi - lo), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def octave_noise(rng: np.random.Generator, shape: tuple[int, int], wavelength_px: float) -> np.ndarray:
+    """Tileable band-pass noise (H, W), zero mean, unit std, with power around one wavelength (one octave wide)."""
+    h, w = shape
+    f = np.hypot(np.fft.fftfreq(h)[:, None], np.fft.rfftfreq(w)[None, :])
+    f0 = 1.0 / wavelength_px
+    band = np.exp(-0.5 * (np.log2(np.maximum(f, 1e-9) / f0) / 0.5) ** 2)
+    band[0, 0] = 0.0
+    field = np.fft.irfft2(np.fft.rfft2(rng.standard_normal(shape)) * band, s=shape)
+    return (field - field.mean()) / field.std()
+
+
+def ground_detail_texture(rng: np.random.Generator, size: int = 1024,
+                          wavelengths_px: tuple[float, ...] = (512, 256, 128, 64, 32, 16)) -> np.ndarray:
+    """High-contrast grass/earth luminance (size, size, 3) with contrast at every scale (CI ground).
+
+    A sum of hard-edged blob layers, one per octave (each a band-pass noise field thresholded at 0):
+    a mipmap level averages away the octaves finer than its texels but keeps the full-contrast
+    edges of every coarser one, so the camera finds texture to track at every distance and at
+    grazing angles (where the isotropic mipmap picks a coarse level), as a checker's edges do, but
+    at many scales and without its straight lines (the aperture problem). Earth patches (a coarse
+    layer) are brighter than grass. Grey with a mild green/earth ratio: the season tints it. On the
+    8 m tile of ci_small the wavelengths are 4 m down to 12 cm.
+    """
+    layers = [octave_noise(rng, (size, size), wl) > 0.0 for wl in wavelengths_px]
+    lum = 0.12 + 0.88 * np.mean(layers, axis=0)
+    earth = layers[0]
+    base = np.where(earth[..., None], np.array([1.0, 0.92, 0.84]), np.array([0.88, 1.0, 0.84]))
+    return base * lum[..., None]
+
+
 def foliage_texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
     """Leaf clumps: strong blotchy contrast (dark gaps between lit clumps)."""
     clumps = fractal_noise(rng, (size, size), 1.2)
@@ -132,5 +167,7 @@ def texture_assets() -> dict[str, bytes]:
                                        frame_rgb=[0.30, 0.32, 0.35], window_h=0.75, band=True),
         "facade_plaster": facade_texture(rng, wall_rgb=[0.86, 0.80, 0.66], window_rgb=[0.22, 0.22, 0.25],
                                          frame_rgb=[0.95, 0.95, 0.92], window_w=0.4, window_h=0.5),
+        # drawn last so that adding it left every texture above unchanged
+        "ground_detail": ground_detail_texture(rng),
     }
     return {f"textures/{name}.png": _png(img) for name, img in tex.items()}

@@ -1,17 +1,16 @@
 <!--
   Season palette 'summer': saturated grass with dry earth patches, dark full foliage.
-  Defines the ground, grass, ground_checker, bark, crown_0..2, conifer, rock and roof materials
+  Defines the ground, grass, ground_detail, bark, crown_0..2, conifer, rock and roof materials
   that every scene uses: rgba tints of the noise textures of ../materials.xml (MuJoCo multiplies
-  texture and material colour), except ground_checker (ci_small), a builtin checker.
+  texture and material colour).
 -->
 <mujoco>
   <asset>
     <!-- ground texture tile: 25 m; grass (urban parks) tile: 15 m -->
     <material name="ground" texture="ground_noise" texuniform="true" texrepeat="0.04 0.04" rgba="0.42 0.62 0.24 1"/>
     <material name="grass" texture="ground_noise" texuniform="true" texrepeat="0.0667 0.0667" rgba="0.40 0.64 0.24 1"/>
-    <texture name="ground_checker" type="2d" builtin="checker" width="512" height="512" rgb1="0.24 0.42 0.15" rgb2="0.88 0.82 0.56" mark="random" random="0.08" markrgb="0.11 0.19 0.07"/>
-    <!-- ci_small ground: 4 m checker tile (2 m squares) -->
-    <material name="ground_checker" texture="ground_checker" texuniform="true" texrepeat="0.25 0.25"/>
+    <!-- ci_small ground: 8 m tile of the high-contrast detail texture -->
+    <material name="ground_detail" texture="ground_detail" texuniform="true" texrepeat="0.125 0.125" rgba="0.66 0.80 0.46 1"/>
     <material name="bark" texture="bark_noise" rgba="0.46 0.36 0.28 1"/>
     <material name="crown_0" texture="foliage_noise" rgba="0.26 0.56 0.20 1"/>
     <material name="crown_1" texture="foliage_noise" rgba="0.36 0.62 0.24 1"/>
