@@ -51,7 +51,7 @@ def test_selfattention_beats_deepvo_and_zero_motion(measured):
     """SelfAttentionVO: lower KITTI drift (t_rel, r_rel: the paper's headline figures) than DeepVO,
     and lower everything than zero motion. ATE is not compared with DeepVO: on these 38 m flights
     after SE(3) alignment DeepVO, which has learned little beyond the mean motion (model card),
-    scores 2.28 m to SelfAttentionVO's 2.38 m."""
+    scores 2.28 m to SelfAttentionVO's 2.60 m."""
     sa, dv, zero = measured["SelfAttentionVO"], measured["DeepVO"], measured["zero motion"]
     for m in ("t_rel_percent", "r_rel_deg_per_100m"):
         assert sa[m] < dv[m], (m, sa[m], dv[m])
