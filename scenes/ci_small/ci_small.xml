@@ -1,14 +1,15 @@
 <!--
-  ci_small: the CI scene and default of `simvo generate`. A 60 x 60 m ground of high-contrast noise, a ring
+  ci_small: the CI scene and default of `simvo generate`. A 400 x 400 m ground of high-contrast noise, a ring
   of sixteen trees at 24-27 m from the centre, textured boxes and pillars for parallax, a house
   and a wall. Static (no procedural part): the seed does not change it. See README.md.
   Frame: z-up world (x north, y west), metres. Geom classes from common/classes.xml.
 -->
 <mujoco>
   <worldbody>
-    <!-- size z: the spacing of the grid MuJoCo draws the plane with (3 m: 144 quads; 1 m drew 1024
-         for the same image, measured at most 2/255 apart, and cost 13 % of a 64 px frame) -->
-    <geom name="ground" class="ground" type="plane" pos="0 0 0" size="30 30 3" material="ground_detail"/>
+    <!-- size z: the spacing of the grid MuJoCo draws the plane with (10 m; on the 60 m plane of before,
+         1 m and 3 m grids drew images at most 2/255 apart and 1 m cost 13 % of a 64 px frame). 200 m
+         half-size: ground up to the horizon for the high missions (README.md) -->
+    <geom name="ground" class="ground" type="plane" pos="0 0 0" size="200 200 10" material="ground_detail"/>
 
     <!-- obstacles near the ci_small_short flight (clearance >= 4 m from its path) -->
     <geom name="box_a" class="obstacle" type="box" pos="-8 -2 1.25" size="1.5 1.5 1.25" material="ci_box_a"/>
