@@ -50,8 +50,9 @@ def test_metrics_within_goldens(measured, goldens):
 def test_selfattention_beats_deepvo_and_zero_motion(measured):
     """SelfAttentionVO: lower KITTI drift (t_rel, r_rel: the paper's headline figures) than DeepVO,
     and lower everything than zero motion. ATE is not compared with DeepVO: on these 38 m flights
-    after SE(3) alignment DeepVO, which has learned little beyond the mean motion (model card),
-    scores 2.28 m to SelfAttentionVO's 2.60 m."""
+    after SE(3) alignment the mean-motion predictor that DeepVO is (model card) can score close to a
+    model that reads motion (2.28 m to the flow-pretrained SelfAttentionVO's 1.91 m; the checkpoint
+    before it scored 2.38 m, above DeepVO)."""
     sa, dv, zero = measured["SelfAttentionVO"], measured["DeepVO"], measured["zero motion"]
     for m in ("t_rel_percent", "r_rel_deg_per_100m"):
         assert sa[m] < dv[m], (m, sa[m], dv[m])

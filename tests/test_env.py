@@ -143,27 +143,32 @@ def test_leaving_the_geofence_terminates_with_penalty():
 
 #: The GPS-free CI mission flown on VO with model/ci/selfattention_small.pt (seed 0, 128 px camera)
 #: through the flight stack, measured on the 2-core AMD EPYC dev machine on 2026-12-23 with
-#: `simvo fly ci_small_hop --nav vo --resolution 128`: the checkpoint replays its training prior
-#: (forward motion while the IMU reads a drone that barely moves); before the gate and the sequence
-#: test the velocity loop chased it out of the scene within 2-4 s (24.8 m from a goal 13.96 m away).
-#: Now the stack declares a nav fault after 2.0 s (innovations inconsistent with the IMU), holds, and
-#: the drone has flown 2.7 m. The test asserts that failure explicitly: caught, early, and contained.
-VO_FAULT_BEFORE_S = 5.0
-VO_MAX_FLOWN_M = 5.0
+#: `simvo fly ci_small_hop --nav vo --resolution 128`. The checkpoint of before (which replayed its
+#: training prior) was caught after 2.0 s, 2.7 m flown, and held. The flow-pretrained one flies
+#: towards the goal: after 3.96 s and 7.5 m the sequence test declares a nav fault (its innovations
+#: over 1 s are inconsistent with the IMU) while the estimate is 0.56 m from the truth; the drone
+#: holds 8.05 m from a goal that was 13.96 m away. Bounds: hovering at the start ends 13.96 m away;
+#: a VO the velocity loop chased out of the scene (as before the gate) leaves by the geofence.
+VO_START_GOAL_M = 13.96
+VO_MAX_FINAL_ERROR_M = 10.0
+VO_MAX_NAV_ERROR_M = 1.5
 
 
 @pytest.mark.slow
-def test_the_learned_vo_that_reads_no_motion_is_caught_by_the_gate_and_held():
-    """The shipped CI VO does not read motion (issue notes, model/ci/README.md): the flight stack must
-    catch it (nav fault) before it flies the drone away, not fly on it to the geofence."""
+def test_the_learned_vo_flies_towards_the_goal_and_the_stack_contains_it():
+    """The shipped CI VO through the flight stack: it must make progress towards the goal (true final
+    error well under the start-goal distance), its fused estimate must stay near the truth, and the
+    flight must end neither at the geofence nor in a crash."""
     from simvo.jobs.regression import CHECKPOINTS
 
     report = fly_mission("ci_small_hop", nav_source="vo", checkpoint=str(CHECKPOINTS["SelfAttentionVO"]),
                          resolution_px=128, seed=0)
     np.testing.assert_allclose(report.est_xyz[0], report.true_xyz[0], atol=1e-9)  # known take-off pose
-    assert report.reason == "nav fault" and report.nav_fault and "IMU" in report.nav_fault
-    assert report.time_s < VO_FAULT_BEFORE_S
-    assert report.distance_flown_m < VO_MAX_FLOWN_M
+    assert report.reason not in ("geofence", "crash"), report.reason
+    start_goal = float(np.linalg.norm(report.true_xyz[0] - report.waypoints_xyz[-1]))
+    assert abs(start_goal - VO_START_GOAL_M) < 0.05
+    assert report.final_true_error_m < VO_MAX_FINAL_ERROR_M < start_goal
+    assert report.final_nav_error_m < VO_MAX_NAV_ERROR_M
 
 
 #: low_start_west (goal radius 1.5 m, a turn to the north-west on the way) flown on the classical
