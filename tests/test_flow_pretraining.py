@@ -300,3 +300,37 @@ def test_train_flow_cli_runs_resumes_and_exports(tmp_path, tiny_preset, one_torc
     vo = build_model("selfattention", load_preset(tiny_preset))
     report = load_flownet_encoder(vo, out / "flownets_bn.pth.tar")
     assert len([k for k in report.matched if k.startswith("encoder.")]) == len(vo.encoder.state_dict())
+
+
+def test_the_shipped_flow_pretrained_flownets_reads_shifts_of_the_ci_ground():
+    """model/ci/flownets_small_64px.pth.tar (the `--init` of the CI SelfAttentionVO, model/ci/README.md)
+    through the same loader as a user's FlowNetPytorch file. On a 64 px crop of ci_small's ground texture
+    shifted by whole pixels, its mean flow2 (input pixels) measured: static 0.013 / -0.002, 1 px right
+    1.011 / -0.034, 1 px up -0.004 / -0.684 (vertical motion under-read: forward flights have little)."""
+    import cv2
+
+    from simvo.resources import data_dir
+    from simvo.sim.textures import texture_assets
+    from simvo.training.flow_trainer import load_flownets
+
+    model, doc = load_flownets(data_dir("model") / "ci" / "flownets_small_64px.pth.tar")
+    assert model.channel_multiplier == 0.25 and model.div_flow == 1.0 and doc["arch"] == "flownets_bn"
+    norm = Normalization.from_dict(doc["normalization"])
+    png = np.frombuffer(texture_assets()["textures/ground_detail.png"], np.uint8)
+    tex = cv2.imdecode(png, cv2.IMREAD_COLOR)[:, :, ::-1]
+    img = cv2.resize(tex[:288, :288], (72, 72), interpolation=cv2.INTER_AREA).astype(np.float32) / 255
+    img = img * np.array([0.66, 0.80, 0.46], np.float32)  # the summer tint
+    mean, std = np.array(norm.mean_rgb, np.float32), np.array(norm.std_rgb, np.float32)
+
+    def mean_flow(dx, dy):
+        a, b = img[4:68, 4:68], img[4 - dy:68 - dy, 4 - dx:68 - dx]  # content moved by (+dx, +dy)
+        x = np.concatenate([(a - mean) / std, (b - mean) / std], 2).transpose(2, 0, 1)[None]
+        with torch.no_grad():
+            out = model(torch.from_numpy(np.ascontiguousarray(x)))
+        flow2 = out[0] if isinstance(out, (tuple, list)) else out
+        return flow2.mean(dim=(2, 3))[0].numpy() * model.div_flow
+
+    assert np.abs(mean_flow(0, 0)).max() < 0.05
+    np.testing.assert_allclose(mean_flow(1, 0), [1.0, 0.0], atol=0.1)
+    up = mean_flow(0, -1)
+    assert abs(up[0]) < 0.1 and -1.1 < up[1] < -0.5
