@@ -173,9 +173,10 @@ def test_the_learned_vo_flies_towards_the_goal_and_the_stack_contains_it():
 
 #: low_start_west (goal radius 1.5 m, a turn to the north-west on the way) flown on the classical
 #: visual-inertial source at 128 px from the suite's jittered start (seed 0, 0.5 m): measured on the
-#: 2-core AMD EPYC on 2026-12-23 (`simvo fly low_start_west --nav vio --resolution 128 --jitter 0.5`):
-#: goal after 8.6 s, 0.39 m from it, the estimate 0.66 m off after 17.5 m flown. It is the mission the
-#: VIO completed from every start in the suite runs (3/3); the whole suite: 15/27 (issue notes).
+#: 2-core AMD EPYC on 2026-12-23 (`simvo fly low_start_west --nav vio --resolution 128 --jitter 0.5`),
+#: on ci_small's multi-octave ground reaching 200 m: goal after 8.6 s, 0.56 m from it, the estimate
+#: 0.74 m off after 17.1 m flown (before the ground changed: 0.39 m and 0.66 m). The VIO completed it
+#: from every start in the suite runs (3/3); the whole suite: 20/27 (issue notes).
 @pytest.mark.slow
 def test_the_visual_inertial_reference_reaches_a_low_missions_goal_on_vision_alone():
     """No ground truth in the stack: the classical front end's rotations and directions, the IMU's
