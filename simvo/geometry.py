@@ -143,6 +143,32 @@ def quat_rotate(quat_wxyz, vectors) -> np.ndarray:
 # ----------------------------------------------------------------------------- SO(3)
 
 
+def cross3(a, b) -> np.ndarray:
+    """Cross product (3,) of two 3-vectors in plain floats: np.cross's general axis handling costs
+    30-100x more on single vectors, and the flight stack and the front end call it per IMU sample
+    and per Gauss-Newton iteration."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def cross_rows(a, b) -> np.ndarray:
+    """Row-wise cross products (n, 3) of (n, 3) arrays (either may be one (3,) vector): the numbers
+    of np.cross without its axis handling."""
+    a, b = _as_float(a), _as_float(b)
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
+def normal_basis(d) -> np.ndarray:
+    """(2, 3) orthonormal rows spanning the plane normal to the unit 3-vector ``d``."""
+    a = (1.0, 0.0, 0.0) if abs(float(d[0])) < 0.9 else (0.0, 1.0, 0.0)
+    e1 = cross3(d, a)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, cross3(d, e1)])
+
+
 def skew(v) -> np.ndarray:
     """Skew-symmetric matrices (..., 3, 3) with ``skew(a) b = a x b``."""
     v = _as_float(v)

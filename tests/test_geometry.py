@@ -164,3 +164,15 @@ def test_so3_exp_of_one_vector_equals_the_batch_path():
     V = np.concatenate([rng.normal(0.0, 1.0, (300, 3)), rng.normal(0.0, 1e-9, (5, 3)), np.zeros((1, 3)),
                         [[np.pi, 0.0, 0.0]]])
     np.testing.assert_allclose(np.stack([geo.so3_exp(v) for v in V]), geo.so3_exp(V), atol=1e-15)
+
+
+def test_plain_float_cross_products_equal_numpys(rng):
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    np.testing.assert_allclose(geo.cross_rows(a, b), np.cross(a, b), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(geo.cross_rows(a, b[0]), np.cross(a, b[0]), rtol=0, atol=1e-15)
+    for i in range(5):
+        np.testing.assert_allclose(geo.cross3(a[i], b[i]), np.cross(a[i], b[i]), rtol=0, atol=1e-15)
+    for d in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), a[0] / np.linalg.norm(a[0])):
+        B = geo.normal_basis(d)
+        np.testing.assert_allclose(B @ B.T, np.eye(2), atol=1e-12)
+        np.testing.assert_allclose(B @ d, 0.0, atol=1e-12)

@@ -481,11 +481,8 @@ def _covariance(J: np.ndarray, r: np.ndarray, n_params: int) -> np.ndarray:
 
 
 def _tangent_basis(t: np.ndarray) -> np.ndarray:
-    """(3, 2) orthonormal basis of the plane orthogonal to unit ``t``."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    b1 = np.cross(t, a)
-    b1 /= np.linalg.norm(b1)
-    return np.stack([b1, np.cross(t, b1)], axis=1)
+    """(3, 2) orthonormal basis of the plane orthogonal to unit ``t`` (columns)."""
+    return geo.normal_basis(t).T
 
 
 def _sampson_px(R: np.ndarray, t: np.ndarray, x1: np.ndarray, x2: np.ndarray, f_px: float) -> np.ndarray:
@@ -549,7 +546,7 @@ def direction_with_known_rotation(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur:
     (scale: 1.4826 x the median residual); the sign puts most points in front of both cameras.
     The covariance is the weighted least squares one on the unit sphere."""
     Rx1 = x_kf @ R_cur_kf.T
-    a = np.cross(Rx1, x_cur)
+    a = geo.cross_rows(Rx1, x_cur)
     if len(a) < 8 or not np.all(np.isfinite(a)):
         return None
     w = np.ones(len(a))
@@ -560,8 +557,8 @@ def direction_with_known_rotation(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur:
         s = 1.4826 * float(np.median(np.abs(r))) + 1e-12
         w = 1.0 / (1.0 + (r / (2.5 * s)) ** 2)
     # cheirality: depth along x_kf of each point, lambda1 = -(x2 x t).(x2 x R x1) / |x2 x R x1|^2
-    c = np.cross(x_cur, Rx1)
-    depth = -np.einsum("ij,ij->i", np.cross(x_cur, t[None, :]), c) / np.maximum(np.einsum("ij,ij->i", c, c), 1e-18)
+    c = geo.cross_rows(x_cur, Rx1)
+    depth = -np.einsum("ij,ij->i", geo.cross_rows(x_cur, t), c) / np.maximum(np.einsum("ij,ij->i", c, c), 1e-18)
     if np.sum(depth > 0) < np.sum(depth < 0):
         t = -t
     J = a @ _tangent_basis(t)  # (n, 2)
@@ -787,7 +784,7 @@ class ClassicalFrontEnd:
         if held is None:
             return None
         t, sig = held
-        r = np.cross(x_kf @ R_prior_cur_kf.T, x_cur) @ t
+        r = geo.cross_rows(x_kf @ R_prior_cur_kf.T, x_cur) @ t
         inl = np.abs(r) <= 3.0 * 1.4826 * float(np.median(np.abs(r))) + 1e-15
         n_in = int(inl.sum())
         if n_in < cfg.min_inliers:

@@ -122,7 +122,7 @@ class MahonyAhrs:
         correction = np.zeros(3)
         if weight > 0.0:
             v_hat = self.R_world_body.T @ E_Z
-            e = np.cross(f / norm, v_hat) * weight
+            e = geo.cross3(f / norm, v_hat) * weight
             self.gyro_bias_rad_s = self.gyro_bias_rad_s - g.k_i_per_s2 * e * dt_s
             correction = g.k_p_per_s * e
         self.rate_body_rad_s = w - self.gyro_bias_rad_s

@@ -25,17 +25,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from simvo import geometry as geo
 
 if TYPE_CHECKING:  # the controller needs the drone's parameters and a setpoint, not the simulator
     from simvo.sim.drone import DroneModel, DroneState
     from simvo.sim.planner import Setpoint
 
 E_Z = np.array([0.0, 0.0, 1.0])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """3-vector cross product (numpy's general np.cross costs ~30x more on single vectors)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _vec(*v: float):
@@ -79,13 +75,13 @@ def attitude_from_acceleration(acceleration_xyz, yaw_rad: float, gravity_mps2: f
     norm = np.linalg.norm(f)
     z_b = f / norm if norm > 1e-9 else E_Z
     x_c = np.array([np.cos(yaw_rad), np.sin(yaw_rad), 0.0])
-    y_b = _cross(z_b, x_c)
+    y_b = geo.cross3(z_b, x_c)
     n = np.linalg.norm(y_b)
     if n < 1e-6:  # thrust horizontal along the heading: keep the previous convention (y = left)
         y_b = np.array([-np.sin(yaw_rad), np.cos(yaw_rad), 0.0])
     else:
         y_b /= n
-    x_b = _cross(y_b, z_b)
+    x_b = geo.cross3(y_b, z_b)
     return np.column_stack([x_b, y_b, z_b])
 
 
@@ -165,7 +161,7 @@ class CascadedController:
         w_cmd = np.clip(np.asarray(rate_cmd_rad_s, float), -g.max_rate_rad_s, g.max_rate_rad_s)
         w = state.angular_velocity_body_xyz
         J = self.inertia_kgm2
-        torque = J * (g.rate_p_per_s * (w_cmd - w)) + _cross(w, J * w)
+        torque = J * (g.rate_p_per_s * (w_cmd - w)) + geo.cross3(w, J * w)
         thrusts = self.drone.thrusts_from_wrench(float(collective_n), torque)
         self.last = {"collective_n": float(collective_n), "rate_cmd_rad_s": w_cmd, "torque_nm": torque}
         return thrusts

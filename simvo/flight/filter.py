@@ -53,6 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2, norm
 
+from simvo import geometry as geo
 from simvo.errors import ConfigError
 
 P, V, B, C = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
@@ -365,7 +366,4 @@ def _cov3(cov) -> np.ndarray:
 
 def _normal_basis(d: np.ndarray) -> np.ndarray:
     """(2, 3) orthonormal rows spanning the plane normal to unit ``d``."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(d, a)
-    e1 /= np.linalg.norm(e1)
-    return np.stack([e1, np.cross(d, e1)])
+    return geo.normal_basis(d)
