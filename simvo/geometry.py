@@ -67,6 +67,11 @@ def quat_conjugate(quat_wxyz) -> np.ndarray:
 def quat_to_rotmat(quat_wxyz) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of quaternions (..., 4); the input need not be unit."""
     q = _as_float(quat_wxyz)
+    if q.shape == (4,):  # one quaternion in plain floats (the flight stack reads its attitude per IMU sample)
+        w, x, y, z = (q / np.linalg.norm(q)).tolist()
+        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     w, x, y, z = np.moveaxis(q, -1, 0)
     R = np.empty(q.shape[:-1] + (3, 3))

@@ -176,3 +176,10 @@ def test_plain_float_cross_products_equal_numpys(rng):
         B = geo.normal_basis(d)
         np.testing.assert_allclose(B @ B.T, np.eye(2), atol=1e-12)
         np.testing.assert_allclose(B @ d, 0.0, atol=1e-12)
+
+
+def test_single_quaternion_path_equals_the_batch_path(rng):
+    q = rng.normal(size=(20, 4)) * 3.0  # not unit: both paths normalise
+    batch = geo.quat_to_rotmat(q)
+    for i in range(len(q)):  # the same operations in the same order: bit for bit
+        np.testing.assert_array_equal(geo.quat_to_rotmat(q[i]), batch[i])
