@@ -480,11 +480,6 @@ def _covariance(J: np.ndarray, r: np.ndarray, n_params: int) -> np.ndarray:
         return np.full((n_params, n_params), np.nan)
 
 
-def _tangent_basis(t: np.ndarray) -> np.ndarray:
-    """(3, 2) orthonormal basis of the plane orthogonal to unit ``t`` (columns)."""
-    return geo.normal_basis(t).T
-
-
 def _sampson_px(R: np.ndarray, t: np.ndarray, x1: np.ndarray, x2: np.ndarray, f_px: float) -> np.ndarray:
     """(n,) signed Sampson distances (pixels) of ``x2^T [t]x R x1 = 0`` for normalised points (n, 3)."""
     E = geo.skew(t) @ R
@@ -511,7 +506,7 @@ def refine_relative_pose(R0: np.ndarray, t0: np.ndarray, x1: np.ndarray, x2: np.
         the left-multiplied rotation-vector correction and of ``t``'s tangent-plane angles.
     """
     t0 = t0 / np.linalg.norm(t0)
-    B = _tangent_basis(t0)
+    B = geo.normal_basis(t0).T  # (3, 2): the tangent plane's axes as columns
 
     def unpack(p):
         R = geo.so3_exp(p[:3]) @ R0
@@ -561,7 +556,7 @@ def direction_with_known_rotation(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur:
     depth = -np.einsum("ij,ij->i", geo.cross_rows(x_cur, t), c) / np.maximum(np.einsum("ij,ij->i", c, c), 1e-18)
     if np.sum(depth > 0) < np.sum(depth < 0):
         t = -t
-    J = a @ _tangent_basis(t)  # (n, 2)
+    J = a @ geo.normal_basis(t).T  # (n, 2)
     try:
         cov = s ** 2 * np.linalg.inv((J * w[:, None]).T @ J)
     except np.linalg.LinAlgError:

@@ -281,14 +281,14 @@ class InertialFilter:
         """
         d = np.asarray(direction_world, float)
         d = d / max(np.linalg.norm(d), 1e-12)
-        basis = _normal_basis(d)  # (2, 3)
+        basis = geo.normal_basis(d)  # (2, 3)
 
         def update():
             disp = self.x[P] - self.x[C]
             dist = float(np.linalg.norm(disp))
             P_disp = self.P[P, P] + self.P[C, C] - self.P[P, C] - self.P[C, P]
             u = disp / max(dist, 1e-12)
-            across = _normal_basis(u)
+            across = geo.normal_basis(u)
             sigma_across = float(np.sqrt(max(np.linalg.eigvalsh(across @ P_disp @ across.T)[-1], 0.0)))
             sigma_along = float(np.sqrt(max(u @ P_disp @ u, 0.0)))
             if dist < max(self.noise.min_direction_baseline_m, BEARING_MIN_BASELINE_SIGMAS * sigma_across,
@@ -362,8 +362,3 @@ def _cov3(cov) -> np.ndarray:
     if c.shape != (3, 3) or not np.all(np.isfinite(c)):
         raise ConfigError(f"a measurement covariance must be a finite scalar, (3,) or (3, 3), got shape {c.shape}")
     return c
-
-
-def _normal_basis(d: np.ndarray) -> np.ndarray:
-    """(2, 3) orthonormal rows spanning the plane normal to unit ``d``."""
-    return geo.normal_basis(d)

@@ -61,11 +61,6 @@ def ground_texture(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
     return base * lum[..., None]
 
 
-def _smoothstep(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    t = np.clip((x - lo) / (hi - lo), 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
 def octave_noise(rng: np.random.Generator, shape: tuple[int, int], wavelength_px: float) -> np.ndarray:
     """Tileable band-pass noise (H, W), zero mean, unit std, with power around one wavelength (one octave wide)."""
     h, w = shape
