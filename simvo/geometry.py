@@ -208,6 +208,21 @@ def so3_exp(rotvec) -> np.ndarray:
     return np.eye(3) + a * K + b * (K @ K)
 
 
+def so3_left_jacobian(rotvec) -> np.ndarray:
+    """Left Jacobian (3, 3) of SO(3) at one rotation vector (3,) in radians:
+    ``exp(v + dv) = exp(J_l(v) dv) exp(v)`` to first order,
+    ``J_l = I + (1 - cos t) / t^2 [v]x + (t - sin t) / t^3 [v]x^2`` (series below 1e-4 rad)."""
+    v = _as_float(rotvec)
+    t2 = float(v @ v)
+    if t2 < 1e-8:
+        b, c = 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+    else:
+        t = t2 ** 0.5
+        b, c = (1.0 - np.cos(t)) / t2, (t - np.sin(t)) / (t2 * t)
+    K = skew(v)
+    return np.eye(3) + b * K + c * (K @ K)
+
+
 def so3_log(R) -> np.ndarray:
     """Rotation vectors (..., 3) in radians of rotation matrices (..., 3, 3); angle in [0, pi]."""
     q = rotmat_to_quat(R)  # w >= 0 so the angle is in [0, pi]

@@ -274,6 +274,40 @@ def test_huber_gauss_newton_reaches_scipys_minimum(rng):
     assert angle_deg(t_est, -R @ c) < 1.0 and np.all(np.isfinite(cov_d))
 
 
+def test_the_sampson_refinements_analytic_jacobian_is_its_finite_difference(rng, monkeypatch):
+    """The 5-parameter refinement's analytic Jacobian (why: speed) equals central differences of its
+    residuals, and the refinement lands where the forward-difference solver does."""
+    from simvo.baselines import classical_vo as cv
+
+    Ki = np.linalg.inv(K)
+    R = geo.so3_exp([0.004, -0.02, 0.003])
+    c = unit([0.2, -0.1, 1.0]) * 0.2
+    p0, p1 = projected(rng, R, -R @ c, noise_px=0.1)
+    x0, x1 = cv._normalised(Ki, p0), cv._normalised(Ki, p1)
+    R0, t0 = geo.so3_exp([0.001, 0.0, 0.0]) @ R, unit(-R @ c + [0.05, 0.0, 0.0])
+    seen = {}
+
+    def spy(res, n_params, f_scale, **kw):
+        seen["res"], seen["jac"] = res, kw["jac"]
+        return real(res, n_params, f_scale, **kw)
+
+    real = cv.huber_gauss_newton
+    monkeypatch.setattr(cv, "huber_gauss_newton", spy)
+    R_a, t_a, _, cov_r_a, cov_d_a = cv.refine_relative_pose(R0, t0, x0, x1, 128.0)
+    for p in (np.zeros(5), np.array([0.003, -0.001, 0.002, 0.02, -0.01])):
+        r = seen["res"](p)
+        J_fd = np.stack([(seen["res"](p + h) - seen["res"](p - h)) / 2e-7 for h in 1e-7 * np.eye(5)], axis=1)
+        np.testing.assert_allclose(seen["jac"](p, r), J_fd, atol=1e-5 * np.abs(J_fd).max())
+
+    def forward_differences(res, n_params, f_scale, **kw):
+        return real(res, n_params, f_scale)
+
+    monkeypatch.setattr(cv, "huber_gauss_newton", forward_differences)
+    R_f, t_f, _, cov_r_f, cov_d_f = cv.refine_relative_pose(R0, t0, x0, x1, 128.0)
+    assert np.degrees(geo.rotation_angle(R_a.T @ R_f)) < 1e-4 and angle_deg(t_a, t_f) < 1e-4
+    np.testing.assert_allclose(np.diag(cov_d_a), np.diag(cov_d_f), rtol=1e-4)
+
+
 def test_front_end_with_a_held_rotation_needs_no_essential_matrix(rng, monkeypatch):
     """Given the gyroscope's rotation every frame, the direction is solved with it held on every track (no
     LMedS essential matrix: it took 24 ms of a 40 ms closed-loop frame) and reads the sub-pixel forward

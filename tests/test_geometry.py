@@ -183,3 +183,13 @@ def test_single_quaternion_path_equals_the_batch_path(rng):
     batch = geo.quat_to_rotmat(q)
     for i in range(len(q)):  # the same operations in the same order: bit for bit
         np.testing.assert_array_equal(geo.quat_to_rotmat(q[i]), batch[i])
+
+
+def test_so3_left_jacobian_maps_a_vector_increment_to_a_left_rotation_increment(rng):
+    """``exp(v + dv) = exp(J_l(v) dv) exp(v)`` to first order, at large and at series-small angles."""
+    for v in (rng.normal(0.0, 1.0, 3), np.array([3e-5, -1e-5, 2e-5])):
+        J = geo.so3_left_jacobian(v)
+        for k in range(3):
+            h = 1e-6 * np.eye(3)[k]
+            lhs = geo.so3_log(geo.so3_exp(v + h) @ geo.so3_exp(v).T) / 1e-6
+            np.testing.assert_allclose(lhs, J[:, k], atol=1e-5)

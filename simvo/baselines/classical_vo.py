@@ -330,7 +330,7 @@ def _huber_cost(r: np.ndarray, f_scale: float) -> float:
 
 
 def huber_gauss_newton(res, n_params: int, f_scale: float, *, max_iterations: int = 20,
-                        step: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+                        step: float = 1e-7, jac=None) -> tuple[np.ndarray, np.ndarray]:
     """Minimise ``sum huber(res(x))`` from ``x = 0`` by Levenberg-damped Gauss-Newton with
     iteratively reweighted residuals; returns ``(x, J)`` with ``J`` the Jacobian at the solution
     with the rows beyond ``f_scale`` zeroed (what scipy's ``least_squares(loss="huber")`` reports
@@ -345,17 +345,21 @@ def huber_gauss_newton(res, n_params: int, f_scale: float, *, max_iterations: in
         res: ``x (n_params,) -> residuals (m,)``.
         f_scale: Huber's threshold, in the residuals' units.
         step: forward-difference step of the Jacobian (the parameters are small angles).
+        jac: ``(x, r) -> J (m, n_params)``, the analytic Jacobian at ``x`` (``r = res(x)``);
+            None: forward differences (``n_params`` more residual evaluations per iteration).
     """
     def cost(r):
         return _huber_cost(r, f_scale)
 
-    def jac(x, r):
+    def forward_differences(x, r):
         J = np.empty((len(r), n_params))
         for k in range(n_params):
             dx = np.zeros(n_params)
             dx[k] = step
             J[:, k] = (res(x + dx) - r) / step
         return J
+
+    jac = jac or forward_differences
 
     x = np.zeros(n_params)
     r = res(x)
@@ -436,12 +440,14 @@ def _rotation_gauss_newton(R0: np.ndarray, x_a: np.ndarray, x_b: np.ndarray, f_p
         return _huber_cost(r, f_scale)
 
     def jacobian(y, z):
-        n = len(y)
-        D = np.zeros((n, 2, 3))
-        D[:, 0, 0] = D[:, 1, 1] = 1.0 / z
-        D[:, 0, 2] = -y[:, 0] / z ** 2
-        D[:, 1, 2] = -y[:, 1] / z ** 2
-        return (f_px * (D @ -geo.skew(y))).reshape(2 * n, 3)
+        # f Dpi(y) (-[y]x) written out in a = y_x / z, b = y_y / z (the rotational flow field):
+        # rows [-ab, 1 + a^2, -b] and [-(1 + b^2), ab, a]
+        a, b = y[:, 0] / z, y[:, 1] / z
+        ab = a * b
+        J = np.empty((len(y), 2, 3))
+        J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = -ab, 1.0 + a * a, -b
+        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = -(1.0 + b * b), ab, a
+        return f_px * J.reshape(2 * len(y), 3)
 
     R = R0
     y, z, r = residuals(R)
@@ -490,6 +496,24 @@ def _sampson_px(R: np.ndarray, t: np.ndarray, x1: np.ndarray, x2: np.ndarray, f_
     return f_px * num / den
 
 
+def _sampson_jacobian_px(R: np.ndarray, t: np.ndarray, dR: np.ndarray, dt: np.ndarray, x1: np.ndarray,
+                         x2: np.ndarray, f_px: float) -> np.ndarray:
+    """(n, k) derivatives of :func:`_sampson_px` along k directions of ``(R, t)``: ``dR`` (k, 3, 3)
+    and ``dt`` (k, 3) the derivatives of ``R`` and ``t`` per direction (quotient rule on
+    ``f num / den`` with ``dE = [dt]x R + [t]x dR``)."""
+    E = geo.skew(t) @ R
+    dE = geo.skew(dt) @ R + geo.skew(t) @ dR  # (k, 3, 3)
+    Ex1, Etx2 = x1 @ E.T, x2 @ E
+    dEx1 = x1 @ dE.transpose(0, 2, 1)  # (k, n, 3)
+    dEtx2 = x2 @ dE
+    num = np.sum(x2 * Ex1, axis=1)
+    den = np.sqrt(Ex1[:, 0] ** 2 + Ex1[:, 1] ** 2 + Etx2[:, 0] ** 2 + Etx2[:, 1] ** 2) + 1e-15
+    dnum = np.sum(x2 * dEx1, axis=2)
+    dden = (Ex1[:, 0] * dEx1[..., 0] + Ex1[:, 1] * dEx1[..., 1]
+            + Etx2[:, 0] * dEtx2[..., 0] + Etx2[:, 1] * dEtx2[..., 1]) / den
+    return (f_px * (dnum / den - num * dden / den ** 2)).T
+
+
 def refine_relative_pose(R0: np.ndarray, t0: np.ndarray, x1: np.ndarray, x2: np.ndarray, f_px: float,
                          fix_direction: bool = False):
     """Least-squares refinement of ``X2 = R X1 + t`` (|t| = 1) on Sampson distances, with its covariance.
@@ -521,8 +545,27 @@ def refine_relative_pose(R0: np.ndarray, t0: np.ndarray, x1: np.ndarray, x2: np.
         R, t = unpack(p)
         return _sampson_px(R, t, x1, x2, f_px)
 
+    def jac(p, r):
+        # R = exp(w) R0: dR/dw_k = [J_l(w) e_k]x R; t = cos|d| t0 + sin|d| d/|d| with d = B q
+        R, t = unpack(p)
+        Jl = geo.so3_left_jacobian(p[:3])
+        dR = geo.skew(Jl.T) @ R  # row k of Jl.T is the column J_l e_k
+        dt = np.zeros((3, 3))
+        if not fix_direction:
+            d = B @ p[3:5]
+            th = float(np.linalg.norm(d))
+            if th > 1e-12:
+                u = d / th
+                dt_dd = (-np.sin(th) * np.outer(t0, u) + np.sin(th) / th * (np.eye(3) - np.outer(u, u))
+                         + np.cos(th) * np.outer(u, u))
+            else:
+                dt_dd = np.eye(3)
+            dR = np.concatenate([dR, np.zeros((2, 3, 3))])
+            dt = np.concatenate([dt, (dt_dd @ B).T])
+        return _sampson_jacobian_px(R, t, dR, dt, x1, x2, f_px)
+
     n_par = 3 if fix_direction else 5
-    p_sol, J_sol = huber_gauss_newton(res, n_par, 0.3)
+    p_sol, J_sol = huber_gauss_newton(res, n_par, 0.3, jac=jac)
     R, t = unpack(p_sol)
     r = res(p_sol)
     cov = _covariance(J_sol, r, n_par)
