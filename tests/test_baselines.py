@@ -274,6 +274,22 @@ def test_huber_gauss_newton_reaches_scipys_minimum(rng):
     assert angle_deg(t_est, -R @ c) < 1.0 and np.all(np.isfinite(cov_d))
 
 
+def test_the_keyframe_baseline_is_an_angle_the_same_at_every_resolution(rng):
+    """The same slow forward flight read at 256 px and downscaled to 128 px: the keyframe spans (the
+    baseline a direction is measured over) agree within 1.5x; a threshold in pixels gave the 256 px
+    images half the baseline (7 frames against 11 here), and those directions failed the filter's
+    consistency test in closed loop."""
+    T, _ = flight([0.0, 0.0, 0.0, 0.0, 0.0, 0.01], 45)
+    tex = textures(rng)
+    frames = [render_room(t, tex) for t in T]
+    spans = {side: np.mean(run_classical_vo(frames, K, ClassicalVOConfig(max_side_px=side)).keyframe_spans())
+             for side in (128, 1024)}
+    assert 1 / 1.5 < spans[1024] / spans[128] < 1.5, spans
+    # in pixels (half the angle at twice the focal length) the span halves
+    px = ClassicalVOConfig(max_side_px=1024, keyframe_parallax_mrad=ClassicalVOConfig().keyframe_parallax_mrad / 2)
+    assert np.mean(run_classical_vo(frames, K, px).keyframe_spans()) < spans[128] / 1.4
+
+
 def test_the_sampson_refinements_analytic_jacobian_is_its_finite_difference(rng, monkeypatch):
     """The 5-parameter refinement's analytic Jacobian (why: speed) equals central differences of its
     residuals, and the refinement lands where the forward-difference solver does."""

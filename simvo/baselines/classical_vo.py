@@ -18,7 +18,7 @@ Per pushed frame ``i`` (grey, downscaled so its longer side is at most ``max_sid
    ``K R K^-1`` (robust least squares, pixel residuals). The median residual is the
    **derotated parallax** - the part of the flow that no rotation explains, i.e. what the
    translation shows.
-3. Derotated parallax >= ``keyframe_parallax_px``: ``cv2.findEssentialMat`` (``method``) and
+3. Derotated parallax >= ``keyframe_parallax_mrad`` (as an angle: pixels over the focal length): ``cv2.findEssentialMat`` (``method``) and
    ``cv2.recoverPose`` between keyframe and current frame, refined by least squares on the
    inliers' Sampson distances (5 parameters: rotation and the translation on the unit sphere);
    the refinement's covariance, scaled by measured calibration factors, gives ``rot_sigma_rad``
@@ -132,8 +132,16 @@ class ClassicalVOConfig:
         min_rotation_residual_px: the pure-rotation test: a translation direction is sought only when
             the median residual of the rotation-only fit against the keyframe reaches this (the flow
             no rotation explains rises above the tracking noise).
-        keyframe_parallax_px: translational parallax since the keyframe (median flow left after the
-            essential matrix's rotation, pixels) needed to report a translation direction.
+        keyframe_parallax_mrad: translational parallax since the keyframe (median flow left after the
+            essential matrix's rotation, as an angle: pixels over the focal length, milliradians)
+            needed to report a translation direction. An angle, not pixels: the keyframe baseline
+            is then the same at every resolution (11.72 mrad is 0.75 px at 128 px and 90 deg, 1.5 px
+            at 256 px). In pixels, 256 px images reported directions over half the baseline (one
+            frame apart while decelerating) whose errors, correlated across tracks, the track
+            statistics do not show: 12/27 suite flights at 256 px against 17/27 (``simvo fly
+            --suite --nav vio --seeds 0,1,2 --resolution 256``, 2026-12-23; 14 against 7
+            "inconsistent" nav faults). The noise thresholds above and below stay in pixels
+            (tracking noise is).
         max_keyframe_frames: a keyframe older than this many frames without enough parallax is
             replaced by the current frame (no direction reported; hovering).
         min_keyframe_tracks: fewer tracks surviving since the keyframe -> new keyframe.
@@ -173,7 +181,7 @@ class ClassicalVOConfig:
     ransac_confidence: float = 0.999
     min_inliers: int = 15
     min_rotation_residual_px: float = 0.3
-    keyframe_parallax_px: float = 0.75
+    keyframe_parallax_mrad: float = 11.72
     max_keyframe_frames: int = 25
     min_keyframe_tracks: int = 30
     rot_sigma_scale: float = 1.0
@@ -187,8 +195,8 @@ class ClassicalVOConfig:
     def __post_init__(self) -> None:
         if self.method not in _METHODS:
             raise ConfigError(f"unknown robust estimator {self.method!r}; choose from {', '.join(_METHODS)}")
-        if not self.keyframe_parallax_px >= 0:
-            raise ConfigError(f"keyframe parallax must be >= 0 px, got {self.keyframe_parallax_px}")
+        if not self.keyframe_parallax_mrad >= 0:
+            raise ConfigError(f"keyframe parallax must be >= 0 mrad, got {self.keyframe_parallax_mrad}")
         if self.upsample < 1:
             raise ConfigError(f"upsample must be a factor >= 1, got {self.upsample}")
         if self.max_keyframe_frames < 1:
@@ -759,7 +767,7 @@ class ClassicalFrontEnd:
             # ... and the flow the translation explains (what the essential matrix's rotation leaves) must
             # give a baseline: sideways motion is largely absorbed by a rotation-only fit, not by this
             parallax = float(np.median(_rotation_residuals_px(R_cur_kf, x_kf[inl], x_cur[inl], self.f_px)))
-            if parallax >= cfg.keyframe_parallax_px:
+            if parallax >= cfg.keyframe_parallax_mrad * 1e-3 * self.f_px:
                 R_kf_cur = R_cur_kf.T
                 t_dir = -R_kf_cur @ t_cur_kf  # camera displacement kf -> cur in kf axes
                 t_dir /= np.linalg.norm(t_dir)
