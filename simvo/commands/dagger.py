@@ -6,6 +6,10 @@ from __future__ import annotations
 from simvo.commands.argtypes import (PathList, name_list, nonnegative_float, nonnegative_int, output_option, positive_float, positive_int,
                                      probability, resolution_px, seed_list)
 
+#: simvo.jobs.dagger's DEFAULT_HOLDOUT_MISSIONS / _SEEDS (that module imports torch; a test keeps them equal)
+DEFAULT_HOLDOUT_MISSIONS = ("low_right_turn", "low_descent")
+DEFAULT_HOLDOUT_SEEDS = (100, 101, 102)
+
 NAME = "dagger"
 HELP = ("closed-loop fine-tuning (DAgger-style): fly the mission suite on the model, record the flights, "
         "fine-tune on them plus the training data, repeat; prints the suite's success per round, keeps the best")
@@ -13,8 +17,10 @@ DESCRIPTION = (
     "Round k flies the mission suite (flights/missions/, or --missions) from the same seeded jittered starts with "
     "model k as the only navigation source (round 0: --checkpoint), records every flight as a Mid-Air trajectory "
     "(true poses: the targets), then fine-tunes model k on --data plus every recording so far into model k+1 "
-    "(best validation epoch on --val). After --rounds rounds the last model is flown too, and the round with the "
-    "highest suite success (ties: lower nav drift) is exported to OUT/best.pt. OUT/summary.md has the table. "
+    "(best validation epoch on --val). After --rounds rounds the last model is flown too. Every model also flies a "
+    "held-out suite (--holdout-missions from --holdout-seeds, never recorded or trained on), and the round with the "
+    "highest held-out success (ties: lower held-out final true error, then nav drift) is exported to OUT/best.pt: "
+    "the kept round is chosen on flights it was not fine-tuned on. OUT/summary.md has the table. "
     "Rerunning the command with the same --out resumes it."
 )
 
@@ -31,9 +37,15 @@ def add_arguments(p) -> None:
                    help="use an existing --out folder that simvo did not write (never the data)")
     p.add_argument("--rounds", type=positive_int, default=3, help="fine-tuning rounds")
     p.add_argument("--missions", type=name_list, default=None, metavar="NAME,NAME,...",
-                   help="comma-separated suite missions (default: all)")
+                   help="comma-separated suite missions flown, recorded and fine-tuned on (default: all but the "
+                        "held-out ones)")
     p.add_argument("--seeds", type=seed_list, default="0,1,2", metavar="N,N,...",
                    help="seeds of the jittered starts (every round)")
+    p.add_argument("--holdout-missions", type=name_list, default=",".join(DEFAULT_HOLDOUT_MISSIONS),
+                   metavar="NAME,NAME,...",
+                   help="missions of the held-out suite that chooses the kept round (not in --missions)")
+    p.add_argument("--holdout-seeds", type=seed_list, default=",".join(map(str, DEFAULT_HOLDOUT_SEEDS)),
+                   metavar="N,N,...", help="seeds of the held-out starts (not in --seeds)")
     p.add_argument("--jitter", type=nonnegative_float, default=0.5,
                    help="true start displaced up to this many metres per axis, unknown to the drone")
     p.add_argument("--resolution", type=resolution_px, default=128, help="onboard camera size in pixels (16..4096)")
@@ -64,7 +76,8 @@ def run(args) -> int:
     checkpoint = args.checkpoint or data_dir("model") / "ci" / "selfattention_small.pt"
     missions = args.missions
     cfg = DaggerConfig(checkpoint=checkpoint, data=tuple(args.data), val=args.val, out=args.out, rounds=args.rounds,
-                       missions=missions, seeds=args.seeds, start_jitter_m=args.jitter, resolution_px=args.resolution,
+                       missions=missions, seeds=args.seeds, holdout_missions=tuple(args.holdout_missions),
+                       holdout_seeds=tuple(args.holdout_seeds), start_jitter_m=args.jitter, resolution_px=args.resolution,
                        epochs=args.epochs, lr=args.lr, optimizer=args.optimizer, batch_size=args.batch_size,
                        seed=args.seed, workers=args.loader_workers, reverse_probability=args.reverse_prob,
                        static_probability=args.static_prob, max_stride=args.max_stride, progress=not args.quiet,

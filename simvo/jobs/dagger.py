@@ -8,10 +8,17 @@ fine-tune on every recording so far plus the recipe's data, and repeat.
 
 Round k (0 .. rounds) flies the suite on model k (round 0: ``checkpoint``), records the flights
 and writes the success table; for k < rounds it then fine-tunes model k on the recipe data and
-the recordings of rounds 0..k (dataset aggregation) into model k + 1. The best round by suite
-success (ties: lower nav drift) is exported to ``OUT/best.pt``. Layout:
+the recordings of rounds 0..k (dataset aggregation) into model k + 1.
+
+The round that is kept is chosen on flights no round was fine-tuned on: model k also flies a
+held-out suite, missions outside the training suite from seeds outside its seeds (default: a right
+turn and a descent whose counterparts, the left turn and the climb, stay in training,
+:data:`DEFAULT_HOLDOUT_MISSIONS`, from seeds 100-102), not recorded. Choosing on the training suite would reward a round for fitting the very flights it was
+fine-tuned on. The best round by held-out success (ties: lower held-out final true error, then
+lower held-out nav drift, then the earlier round) is exported to ``OUT/best.pt``. Layout:
 
     OUT/round_K/suite/           suite.md, suite.json of model K (``simvo fly --suite``'s files)
+    OUT/round_K/holdout/         the same for the held-out suite (chooses the kept round)
     OUT/recordings/round_K/      Mid-Air trajectories of those flights (<scene>/<climate>/...)
     OUT/round_K/train/           the ``simvo train`` run that made model K (K >= 1; best.pt = model K)
     OUT/summary.md, summary.json one row per round; OUT/best.pt the kept model
@@ -36,6 +43,12 @@ from typing import Sequence
 from simvo.data.motion_augment import SUGGESTED_MAX_STRIDE, SUGGESTED_REVERSE_PROBABILITY, SUGGESTED_STATIC_PROBABILITY
 from simvo.errors import ConfigError
 
+#: Held-out missions by default: a right turn and a descent, while the training suite keeps the left
+#: turn and the climb, so a kept round has shown it flies motions it was not fine-tuned on.
+DEFAULT_HOLDOUT_MISSIONS: tuple[str, ...] = ("low_right_turn", "low_descent")
+#: Held-out starts by default: seeds no training suite uses by default.
+DEFAULT_HOLDOUT_SEEDS: tuple[int, ...] = (100, 101, 102)
+
 
 @dataclass
 class DaggerConfig:
@@ -47,8 +60,10 @@ class DaggerConfig:
         val: validation root of the fine-tuning runs (each round keeps its lowest-loss epoch).
         out: run folder (layout in the module docstring).
         rounds: fine-tuning rounds K (K + 1 suite flights: the last checks model K).
-        missions: suite missions (None: every mission in flights/missions/).
+        missions: suite missions (None: every mission in flights/missions/ not held out).
         seeds: seeded jittered starts per mission, the same every round (rounds compare).
+        holdout_missions, holdout_seeds: the held-out suite that chooses the kept round (module
+            docstring); neither may overlap the training suite's.
         start_jitter_m: true start displaced up to this per axis, unknown to the drone.
         resolution_px: onboard camera size of the flights and recordings.
         epochs, lr, optimizer, batch_size, seed, workers: of each fine-tuning run.
@@ -62,6 +77,8 @@ class DaggerConfig:
     rounds: int = 3
     missions: tuple[str, ...] | None = None
     seeds: tuple[int, ...] = (0, 1, 2)
+    holdout_missions: tuple[str, ...] = DEFAULT_HOLDOUT_MISSIONS
+    holdout_seeds: tuple[int, ...] = DEFAULT_HOLDOUT_SEEDS
     start_jitter_m: float = 0.5
     resolution_px: int = 128
     epochs: int = 3
@@ -85,6 +102,7 @@ class DaggerConfig:
             raise ConfigError(f"--rounds and --epochs must be >= 1, got {self.rounds} and {self.epochs}")
         if not self.seeds:
             raise ConfigError("--seeds needs at least one seed")
+        self._check_holdout()
         if not self.checkpoint.is_file():
             raise ConfigError(f"--checkpoint {self.checkpoint}: no such file")
         for what, root in [*(("--data", d) for d in self.data), ("--val", self.val)]:
@@ -100,6 +118,30 @@ class DaggerConfig:
             raise ConfigError(f"--jitter must be a finite number >= 0, got {self.start_jitter_m}")
 
 
+    def _check_holdout(self) -> None:
+        from simvo.jobs.fly import suite_missions
+
+        self.holdout_missions = tuple(self.holdout_missions)
+        self.holdout_seeds = tuple(int(s) for s in self.holdout_seeds)
+        if not self.holdout_missions or not self.holdout_seeds:
+            raise ConfigError("--holdout-missions and --holdout-seeds need at least one each: the kept round is "
+                              "chosen on flights it was not fine-tuned on")
+        known = set(suite_missions())
+        for name in (*self.holdout_missions, *(self.missions or ())):
+            if name not in known and not Path(name).is_file():
+                raise ConfigError(f"mission {name!r} is not in flights/missions/ ({', '.join(sorted(known))})")
+        if self.missions is None:
+            self.missions = tuple(m for m in sorted(known) if m not in self.holdout_missions)
+        shared = sorted(set(self.missions) & set(self.holdout_missions))
+        if shared:
+            raise ConfigError(f"--holdout-missions {','.join(shared)} also in --missions: the kept round must be "
+                              "chosen on missions no round was fine-tuned on")
+        seeds = sorted(set(self.seeds) & set(self.holdout_seeds))
+        if seeds:
+            raise ConfigError(f"--holdout-seeds {','.join(map(str, seeds))} also in --seeds: held-out starts must "
+                              "differ from the training starts")
+
+
 @dataclass
 class RoundResult:
     """One round: model k's suite flights and, for k >= 1, the fine-tuning that made it.
@@ -109,7 +151,9 @@ class RoundResult:
         nav_drift_frac: mean over flights of final nav error / distance flown.
         final_true_error_m: mean true distance to the goal at the end.
         recordings: the round's recordings root. val_loss: model k's validation loss (None at round 0).
-        improved: success rate above every earlier round's.
+        holdout_successes / holdout_runs, holdout_final_true_error_m, holdout_nav_drift_frac: the same
+            on the held-out suite (these choose the kept round).
+        improved: held-out success rate above every earlier round's.
     """
 
     round: int
@@ -120,11 +164,19 @@ class RoundResult:
     final_true_error_m: float
     recordings: str
     val_loss: float | None = None
+    holdout_successes: int = 0
+    holdout_runs: int = 0
+    holdout_final_true_error_m: float = float("nan")
+    holdout_nav_drift_frac: float = float("nan")
     improved: bool = False
 
     @property
     def success_rate(self) -> float:
         return self.successes / max(self.runs, 1)
+
+    @property
+    def holdout_success_rate(self) -> float:
+        return self.holdout_successes / max(self.holdout_runs, 1)
 
 
 @dataclass
@@ -140,6 +192,22 @@ RUN_KIND = "dagger-run"
 
 def _round_model(cfg: DaggerConfig, k: int) -> Path:
     return cfg.checkpoint if k == 0 else cfg.out / f"round_{k}" / "train" / "best.pt"
+
+
+def _fly_holdout(cfg: DaggerConfig, k: int, model: Path) -> dict:
+    """Held-out suite flights of model k (not recorded: no round trains on them), or its stored ``suite.json``."""
+    from simvo.jobs.fly import fly_suite, write_suite
+
+    suite_dir = cfg.out / f"round_{k}" / "holdout"
+    if (suite_dir / "suite.json").is_file():
+        return json.loads((suite_dir / "suite.json").read_text(encoding="utf-8"))
+    _ensure_nav_noise(cfg, model)
+    rows, reports = fly_suite(cfg.holdout_missions, seeds=cfg.holdout_seeds, start_jitter_m=cfg.start_jitter_m,
+                              nav_source="vo", checkpoint=str(model), show_progress=cfg.progress,
+                              resolution_px=cfg.resolution_px)
+    _, doc = write_suite(suite_dir, rows, reports, nav_source="vo", checkpoint=str(model), seeds=cfg.holdout_seeds,
+                         start_jitter_m=cfg.start_jitter_m, resolution_px=cfg.resolution_px)
+    return doc
 
 
 def _fly_round(cfg: DaggerConfig, k: int, model: Path) -> dict:
@@ -222,17 +290,31 @@ def _model_of(cfg: DaggerConfig, k: int, init: Path) -> tuple[str, str]:
     return str(doc["model_kind"]), str(target)
 
 
-def _round_result(k: int, model: Path, doc: dict, recordings: Path, val_loss: float | None) -> RoundResult:
+def _suite_figures(doc: dict) -> tuple[int, int, float, float]:
+    """(successes, flights, mean final true error m, mean nav drift fraction) of a ``suite.json``."""
     flights = doc["flights"]
-    return RoundResult(
-        round=k, checkpoint=str(model), successes=sum(bool(f["success"]) for f in flights), runs=len(flights),
-        nav_drift_frac=float(sum(f["nav_error_per_distance"] for f in flights) / max(len(flights), 1)),
-        final_true_error_m=float(sum(f["final_true_error_m"] for f in flights) / max(len(flights), 1)),
-        recordings=str(recordings), val_loss=val_loss)
+    n = max(len(flights), 1)
+    return (sum(bool(f["success"]) for f in flights), len(flights),
+            float(sum(f["final_true_error_m"] for f in flights) / n),
+            float(sum(f["nav_error_per_distance"] for f in flights) / n))
+
+
+def _round_result(k: int, model: Path, doc: dict, holdout: dict, recordings: Path,
+                  val_loss: float | None) -> RoundResult:
+    ok, n, final_m, drift = _suite_figures(doc)
+    h_ok, h_n, h_final_m, h_drift = _suite_figures(holdout)
+    return RoundResult(round=k, checkpoint=str(model), successes=ok, runs=n, nav_drift_frac=drift,
+                       final_true_error_m=final_m, recordings=str(recordings), val_loss=val_loss,
+                       holdout_successes=h_ok, holdout_runs=h_n, holdout_final_true_error_m=h_final_m,
+                       holdout_nav_drift_frac=h_drift)
 
 
 def _best(rounds: Sequence[RoundResult]) -> RoundResult:
-    return max(rounds, key=lambda r: (r.success_rate, -r.nav_drift_frac, -r.round))
+    """The kept round: on the held-out suite, most successes, then the lowest final true error (a
+    round that flies closer to its goals is better even when every flight fails), then the lowest
+    nav drift, then the earliest round."""
+    return max(rounds, key=lambda r: (r.holdout_success_rate, -r.holdout_final_true_error_m,
+                                      -r.holdout_nav_drift_frac, -r.round))
 
 
 def summary_md(result: DaggerResult, cfg: DaggerConfig) -> str:
@@ -240,13 +322,20 @@ def summary_md(result: DaggerResult, cfg: DaggerConfig) -> str:
     lines = [f"Closed-loop fine-tuning (DAgger-style) from `{cfg.checkpoint}`: {len(result.rounds) - 1} round(s), "
              f"suite seeds {', '.join(str(s) for s in cfg.seeds)}, start jitter +-{cfg.start_jitter_m:g} m, "
              f"{cfg.epochs} epoch(s) per round at lr {cfg.lr:g} ({cfg.optimizer}). Success is judged on the true state.",
-             "", "| round | model | suite success | nav drift (% of distance) | final true error (m) | val loss | "
-             "improved |", "|---|---|---|---|---|---|---|"]
+             "",
+             f"Training suite (flown, recorded, fine-tuned on): {', '.join(cfg.missions or ())}. Held-out suite (chooses "
+             f"the kept round; never recorded): {', '.join(cfg.holdout_missions)} from seeds "
+             f"{', '.join(str(s) for s in cfg.holdout_seeds)}.",
+             "", "| round | model | training suite | held-out success | held-out final true error (m) | "
+             "held-out nav drift (%) | training final true error (m) | val loss | improved |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in result.rounds:
         val = "-" if r.val_loss is None else f"{r.val_loss:.4g}"
         mark = " **(kept)**" if r.round == result.best_round else ""
         lines.append(f"| {r.round}{mark} | `{r.checkpoint}` | {r.successes}/{r.runs} ({100 * r.success_rate:.0f}%) | "
-                     f"{100 * r.nav_drift_frac:.1f} | {r.final_true_error_m:.2f} | {val} | "
+                     f"{r.holdout_successes}/{r.holdout_runs} ({100 * r.holdout_success_rate:.0f}%) | "
+                     f"{r.holdout_final_true_error_m:.2f} | {100 * r.holdout_nav_drift_frac:.1f} | "
+                     f"{r.final_true_error_m:.2f} | {val} | "
                      f"{'yes' if r.improved else ('-' if r.round == 0 else 'no')} |")
     return "\n".join(lines) + "\n"
 
@@ -271,12 +360,15 @@ def run_dagger(cfg: DaggerConfig, echo=print) -> DaggerResult:
     for k in range(cfg.rounds + 1):
         model = _round_model(cfg, k)
         doc = _fly_round(cfg, k, model)
-        r = _round_result(k, model, doc, cfg.out / "recordings" / f"round_{k}", val_loss)
-        r.improved = k > 0 and r.success_rate > best_rate
-        best_rate = max(best_rate, r.success_rate)
+        holdout = _fly_holdout(cfg, k, model)
+        r = _round_result(k, model, doc, holdout, cfg.out / "recordings" / f"round_{k}", val_loss)
+        r.improved = k > 0 and r.holdout_success_rate > best_rate
+        best_rate = max(best_rate, r.holdout_success_rate)
         result.rounds.append(r)
-        echo(f"round {k}: suite success {r.successes}/{r.runs} ({100 * r.success_rate:.0f}%), nav drift "
-             f"{100 * r.nav_drift_frac:.1f}% of distance, final true error {r.final_true_error_m:.2f} m"
+        echo(f"round {k}: suite success {r.successes}/{r.runs} ({100 * r.success_rate:.0f}%), final true error "
+             f"{r.final_true_error_m:.2f} m; held out {r.holdout_successes}/{r.holdout_runs} "
+             f"({100 * r.holdout_success_rate:.0f}%), final true error {r.holdout_final_true_error_m:.2f} m, nav drift "
+             f"{100 * r.holdout_nav_drift_frac:.1f}% of distance"
              + ("" if k == 0 else f", val loss {r.val_loss:.4g}, {'improved' if r.improved else 'no better'}"))
         if k < cfg.rounds:
             val_loss = _fine_tune(cfg, k, model)
@@ -284,12 +376,14 @@ def run_dagger(cfg: DaggerConfig, echo=print) -> DaggerResult:
     result.best_round = best.round
     result.best_checkpoint = export_checkpoint(best.checkpoint, cfg.out / "best.pt")
     doc = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
-           "rounds": [{**asdict(r), "success_rate": r.success_rate} for r in result.rounds],
+           "rounds": [{**asdict(r), "success_rate": r.success_rate, "holdout_success_rate": r.holdout_success_rate}
+                      for r in result.rounds],
            "best_round": best.round, "best_checkpoint": str(result.best_checkpoint)}
     doc["config"]["data"] = [str(d) for d in cfg.data]
     atomic_write_text(cfg.out / "summary.json", json.dumps(doc, indent=2) + "\n")
     atomic_write_text(cfg.out / "summary.md", summary_md(result, cfg))
-    echo(f"kept round {best.round} ({best.successes}/{best.runs}) -> {result.best_checkpoint}")
+    echo(f"kept round {best.round} (held out {best.holdout_successes}/{best.holdout_runs}, final true error "
+         f"{best.holdout_final_true_error_m:.2f} m) -> {result.best_checkpoint}")
     return result
 
 
