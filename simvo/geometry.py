@@ -261,6 +261,9 @@ def rot_z(angle_rad) -> np.ndarray:
     """Rotation about z by angle (...,) radians; (..., 3, 3)."""
     a = _as_float(angle_rad)
     c, s = np.cos(a), np.sin(a)
+    if a.ndim == 0:  # one angle (the flight stack's heading, every control period): plain floats
+        c, s = float(c), float(s)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     o, z = np.ones_like(a), np.zeros_like(a)
     return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
 

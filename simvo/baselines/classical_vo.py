@@ -288,8 +288,9 @@ class _Tracker:
         cv2, cfg = self.cv2, self.cfg
         mask = np.full(grey.shape, 255, np.uint8)
         if existing is not None and len(existing):
-            for x, y in existing.reshape(-1, 2):
-                cv2.circle(mask, (int(round(x)), int(round(y))), int(cfg.min_distance_px), 0, -1)
+            radius = int(cfg.min_distance_px)
+            for x, y in np.rint(existing.reshape(-1, 2)).astype(int).tolist():  # round half to even, as round()
+                cv2.circle(mask, (x, y), radius, 0, -1)
         want = cfg.max_corners - (0 if existing is None else len(existing))
         if want <= 0:
             return np.zeros((0, 2), np.float32)
@@ -334,7 +335,8 @@ def _rotation_residuals_px(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur: np.nda
 def _huber_cost(r: np.ndarray, f_scale: float) -> float:
     """Huber's cost of residuals ``r`` with threshold ``f_scale`` (scipy's ``loss="huber"`` scaled the same)."""
     a = np.abs(r)
-    return float(np.sum(np.where(a <= f_scale, 0.5 * r * r, f_scale * (a - 0.5 * f_scale))))
+    m = np.minimum(a, f_scale)  # m (a - m / 2): r^2 / 2 inside, f (|r| - f / 2) beyond, the same floats
+    return float(np.sum(m * (a - 0.5 * m)))
 
 
 def huber_gauss_newton(res, n_params: int, f_scale: float, *, max_iterations: int = 20,
