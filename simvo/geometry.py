@@ -450,6 +450,24 @@ def intrinsics_from_fov(width_px: int, height_px: int, fovy_deg: float) -> np.nd
     return np.array([[f, 0.0, width_px / 2.0], [0.0, f, height_px / 2.0], [0.0, 0.0, 1.0]])
 
 
+def intrinsics_to_pixel_centres(K) -> np.ndarray:
+    """K (3, 3) in simvo's pixel convention (pixel corners at integers: pixel ``(i, j)`` covers
+    ``[i, i + 1) x [j, j + 1)``, :func:`intrinsics_from_fov`, Mid-Air) -> OpenCV's (pixel centres at
+    integers, what corner detectors and trackers report): the principal point moves by -0.5 px."""
+    K = np.array(K, dtype=np.float64, copy=True)
+    K[0, 2] -= 0.5 * K[2, 2]
+    K[1, 2] -= 0.5 * K[2, 2]
+    return K
+
+
+def intrinsics_to_pixel_corners(K) -> np.ndarray:
+    """The inverse of :func:`intrinsics_to_pixel_centres` (an OpenCV calibration -> simvo's convention)."""
+    K = np.array(K, dtype=np.float64, copy=True)
+    K[0, 2] += 0.5 * K[2, 2]
+    K[1, 2] += 0.5 * K[2, 2]
+    return K
+
+
 def project_points(K, T_cam_w, points_w) -> tuple[np.ndarray, np.ndarray]:
     """Project world points (N, 3) into pixels (N, 2) with an OpenCV camera; also return depth (N,)."""
     p_cam = se3_apply(T_cam_w, points_w)

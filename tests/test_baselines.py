@@ -274,6 +274,47 @@ def test_huber_gauss_newton_reaches_scipys_minimum(rng):
     assert angle_deg(t_est, -R @ c) < 1.0 and np.all(np.isfinite(cov_d))
 
 
+def test_the_front_end_reads_k_with_pixel_corners_at_integers(monkeypatch):
+    """MuJoCo renders the optical axis through the image centre, W/2 with pixel corners at integers
+    (simvo's K), (W - 1)/2 in OpenCV's pixel-centre coordinates that tracks have. Straight forward
+    steps rendered at 256 px in ci_small: with K converted the directions err by under 0.2 deg; with
+    K used as given the focus of expansion is half a pixel off (0.2-0.3 deg)."""
+    import mujoco
+
+    import simvo.baselines.classical_vo as cv
+    from simvo.envs.vonav_v0 import VONavEnv
+
+    env = VONavEnv(nav_source="groundtruth", mission="low_straight", resolution_px=256)
+    env.reset(seed=0)
+    d, m = env.sim.data, env.bundle.model
+    start, quat = d.qpos[0:3].copy(), d.qpos[3:7].copy()
+    forward = geo.quat_to_rotmat(quat)[:, 0]
+
+    def render(offset_m):
+        d.qpos[0:3], d.qpos[3:7] = start + offset_m * forward, quat
+        mujoco.mj_forward(m, d)
+        return env._ensure_renderer().render(d, "color_left", color=True, depth=False).color_rgb
+
+    frames = [render(s) for s in (0.0, 0.05, 0.1, 0.2)]
+    env.close()
+    K256 = geo.intrinsics_from_fov(256, 256, 90.0)
+
+    def errors_deg():
+        out = []
+        for f in frames[1:]:
+            fe = cv.ClassicalFrontEnd(K256, ClassicalVOConfig(keyframe_parallax_mrad=0.0))
+            fe.reset(frames[0])
+            step = fe.push(f, R_prev_cur_prior=np.eye(3), prior_sigma_rad=1e-6)
+            out.append(angle_deg(step.t_dir_kf, [0.0, 0.0, 1.0]))
+        return np.array(out)
+
+    converted = errors_deg()
+    monkeypatch.setattr(cv.geo, "intrinsics_to_pixel_centres", lambda K: np.array(K, float))
+    as_given = errors_deg()
+    # measured: 0.12 / 0.07 / 0.03 deg converted, 0.21 / 0.27 / 0.30 deg as given
+    assert np.all(converted < 0.2) and np.median(converted) < 0.5 * np.median(as_given), (converted, as_given)
+
+
 def test_the_keyframe_baseline_is_an_angle_the_same_at_every_resolution(rng):
     """The same slow forward flight read at 256 px and downscaled to 128 px: the keyframe spans (the
     baseline a direction is measured over) agree within 1.5x; a threshold in pixels gave the 256 px

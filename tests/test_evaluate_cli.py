@@ -156,7 +156,7 @@ def test_kitti_sequence_folder_with_calib(tmp_path, rng):
     assert run_cli("--data", seq, "--out", out, "--lengths", "2,4", "--no-plots") == 0
     doc = json.loads((out / "metrics.json").read_text())
     (t,) = doc["trajectories"]
-    assert t["rate_hz"] == 10.0 and t["intrinsics"] == "KITTI calib.txt (P2)"
+    assert t["rate_hz"] == 10.0 and t["intrinsics"] == "KITTI calib.txt (P2, OpenCV pixel centres)"
     tum = (out / doc["estimators"]["zero motion"]["trajectories"][t["name"]]["pose_files"]["tum"]).read_text()
     assert tum.splitlines()[1].startswith("0.103000000")  # times.txt timestamps
     assert doc["estimators"]["classical VO (oracle scale)"]["trajectories"][t["name"]]["extra"]["steps"]

@@ -193,3 +193,12 @@ def test_so3_left_jacobian_maps_a_vector_increment_to_a_left_rotation_increment(
             h = 1e-6 * np.eye(3)[k]
             lhs = geo.so3_log(geo.so3_exp(v + h) @ geo.so3_exp(v).T) / 1e-6
             np.testing.assert_allclose(lhs, J[:, k], atol=1e-5)
+
+
+def test_pixel_conventions_of_intrinsics():
+    """simvo's K has pixel corners at integers (the centre of a 128 px image at 64); OpenCV's has pixel
+    centres at integers (63.5); the two conversions invert each other and leave the focal length."""
+    K = geo.intrinsics_from_fov(128, 96, 90.0)
+    Kc = geo.intrinsics_to_pixel_centres(K)
+    assert (Kc[0, 2], Kc[1, 2]) == (63.5, 47.5) and Kc[0, 0] == K[0, 0] == pytest.approx(48.0)
+    np.testing.assert_array_equal(geo.intrinsics_to_pixel_corners(Kc), K)

@@ -661,7 +661,14 @@ class ClassicalFrontEnd:
     keyframe); each ``push(frame)`` returns a :class:`FrontEndStep` for that frame.
 
     Args:
-        K: (3, 3) intrinsics of the frames it is pushed (native resolution, pixels).
+        K: (3, 3) intrinsics of the frames it is pushed (native resolution, pixels), in simvo's
+            pixel convention (pixel corners at integers: :func:`simvo.geometry.intrinsics_from_fov`,
+            Mid-Air's ``cx = W/2``). OpenCV's corners and tracks have pixel centres at integers,
+            so the front end moves the principal point by -0.5 px
+            (:func:`simvo.geometry.intrinsics_to_pixel_centres`). Used as given, that half pixel
+            put the focus of expansion of a straight forward flight 0.5 px off: a direction bias of
+            0.22-0.28 deg at 256 px (rendered, 5-20 cm steps; 0.03-0.15 deg after), half a
+            claimed sigma in every closed-loop direction at 256 px.
         config: :class:`ClassicalVOConfig` (defaults when None).
     """
 
@@ -670,6 +677,7 @@ class ClassicalFrontEnd:
         if K.shape != (3, 3):
             raise ConfigError(f"camera K must be 3x3, got {K.shape}")
         self.K = K
+        self.K_pixel_centres = geo.intrinsics_to_pixel_centres(K)
         self.cfg = config or ClassicalVOConfig()
         self._tracker = _Tracker(self.cfg)
         self._started = False
@@ -681,7 +689,7 @@ class ClassicalFrontEnd:
 
         cv2.setRNGSeed(int(self.cfg.seed))
         grey, s = _grey(frame_rgb, self.cfg.max_side_px, self.cfg.upsample)
-        self.K_work = _scaled_K(self.K, s)
+        self.K_work = _scaled_K(self.K_pixel_centres, s)
         self.K_inv = np.linalg.inv(self.K_work)
         self.f_px = float(np.sqrt(self.K_work[0, 0] * self.K_work[1, 1]))
         self.shape = grey.shape

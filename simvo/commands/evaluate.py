@@ -89,8 +89,9 @@ def add_arguments(parser) -> None:
                         help="classical VO scale: per-step ground-truth step length (oracle, the common practice) or "
                              "one global Sim(3) scale")
     parser.add_argument("--intrinsics", type=_intrinsics, default=argparse.SUPPRESS, metavar="FX,FY,CX,CY",
-                        help="camera intrinsics in pixels at native resolution for the classical baseline (default: "
-                             "Mid-Air 90 degree FOV, f = W/2; KITTI calib.txt P2)")
+                        help="camera intrinsics in pixels at native resolution for the classical baseline, OpenCV's "
+                             "convention (pixel centres at integers, as calibration tools give them; default: Mid-Air "
+                             "90 degree FOV, f = W/2; KITTI calib.txt P2)")
     parser.add_argument("--corrupt", action=PathList, default=argparse.SUPPRESS, metavar="SPEC",
                         help="also evaluate the models on corrupted inputs (extra rows), one SPEC each: 'train' (the "
                              "training augmentation) or e.g. 'brightness=0.3,contrast=0.3,saturation=0.3,holes=0.5'")

@@ -63,6 +63,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from simvo import __version__
+from simvo import geometry as geo
 from simvo.baselines.classical_vo import SCALE_POLICIES, ClassicalVOConfig, ScalePolicy
 from simvo.baselines.runner import BASELINES, baseline_entries, run_baselines
 from simvo.errors import ConfigError, SimvoError, TrajectoryError
@@ -317,15 +318,20 @@ def load_sequences(data, intrinsics_px=None) -> list[EvalSequence]:
                 ts = kitti_ts
         gt = Trajectory.from_matrices(seq.T_w_cam, ts)
         check_groundtruth_positions(seq.name, gt.positions_xyz)
+        # simvo's K has pixel corners at integers (geometry.intrinsics_from_fov); a calibration (KITTI's
+        # calib.txt, a user's --intrinsics) is taken to have OpenCV's pixel centres at integers
         if intrinsics_px is not None:
             fx, fy, cx, cy = intrinsics_px
-            K, src = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), "given (--intrinsics)"
+            K = geo.intrinsics_to_pixel_corners(np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]))
+            src = "given (--intrinsics, OpenCV pixel centres)"
         elif is_midair:
             h, w = read_color(paths[0]).shape[:2]
             K, src = intrinsics_from_fov(w, h, 90.0), "Mid-Air 90 degree field of view (f = W/2)"
         else:
             K = read_kitti_calib_K(paths[0].parent.parent)
-            src = "KITTI calib.txt (P2)" if K is not None else "unknown (no calib.txt; give --intrinsics)"
+            K = None if K is None else geo.intrinsics_to_pixel_corners(K)
+            src = ("KITTI calib.txt (P2, OpenCV pixel centres)" if K is not None
+                   else "unknown (no calib.txt; give --intrinsics)")
         out.append(EvalSequence(seq.name, paths, gt, seq.rate_hz, K, src))
     return out
 
