@@ -33,12 +33,15 @@ Per pushed frame ``i`` (grey, downscaled so its longer side is at most ``max_sid
 
 Measured (low missions flown on ground truth at 128 px / 25 Hz and recorded, seed 0, then
 ``simvo evaluate --baselines classical --lengths 10``; per-pair errors of
-:mod:`simvo.metrics.pair_errors`; 2-core AMD EPYC, 2026-12-23):
+:mod:`simvo.metrics.pair_errors`; ci_small with its noise-texture ground; 2-core AMD EPYC,
+2026-12-23, with K moved to pixel centres, :class:`ClassicalFrontEnd`):
 
     mission          direction  rotation   t_rel 10 m  pairs with an essential-matrix direction
-    low_straight     3.41 deg   0.070 deg   2.27 %     223 of 225
-    low_left_turn    3.87 deg   0.069 deg   5.21 %     236 of 240
-    low_start_west   6.53 deg   0.120 deg  10.52 %     209 of 213
+    low_straight     1.48 deg   0.054 deg   2.92 %     223 of 224
+    low_left_turn    2.46 deg   0.062 deg   2.43 %     238 of 239
+    low_start_west   3.16 deg   0.074 deg   3.77 %     214 of 215
+
+(The high missions, ci_small_hop and high_survey from 14-15 m: 10.2 deg, 0.068 deg, 11.9 %.)
 
 (Before: LK + RANSAC at 1 px and a rotation-only test that discarded the translation in 170 of
 207 pairs: t_rel 34.6 % on low_straight.)
