@@ -669,9 +669,9 @@ class ClassicalFrontEnd:
             Mid-Air's ``cx = W/2``). OpenCV's corners and tracks have pixel centres at integers,
             so the front end moves the principal point by -0.5 px
             (:func:`simvo.geometry.intrinsics_to_pixel_centres`). Used as given, that half pixel
-            put the focus of expansion of a straight forward flight 0.5 px off: a direction bias of
-            0.22-0.28 deg at 256 px (rendered, 5-20 cm steps; 0.03-0.15 deg after), half a
-            claimed sigma in every closed-loop direction at 256 px.
+            put the focus of expansion of a straight forward flight 0.5 px off: directions 0.21-0.30
+            deg off at 256 px (ci_small rendered, 5-20 cm steps; 0.03-0.12 deg converted: the
+            test), a bias of half a claimed sigma in the closed-loop directions at 256 px.
         config: :class:`ClassicalVOConfig` (defaults when None).
     """
 
