@@ -18,8 +18,9 @@ Per pushed frame ``i`` (grey, downscaled so its longer side is at most ``max_sid
    ``K R K^-1`` (robust least squares, pixel residuals). The median residual is the
    **derotated parallax** - the part of the flow that no rotation explains, i.e. what the
    translation shows.
-3. Derotated parallax >= ``keyframe_parallax_mrad`` (as an angle: pixels over the focal length): ``cv2.findEssentialMat`` (``method``) and
-   ``cv2.recoverPose`` between keyframe and current frame, refined by least squares on the
+3. Derotated parallax >= ``keyframe_parallax_mrad`` (an angle: pixels over the focal length):
+   ``cv2.findEssentialMat`` (``method``) and ``cv2.recoverPose`` between keyframe and current
+   frame, refined by least squares on the
    inliers' Sampson distances (5 parameters: rotation and the translation on the unit sphere);
    the refinement's covariance, scaled by measured calibration factors, gives ``rot_sigma_rad``
    and ``dir_sigma_rad``. The step reports ``R_kf_cur`` and ``t_dir_kf``; the current frame

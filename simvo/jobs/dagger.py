@@ -14,8 +14,9 @@ The round that is kept is chosen on flights no round was fine-tuned on: model k 
 held-out suite, missions outside the training suite from seeds outside its seeds (default: a right
 turn and a descent whose counterparts, the left turn and the climb, stay in training,
 :data:`DEFAULT_HOLDOUT_MISSIONS`, from seeds 100-102), not recorded. Choosing on the training
-suite would reward a round for fitting the very flights it was fine-tuned on. The best round by held-out success (ties: lower held-out final true error, then
-lower held-out nav drift, then the earlier round) is exported to ``OUT/best.pt``. Layout:
+suite would reward a round for fitting the very flights it was fine-tuned on. The best round by
+held-out success (ties: lower held-out final true error, then lower held-out nav drift, then the
+earlier round) is exported to ``OUT/best.pt``. Layout:
 
     OUT/round_K/suite/           suite.md, suite.json of model K (``simvo fly --suite``'s files)
     OUT/round_K/holdout/         the same for the held-out suite (chooses the kept round)
