@@ -319,7 +319,13 @@ def train(cfg: TrainConfig) -> TrainResult:
     """Train (or resume) a model as configured; returns how the run ended. See the module docstring."""
     ctx = dd.init_distributed(cfg.device)
     try:
-        return _train(cfg, ctx)
+        result = _train(cfg, ctx)
+        # every rank done (rank 0 writes the last checkpoint alone) before any tears the group down:
+        # once in a clean-clone CI run, rank 1 aborted in its teardown while rank 0 was still writing
+        # ("terminate called without an active exception", gloo). Only on success: after an error the
+        # other rank may never arrive, and the launcher stops both.
+        dd.barrier(ctx)
+        return result
     finally:
         dd.shutdown(ctx)
 
