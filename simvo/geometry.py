@@ -454,17 +454,17 @@ def intrinsics_to_pixel_centres(K) -> np.ndarray:
     """K (3, 3) in simvo's pixel convention (pixel corners at integers: pixel ``(i, j)`` covers
     ``[i, i + 1) x [j, j + 1)``, :func:`intrinsics_from_fov`, Mid-Air) -> OpenCV's (pixel centres at
     integers, what corner detectors and trackers report): the principal point moves by -0.5 px."""
-    K = np.array(K, dtype=np.float64, copy=True)
-    K[0, 2] -= 0.5 * K[2, 2]
-    K[1, 2] -= 0.5 * K[2, 2]
-    return K
+    return _shift_principal_point(K, -0.5)
 
 
 def intrinsics_to_pixel_corners(K) -> np.ndarray:
     """The inverse of :func:`intrinsics_to_pixel_centres` (an OpenCV calibration -> simvo's convention)."""
+    return _shift_principal_point(K, 0.5)
+
+
+def _shift_principal_point(K, shift_px: float) -> np.ndarray:
     K = np.array(K, dtype=np.float64, copy=True)
-    K[0, 2] += 0.5 * K[2, 2]
-    K[1, 2] += 0.5 * K[2, 2]
+    K[:2, 2] += shift_px * K[2, 2]
     return K
 
 

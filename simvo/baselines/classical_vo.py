@@ -454,14 +454,7 @@ def _rotation_gauss_newton(R0: np.ndarray, x_a: np.ndarray, x_b: np.ndarray, f_p
         return _huber_cost(r, f_scale)
 
     def jacobian(y, z):
-        # f Dpi(y) (-[y]x) written out in a = y_x / z, b = y_y / z (the rotational flow field):
-        # rows [-ab, 1 + a^2, -b] and [-(1 + b^2), ab, a]
-        a, b = y[:, 0] / z, y[:, 1] / z
-        ab = a * b
-        J = np.empty((len(y), 2, 3))
-        J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = -ab, 1.0 + a * a, -b
-        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = -(1.0 + b * b), ab, a
-        return f_px * J.reshape(2 * len(y), 3)
+        return f_px * _rotational_flow_jacobian(y[:, 0] / z, y[:, 1] / z)  # f Dpi(y) (-[y]x)
 
     R = R0
     y, z, r = residuals(R)
@@ -488,6 +481,17 @@ def _rotation_gauss_newton(R0: np.ndarray, x_a: np.ndarray, x_b: np.ndarray, f_p
     J = jacobian(y, z)
     J[np.abs(r) > f_scale] *= np.sqrt(np.finfo(float).eps)
     return R, J, r
+
+
+def _rotational_flow_jacobian(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(2n, 3) derivative of the normalised image point (a, b) (n each) under a small rotation
+    ``y <- exp(w) y`` of its ray, rows (da, db) per point interleaved:
+    ``[-ab, 1 + a^2, -b]`` and ``[-(1 + b^2), ab, a]`` (times f: the rotational flow in pixels)."""
+    ab = a * b
+    J = np.empty((len(a), 2, 3))
+    J[:, 0, 0], J[:, 0, 1], J[:, 0, 2] = -ab, 1.0 + a * a, -b
+    J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = -(1.0 + b * b), ab, a
+    return J.reshape(2 * len(a), 3)
 
 
 def _covariance(J: np.ndarray, r: np.ndarray, n_params: int) -> np.ndarray:
@@ -625,15 +629,11 @@ def direction_with_known_rotation(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur:
 def pair_rotation_sigma_rad(x_cur: np.ndarray, noise_px: float, f_px: float) -> float:
     """Per-axis 1-sigma (rad) of a rotation read from points ``x_cur`` (n, 3, normalised) with ``noise_px`` of flow noise.
 
-    The Gauss-Newton information of the rotational flow (image Jacobian of a rotation at each point,
-    ``f [[xy, -(1+x^2), y], [1+y^2, -xy, -x]]``) over the points, ``cov = noise^2 (J^T J)^-1``;
+    The Gauss-Newton information of the rotational flow (:func:`_rotational_flow_jacobian` at each
+    point) over the points, ``cov = noise^2 (J^T J)^-1``;
     ``sqrt(trace(cov) / 3)``.
     """
-    x = x_cur[:, 0] / x_cur[:, 2]
-    y = x_cur[:, 1] / x_cur[:, 2]
-    J = np.empty((2 * len(x), 3))
-    J[0::2] = np.stack([x * y, -(1 + x * x), y], axis=1)
-    J[1::2] = np.stack([1 + y * y, -x * y, -x], axis=1)
+    J = _rotational_flow_jacobian(x_cur[:, 0] / x_cur[:, 2], x_cur[:, 1] / x_cur[:, 2])
     try:
         cov = (noise_px / f_px) ** 2 * np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
