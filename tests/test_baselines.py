@@ -331,6 +331,86 @@ def test_the_keyframe_baseline_is_an_angle_the_same_at_every_resolution(rng):
     assert np.mean(run_classical_vo(frames, K, px).keyframe_spans()) < spans[128] / 1.4
 
 
+def test_the_horizon_band_keeps_new_corners_off_the_horizon(rng):
+    """Given gravity's direction in the camera (the VIO's attitude estimate), no corner is detected on a
+    ray within ``horizon_band_deg`` of the horizon, at reset or on re-detection; the band follows the
+    camera's pitch; without a direction (the offline baseline) corners are detected there as before."""
+    from simvo.baselines import ClassicalFrontEnd
+    from simvo.errors import TrajectoryError
+
+    T, _ = flight([0.0, 0.0, 0.0, 0.0, 0.0, 0.02], 6)
+    tex = textures(rng)
+    frames = [render_room(t, tex) for t in T]
+    band = ClassicalVOConfig().horizon_band_deg
+    assert band > 0
+    for pitch_deg in (0.0, 10.0):  # camera level, then pitched 10 deg nose-down
+        R_world_cam = geo.so3_exp([-np.radians(pitch_deg), 0.0, 0.0])  # about x (right): forward tips down
+        down_cam = R_world_cam.T @ np.array([0.0, 1.0, 0.0])  # world "down" is the level camera's +y
+        assert down_cam[2] > 0 or pitch_deg == 0.0  # nose-down: gravity has a forward part
+        # the horizon's image row at the centre column: the ray (0, y, 1) perpendicular to down
+        row_horizon = K[1, 2] - 0.5 - K[1, 1] * down_cam[2] / down_cam[1]
+        for down in (down_cam, None):
+            fe = ClassicalFrontEnd(K, ClassicalVOConfig(min_tracks=10_000))  # re-detect every frame
+            fe.reset(frames[0], down_cam=down)
+            seen = [fe.pts.copy()]
+            for f in frames[1:]:
+                fe.push(f, down_cam=down)
+                seen.append(fe.pts.copy())
+            centre = [p[np.abs(p[:, 0] - (K[0, 2] - 0.5)) < 8] for p in seen]
+            near = [np.abs(p[:, 1] - row_horizon) for p in centre]
+            half_px = K[1, 1] * np.tan(np.radians(band))  # the band's half-height at the centre column
+            if down is None:
+                assert any((d < 0.8 * half_px).sum() >= 3 for d in near)
+            else:
+                assert all(len(d) > 0 and d.min() > 0.9 * half_px for d in near)
+                assert len(seen[0]) > 100
+    fe = ClassicalFrontEnd(K)
+    with pytest.raises(TrajectoryError, match="down_cam"):
+        fe.reset(frames[0], down_cam=[0.0, np.nan, 0.0])
+
+
+def test_the_ground_homography_reads_the_distance_over_the_height(rng):
+    """Forward and a little sideways through the room, 2 m above its floor, with the gyroscope's rotation
+    held and gravity's direction given: each direction comes with ``|c| / h`` (distance since the
+    keyframe over the keyframe's height above the floor) within 5 % of the truth and a sigma that
+    covers it, although the side walls and the end wall are in view (points off the plane); without
+    gravity's direction there is no ratio."""
+    from simvo.baselines import ClassicalFrontEnd
+    from simvo.baselines.classical_vo import ground_displacement_over_height
+
+    T, _ = flight([0.002, 0.0, 0.0, 0.0, 0.004, 0.03], 16)  # pitch a little, sideways 4 mm, forward 3 cm
+    tex = textures(rng)
+    frames = [render_room(t, tex) for t in T]
+    R_rel = geo.relative_motions(T)[:, :3, :3]
+    h_floor = ROOM_PLANES[0][1]  # the floor, y = +2 m (y down)
+    for down in ([0.0, 1.0, 0.0], None):
+        fe = ClassicalFrontEnd(K)
+        fe.reset(frames[0], down_cam=None if down is None else T[0][:3, :3].T @ down)
+        steps = [fe.push(f, R_prev_cur_prior=R, down_cam=None if down is None else Tk[:3, :3].T @ down)
+                 for f, R, Tk in zip(frames[1:], R_rel, T[1:])]
+        directions = [s for s in steps if s.status == "direction"]
+        assert len(directions) >= 2
+        if down is None:
+            assert all(s.ground_ratio is None for s in directions)
+            continue
+        for s in directions:
+            T_kf = T[s.keyframe_index]
+            true = np.linalg.norm(T[s.frame_index][:3, 3] - T_kf[:3, 3]) / (h_floor - T_kf[1, 3])
+            assert s.ground_ratio == pytest.approx(true, rel=0.05)
+            assert abs(s.ground_ratio - true) < 3 * s.ground_ratio_sigma < 0.2 * true
+    # the homography alone: exact rays of floor points and of wall points (off the plane: not inliers)
+    pts = np.c_[rng.uniform(-3, 3, 200), np.full(200, 2.0), rng.uniform(2, 12, 200)]
+    pts[:50, 0], pts[:50, 1] = 4.0, rng.uniform(-2, 2, 50)  # the right wall
+    c = np.array([0.03, -0.01, 0.2])
+    R_kf_cur = geo.so3_exp([0.01, -0.02, 0.005])
+    x_kf, X_cur = pts / pts[:, 2:3], (pts - c) @ R_kf_cur
+    x_cur = X_cur / X_cur[:, 2:3]
+    x_cur[:, :2] += rng.normal(0.0, 0.05 / 128.0, (200, 2))  # 0.05 px of tracking noise
+    c_over_h, cov, inl = ground_displacement_over_height(R_kf_cur.T, [0.0, 1.0, 0.0], x_kf, x_cur, 128.0)
+    assert np.linalg.norm(c_over_h - c / 2.0) < 3 * np.sqrt(np.trace(cov)) < 0.01 * np.linalg.norm(c / 2.0)
+    assert inl[50:].mean() > 0.95 and inl[:50].sum() < 10
+
+
 def test_the_sampson_refinements_analytic_jacobian_is_its_finite_difference(rng, monkeypatch):
     """The 5-parameter refinement's analytic Jacobian (why: speed) equals central differences of its
     residuals, and the refinement lands where the forward-difference solver does."""

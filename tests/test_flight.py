@@ -200,6 +200,83 @@ def test_directions_a_few_degrees_off_do_not_change_the_along_track_speed():
         assert kf.velocity_xyz[0] == pytest.approx(2.5, abs=0.05)
 
 
+def test_height_ratios_hold_the_along_track_speed_that_directions_leave_to_the_imu():
+    """Take-off from a hover 3 m up (believed 3.3 m: the height is known only to its prior), 2.5 s of
+    acceleration to 2.5 m/s, then 10 s of cruise, with an accelerometer bias of 0.1 m/s^2 along the
+    track: directions alone let the speed drift by the bias (about 1 m/s); with the ground's
+    ``|p - c| / h`` every keyframe (3 % noise) the bias is learned and the speed stays within 0.3 m/s.
+    (Speed and height together are a scale the ratios cannot see in cruise - only the acceleration
+    fixes it - so the height is not learned better than its prior here: it stays within it.)"""
+    def fly(with_ratio, seed=0):
+        rng = np.random.default_rng(seed)
+        kf = InertialFilter(FilterNoise(initial_position_m=0.3))
+        h_true = 3.0
+        kf.reset(np.array([0.0, 0.0, h_true + 0.3]))
+        bias = np.array([0.1, 0.0, 0.0])
+        p_true, v_true = np.array([0.0, 0.0, h_true]), np.zeros(3)
+        c_true = p_true.copy()
+        for k in range(1, int(250 * 12.5) + 1):
+            a_true = np.array([1.0, 0.0, 0.0]) if k <= 250 * 2.5 else np.zeros(3)
+            kf.predict(a_true + bias, DT)
+            p_true = p_true + v_true * DT + 0.5 * a_true * DT * DT
+            v_true = v_true + a_true * DT
+            if k % 30 == 0 and np.linalg.norm(p_true - c_true) > 0.05:  # a keyframe every 0.12 s once moving
+                u = (p_true - c_true) / np.linalg.norm(p_true - c_true)
+                kf.update_direction(u + rng.normal(0, 0.02, 3), 0.02)
+                if with_ratio:
+                    ratio = np.linalg.norm(p_true - c_true) / c_true[2] * (1 + rng.normal(0, 0.03))
+                    kf.update_height_ratio(ratio, 0.03 * ratio)
+                kf.clone()
+                c_true = p_true.copy()
+        return kf, v_true
+
+    blind, v_true = fly(False)
+    assert v_true[0] == pytest.approx(2.5)
+    assert blind.velocity_xyz[0] > 2.5 + 0.8  # the bias, integrated over 12.5 s
+    for seed in range(3):
+        kf, _ = fly(True, seed)
+        assert kf.velocity_xyz[0] == pytest.approx(2.5, abs=0.3)
+        assert kf.accel_bias_xyz[0] == pytest.approx(0.1, abs=0.05)
+        assert abs(kf.position_xyz[2] - 3.0) < 0.4
+
+
+def test_the_height_ratio_update_is_linearised_right_gated_and_needs_a_baseline():
+    """Its Jacobian is the finite difference of ``|p - c| / (c_z - ground)``; twice the true ratio is
+    rejected by the gate; hovering (no baseline) or a clone at the ground fuses nothing and counts no
+    rejection."""
+    kf = InertialFilter()
+    kf.reset(np.array([1.0, 2.0, 4.0]), velocity_xyz=[2.0, 0.5, 0.1])
+    for _ in range(40):
+        kf.predict(np.zeros(3), DT)
+    x0, P0 = kf.x.copy(), kf.P.copy()
+    captured = {}
+    real = kf._gated
+    kf._gated = lambda H, y, R, kind: captured.update(H=H.copy(), y=y.copy()) or real(H, y, R, kind)
+    ratio_true = np.linalg.norm(x0[0:3] - x0[9:12]) / (x0[11] - 0.5)
+    kf.update_height_ratio(ratio_true + 0.01, 1.0, ground_z_m=0.5)
+    assert captured["y"][0] == pytest.approx(0.01, abs=1e-12)
+
+    def h(x):
+        return np.linalg.norm(x[0:3] - x[9:12]) / (x[11] - 0.5)
+
+    J = np.array([(h(x0 + e * 1e-6) - h(x0 - e * 1e-6)) / 2e-6 for e in np.eye(len(x0))])
+    np.testing.assert_allclose(captured["H"][0], J, atol=1e-7)
+    kf.x, kf.P = x0.copy(), P0.copy()
+    kf._gated = real
+    tight = 0.01 * ratio_true
+    assert not kf.update_height_ratio(2 * ratio_true, tight, ground_z_m=0.5).accepted
+    assert kf.update_height_ratio(ratio_true * 1.01, tight, ground_z_m=0.5).accepted
+    kf.reset(np.array([0.0, 0.0, 3.0]))
+    for _ in range(40):
+        kf.predict(np.zeros(3), DT)  # hovering
+    r = kf.update_height_ratio(0.1, 0.01)
+    assert not r.accepted and r.kind == "height-ratio-baseline" and kf.rejected_streak_s == 0.0
+    kf.reset(np.array([0.0, 0.0, 0.1]), velocity_xyz=[2.0, 0.0, 0.0])
+    for _ in range(40):
+        kf.predict(np.zeros(3), DT)
+    assert kf.update_height_ratio(3.0, 0.1).kind == "height-ratio-baseline"  # 10 cm up: no height to scale
+
+
 def test_a_bearing_over_a_displacement_within_its_own_uncertainty_is_not_fused():
     """Hovering: the displacement since the keyframe is smaller than three of its own standard deviations,
     so its direction is undefined for the filter: not fused, not counted as a rejection; once the drone
@@ -223,6 +300,44 @@ def test_a_bearing_over_a_displacement_within_its_own_uncertainty_is_not_fused()
         kf.predict(np.zeros(3), DT)
     assert 3 * np.sqrt(kf.P[0, 0] + kf.P[9, 9] - 2 * kf.P[0, 9]) > np.linalg.norm(kf.position_xyz - kf.x[9:12])
     assert kf.update_direction(np.array([1.0, 0.02, 0.0]), np.radians(3.0)).accepted
+
+
+def test_the_stack_gives_the_source_gravity_in_camera_axes_from_its_own_attitude():
+    """Where the horizon lies, for the front end: gravity in the camera's axes (x right, y down, z
+    forward) from the stack's tilt estimate, at reset and every frame; level: straight down the image;
+    nose pitched down 10 deg (the accelerometer at rest says so): gravity gains a forward part."""
+    from simvo.flight.stack import FlightStack
+    from simvo.sim.drone import drone_from_model
+    from simvo.sim.scene import build_scene
+
+    seen = []
+
+    class Spy:
+        needs_truth = False
+
+        def reset(self, inputs, rng):
+            seen.append(inputs.down_cam_est)
+
+        def update(self, inputs):
+            seen.append(inputs.down_cam_est)
+            return []
+
+    drone = drone_from_model(build_scene("ci_small", render_size=(32, 32)).model)
+    for pitch_deg in (0.0, 10.0):
+        seen.clear()
+        R_world_body = geo.so3_exp([0.0, np.radians(pitch_deg), 0.0])  # FLU: +pitch about y (left) is nose-down
+        assert (R_world_body @ [1.0, 0, 0])[2] <= 0
+        f_body = R_world_body.T @ np.array([0, 0, 9.81])
+        stack = FlightStack(drone, 250, Spy())
+        stack.reset(np.zeros(3), 0.0, f_body, SourceInputs(0.0, None), np.random.default_rng(0))
+        for k in range(1, 4):
+            for _ in range(10):
+                stack.on_imu(f_body, np.zeros(3), DT)
+            stack.on_frame(SourceInputs(k * 10 * DT, None))
+        expected = np.array([0.0, np.cos(np.radians(pitch_deg)), np.sin(np.radians(pitch_deg))])
+        assert len(seen) == 4
+        for d in seen:
+            np.testing.assert_allclose(d, expected, atol=1e-3)
 
 
 def test_the_stack_gives_the_source_its_own_rotation_between_frames():
@@ -361,6 +476,23 @@ def test_faults_change_what_the_source_reports():
     assert all(np.all(ms[0].translation_ref == 0) for t, ms in frozen if t >= 2.0)
     diverge = measurements(("diverge", 0.2))
     assert diverge[-1][1][0].translation_ref[0] > diverge[30][1][0].translation_ref[0] > 0
+
+    class Directions:  # a monocular source: a unit direction and the ground's distance over height
+        needs_truth = False
+
+        def reset(self, inputs, rng):
+            pass
+
+        def update(self, inputs):
+            return [NavMeasurement(t_s=inputs.t_s, kind="direction", t_ref_s=inputs.t_s - 0.04,
+                                   translation_ref=np.array([0.0, 0.0, 1.0]), direction_sigma_rad=0.02,
+                                   ground_ratio=0.05, ground_ratio_sigma=0.002)]
+
+    src = FaultSpec("scale", 1.5).wrap(Directions())
+    src.reset(SourceInputs(0.0, None), None)
+    (m,) = src.update(SourceInputs(1.0, None))
+    assert m.ground_ratio == pytest.approx(0.075) and m.ground_ratio_sigma == pytest.approx(0.003)
+    np.testing.assert_array_equal(m.translation_ref, [0.0, 0.0, 1.0])  # a direction has no scale
 
 
 def test_fault_specs_parse_and_bound_their_parameter():

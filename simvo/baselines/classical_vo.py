@@ -67,6 +67,26 @@ inliers the same solve needed 4: medians 1.12-1.21, 90th percentiles 2.06-2.39 -
 and 90th percentiles of 8.4-8.9 (``dir_sigma_scale`` 4, the tails a gated Gaussian filter must not
 read as inconsistency).
 
+**Gravity's direction from another sensor** (``push(frame, down_cam=...)``, the visual-inertial
+source's attitude estimate) does two more things:
+
+* no corner is born within ``horizon_band_deg`` of the horizon (translational parallax vanishes
+  there, and ci_small's ground edge, an aliased staircase, lies there at altitude). Chosen on
+  calibration seeds 10-12 (ci_small_hop, high_survey, low_straight, low_right_turn, 128 px, the
+  closed loop on ``vio``, gravity from the stack's own estimate): bands of 0 / 3 / 6 / 10
+  deg gave 2 / 3 / 2 / 4 of 12 flights, mean final true errors 2.99 / 3.52 / 2.79 / 2.22 m;
+* each direction also carries ``|c| / h``, the distance flown since the keyframe over the keyframe's
+  height above the level ground, from the homography the ground induces
+  (:func:`ground_displacement_over_height`): the scale the directions lack, tied to a landmark the
+  camera keeps seeing. Against the truth on calibration seeds 10-12 (low_straight, low_left_turn,
+  low_start_west, ci_small_hop, high_survey; not fused while measured): at 128 px the low missions
+  read -0.2 to -4.4 % (median per flight) with a spread of 2-4 % per ratio, the 14-16 m missions
+  -1.5 to +14 % with 7-14 %; at 256 px the low missions -1.4 to +1.9 % (0.6-3 %), the high ones
+  +0.5 to +9 % (2-10 %). The least-squares sigma alone was 3-9 times too small (errors common to
+  the tracks); ``ground_ratio_sigma_scale`` and ``ground_ratio_floor`` are the maximum-likelihood
+  fit over both resolutions (median |error| / sigma 0.54 at 128 px and 0.60 at 256 px, 95th
+  percentile 1.45 / 2.39).
+
 Monocular scale is unobservable. :func:`run_classical_vo` spreads each measured keyframe direction
 over the frame pairs of its span (the direction held in the keyframe's axes, rotated into each
 pair's first camera), gives pairs that no direction covers (a span cut short, the end of a
@@ -165,6 +185,24 @@ class ClassicalVOConfig:
             still run the essential matrix first and solve the held direction on its inliers
             (False: the held solve on every track, its own inliers; no LMedS, which took 24 ms
             of a 40 ms frame in closed loop).
+        horizon_band_deg: with the camera's down direction from another sensor
+            (``push(frame, down_cam=...)``, the visual-inertial source's attitude estimate), no corner
+            is detected on a ray within this angle of the horizon. There a static point's
+            translational parallax vanishes (``b sin^2(theta) / h`` for a ground point ``theta``
+            below the horizon, level flight at height ``h``, baseline ``b``: 50 times below the
+            keyframe parallax at 6 deg from 15 m), so its corners carry rotation only, and the
+            ones that do not hold still bias the direction: in ci_small the ground's edge against
+            the sky, an aliased staircase that KLT slides along with a clean forward-backward
+            check (flow errors of 8-34 px). 0 disables; without ``down_cam`` there is no band
+            (the offline baseline). Chosen by measurement on calibration seeds (module docstring).
+        ground_ratio: with a held rotation and the keyframe's gravity direction, also read the
+            distance flown over the keyframe's height from the ground's homography
+            (:func:`ground_displacement_over_height`; ``FrontEndStep.ground_ratio``).
+        ground_ratio_sigma_scale, ground_ratio_floor: its 1-sigma is
+            ``hypot(scale x the least-squares sigma, floor x ratio)``: a maximum-likelihood fit to
+            4,626 ratios against the truth on calibration seeds (module docstring); the floor is
+            the error common to all the ground's tracks (a flow under-read of 1-3 %), which no
+            per-track statistic shows.
         seed: OpenCV's RNG seed (robust sampling), set at every reset for repeatable results.
     """
 
@@ -194,6 +232,10 @@ class ClassicalVOConfig:
     essential_with_prior: bool = False
     rot_check_sigma_scale: float = 4.0
     rotation_gate_sigma: float = 5.0
+    horizon_band_deg: float = 10.0
+    ground_ratio: bool = True
+    ground_ratio_sigma_scale: float = 5.65
+    ground_ratio_floor: float = 0.0134
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -234,6 +276,11 @@ class FrontEndStep:
         dir_sigma_rad: with a direction: 1-sigma of ``t_dir_kf`` per tangent axis (isotropic on the sphere).
         new_keyframe: the current frame is the keyframe from now on (after a direction, a lost
             frame, or a keyframe that aged without parallax).
+        ground_ratio, ground_ratio_sigma: with a direction, when the keyframe came with gravity's
+            direction (``down_cam``): the length of the camera's displacement since the keyframe
+            over the keyframe camera's height above the level ground, read from the homography the
+            ground induces (:func:`ground_displacement_over_height`), and its 1-sigma (scaled by
+            ``ground_ratio_sigma_scale``); None otherwise.
     """
 
     frame_index: int
@@ -248,6 +295,8 @@ class FrontEndStep:
     t_dir_kf: np.ndarray | None = None
     dir_sigma_rad: float | None = None
     new_keyframe: bool = False
+    ground_ratio: float | None = None
+    ground_ratio_sigma: float | None = None
 
 
 # ----------------------------------------------------------------------------- image and tracks
@@ -288,9 +337,11 @@ class _Tracker:
         self.lk = dict(winSize=(cfg.lk_window_px, cfg.lk_window_px), maxLevel=cfg.lk_levels,
                        criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, cfg.lk_iterations, cfg.lk_eps_px))
 
-    def detect(self, grey: np.ndarray, existing: np.ndarray | None = None) -> np.ndarray:
+    def detect(self, grey: np.ndarray, existing: np.ndarray | None = None,
+               allowed: np.ndarray | None = None) -> np.ndarray:
+        """Corners of ``grey`` away from ``existing`` tracks, only where ``allowed`` ((H, W) bool, or None: anywhere)."""
         cv2, cfg = self.cv2, self.cfg
-        mask = np.full(grey.shape, 255, np.uint8)
+        mask = np.full(grey.shape, 255, np.uint8) if allowed is None else np.where(allowed, 255, 0).astype(np.uint8)
         if existing is not None and len(existing):
             radius = int(cfg.min_distance_px)
             for x, y in np.rint(existing.reshape(-1, 2)).astype(int).tolist():  # round half to even, as round()
@@ -626,6 +677,87 @@ def direction_with_known_rotation(R_cur_kf: np.ndarray, x_kf: np.ndarray, x_cur:
     return (t, sig) if np.isfinite(sig) else None
 
 
+def ground_displacement_over_height(R_cur_kf: np.ndarray, down_kf: np.ndarray, x_kf: np.ndarray, x_cur: np.ndarray,
+                                    f_px: float, *, min_points: int = 15, f_scale_px: float = 0.5
+                                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The camera's displacement from the keyframe over the keyframe's height above a level ground plane,
+    from the homography the ground induces, with the rotation held: ``(c / h (3,), cov (3, 3), inlier mask)``
+    or None when ill-posed.
+
+    Points on the plane ``down . X_kf = h`` (``down_kf``: unit gravity in the keyframe camera's axes;
+    ``h``: the keyframe camera's height above the plane) map as ``X_cur ~ R x_kf + w (down . x_kf)``
+    with ``w = t / h`` (``X_cur = R X_kf + t``, ``t = -R c``, ``c``: the current camera in keyframe
+    axes): three unknowns, linear given ``R_cur_kf``. Only rays at least a little below the horizon
+    (``down . x_kf > 0``) can be on the ground; a linear solve of ``x_cur x (R x_kf + w s) = 0`` starts
+    a Huber-weighted Gauss-Newton on the pixel residuals (``f_scale_px``), the inliers are the points
+    within 3 robust sigmas (points off the plane - obstacles, trees - have other flows), and the
+    inliers' fit gives ``w`` and its covariance ``s^2 (J^T J)^-1`` (``s``: 1.4826 x their median
+    residual). Returned as ``c / h = -R^T w`` with the covariance rotated alike.
+
+    Why: a direction says nothing about the distance flown, and the accelerometer alone lets the
+    along-track speed random-walk in cruise; the ground is a landmark the camera keeps seeing, so
+    ``|c| / h`` holds the scale to the height (a monocular optical-flow sensor's ``v / h``) without
+    a chain of relative scales whose errors add up.
+    """
+    d = np.asarray(down_kf, float)
+    d = d / np.linalg.norm(d)
+    s = x_kf @ d
+    below = s > 1e-3
+    if int(below.sum()) < min_points:
+        return None
+    Rx = x_kf @ np.asarray(R_cur_kf, float).T
+
+    def fit(sel, w0):
+        xk, xc, ss = Rx[sel], x_cur[sel] / x_cur[sel, 2:3], s[sel]
+
+        def res(dw):
+            q = xk + np.outer(ss, w0 + dw)
+            return (f_px * (q[:, :2] / q[:, 2:3] - xc[:, :2])).ravel()
+
+        def jac(dw, r):
+            q = xk + np.outer(ss, w0 + dw)
+            iz = 1.0 / q[:, 2]
+            J = np.zeros((len(q), 2, 3))
+            J[:, 0, 0] = J[:, 1, 1] = iz
+            J[:, 0, 2] = -q[:, 0] * iz * iz
+            J[:, 1, 2] = -q[:, 1] * iz * iz
+            return (f_px * ss[:, None, None] * J).reshape(-1, 3)
+
+        dw, J = huber_gauss_newton(res, 3, f_scale_px, jac=jac)
+        return w0 + dw, res(dw).reshape(-1, 2), J
+
+    # linear start: s [x_cur]_x w = -[x_cur]_x R x_kf (two independent rows of the cross product per point)
+    xc = x_cur[below] / x_cur[below, 2:3]
+    sb = s[below]
+    zero = np.zeros(len(xc))
+    A = np.concatenate([np.stack([zero, -sb, sb * xc[:, 1]], 1), np.stack([sb, zero, -sb * xc[:, 0]], 1)])
+    rhs_v = geo.cross_rows(xc, Rx[below])
+    b = -np.concatenate([rhs_v[:, 0], rhs_v[:, 1]])
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+        return None
+    w0 = np.linalg.lstsq(A, b, rcond=None)[0]
+    w, r2, _ = fit(below, w0)
+    e = np.linalg.norm(r2, axis=1)
+    idx = np.flatnonzero(below)
+    keep = e <= 3.0 * 1.4826 * float(np.median(e)) + 1e-12
+    if int(keep.sum()) < min_points:
+        return None
+    inl = np.zeros(len(x_kf), bool)
+    inl[idx[keep]] = True
+    w, r2, J = fit(inl, w)
+    scale = 1.4826 * float(np.median(np.abs(r2)))
+    try:
+        cov_w = scale ** 2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return None
+    Rt = np.asarray(R_cur_kf, float).T
+    c_over_h = -Rt @ w
+    cov = Rt @ cov_w @ Rt.T
+    if not (np.all(np.isfinite(c_over_h)) and np.all(np.isfinite(cov))):
+        return None
+    return c_over_h, cov, inl
+
+
 def pair_rotation_sigma_rad(x_cur: np.ndarray, noise_px: float, f_px: float) -> float:
     """Per-axis 1-sigma (rad) of a rotation read from points ``x_cur`` (n, 3, normalised) with ``noise_px`` of flow noise.
 
@@ -687,8 +819,9 @@ class ClassicalFrontEnd:
         self._started = False
 
     # state: prev grey, pts (n,2) in prev, kf_pts (n,2) NaN where born after the keyframe
-    def reset(self, frame_rgb) -> None:
-        """Start a new sequence at ``frame_rgb`` ((H, W, 3) uint8 RGB or (H, W) grey): frame 0, the keyframe."""
+    def reset(self, frame_rgb, down_cam=None) -> None:
+        """Start a new sequence at ``frame_rgb`` ((H, W, 3) uint8 RGB or (H, W) grey): frame 0, the keyframe.
+        ``down_cam``: as in :meth:`push`."""
         import cv2
 
         cv2.setRNGSeed(int(self.cfg.seed))
@@ -698,7 +831,10 @@ class ClassicalFrontEnd:
         self.f_px = float(np.sqrt(self.K_work[0, 0] * self.K_work[1, 1]))
         self.shape = grey.shape
         self.prev = grey
-        self.pts = self._tracker.detect(grey)
+        self._rays = None
+        self._down_cur = None if down_cam is None else np.asarray(down_cam, float).reshape(3).copy()
+        self.kf_down = self._down_cur
+        self.pts = self._tracker.detect(grey, allowed=self._away_from_horizon(down_cam))
         self.kf_pts = self.pts.astype(np.float64).copy()
         self.index = 0
         self.kf_index = 0
@@ -711,7 +847,8 @@ class ClassicalFrontEnd:
         self.last_dir_frames = 1
         self._started = True
 
-    def push(self, frame_rgb, R_prev_cur_prior=None, prior_sigma_rad: float | None = None) -> FrontEndStep:
+    def push(self, frame_rgb, R_prev_cur_prior=None, prior_sigma_rad: float | None = None,
+             down_cam=None) -> FrontEndStep:
         """Read the next frame; returns its :class:`FrontEndStep` (never raises on bad imagery).
 
         ``R_prev_cur_prior``: (3, 3) the rotation since the previous frame from another sensor (a
@@ -724,7 +861,10 @@ class ClassicalFrontEnd:
         over the frame interval); summed in variance over the keyframe span, it enters the held
         direction's sigma as the direction error a rotation error gives, ``f sigma / parallax``
         (a rotation error shifts the flow by ``f sigma`` pixels against ``parallax`` pixels of
-        translational flow)."""
+        translational flow).
+        ``down_cam``: (3,) the direction of gravity in this frame's camera axes (x right, y down, z
+        forward) from another sensor (the visual-inertial caller's attitude estimate), or None: new
+        corners are then detected only outside ``horizon_band_deg`` of the horizon."""
         if not self._started:
             raise TrajectoryError("ClassicalFrontEnd.push before reset(first frame)")
         cfg = self.cfg
@@ -732,6 +872,7 @@ class ClassicalFrontEnd:
         if grey.shape != self.shape:
             raise TrajectoryError(f"frame size changed from {self.shape} to {grey.shape} within a sequence")
         self.index += 1
+        self._down_cur = None if down_cam is None else np.asarray(down_cam, float).reshape(3).copy()
         self.R_kf_cur_prior = (None if R_prev_cur_prior is None or self.R_kf_cur_prior is None
                                else self.R_kf_cur_prior @ np.asarray(R_prev_cur_prior, float))
         self.kf_prior_var += 0.0 if prior_sigma_rad is None else float(prior_sigma_rad) ** 2
@@ -743,7 +884,7 @@ class ClassicalFrontEnd:
         if step.new_keyframe:
             kf_pts = pts.astype(np.float64).copy()
         if len(pts) < cfg.min_tracks:
-            new = self._tracker.detect(grey, pts)
+            new = self._tracker.detect(grey, pts, allowed=self._away_from_horizon(down_cam))
             pts = np.concatenate([pts, new], axis=0)
             # corners found now are seen in the keyframe only if the current frame is the keyframe
             kf_new = new.astype(np.float64) if step.new_keyframe else np.full((len(new), 2), np.nan)
@@ -751,8 +892,26 @@ class ClassicalFrontEnd:
         self.pts, self.kf_pts, self.prev = pts.astype(np.float32), kf_pts, grey
         return step
 
+    def _away_from_horizon(self, down_cam) -> np.ndarray | None:
+        """(H, W) bool: the working image's pixels whose rays are at least ``horizon_band_deg`` above or
+        below the horizon given ``down_cam`` (None without it, or with the band off)."""
+        band = float(self.cfg.horizon_band_deg)
+        if down_cam is None or band <= 0.0:
+            return None
+        d = np.asarray(down_cam, dtype=np.float64).reshape(3)
+        n = float(np.linalg.norm(d))
+        if not np.isfinite(n) or n < 1e-9:
+            raise TrajectoryError(f"down_cam must be a finite non-zero 3-vector, got {d}")
+        if self._rays is None:  # unit rays of the pixel centres (OpenCV's integer pixel positions)
+            h, w = self.shape
+            u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+            rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ self.K_inv.T
+            self._rays = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+        return np.abs(self._rays @ (d / n)) >= np.sin(np.radians(band))
+
     def _new_keyframe(self) -> None:
         self.kf_index = self.index
+        self.kf_down = self._down_cur
         self.R_kf_prev = np.eye(3)
         self.R_kf_cur_prior = np.eye(3)
         self.kf_prior_var = 0.0
@@ -800,13 +959,15 @@ class ClassicalFrontEnd:
                     sig_d = cfg.held_dir_sigma_scale * sig_held
                     if self.kf_prior_var > 0.0:  # what the held rotation's own error bends the direction by
                         sig_d = float(np.hypot(sig_d, self.f_px * np.sqrt(self.kf_prior_var) / max(parallax, 1e-6)))
+                ratio, ratio_sig = self._ground_ratio(x_kf, x_cur)
                 kf = self.kf_index
                 self.last_dir_kf = R_cur_kf @ t_dir  # the same direction in the new keyframe's axes
                 self.last_dir_frames = max(i - kf, 1)
                 self.last_R_prev_cur = R_pc
                 self._new_keyframe()
                 return FrontEndStep(i, "direction", R_pc, sig_r, n_tracks, n_in, parallax, keyframe_index=kf,
-                                    R_kf_cur=R_kf_cur, t_dir_kf=t_dir, dir_sigma_rad=sig_d, new_keyframe=True)
+                                    R_kf_cur=R_kf_cur, t_dir_kf=t_dir, dir_sigma_rad=sig_d, new_keyframe=True,
+                                    ground_ratio=ratio, ground_ratio_sigma=ratio_sig)
         R_cur_kf, n_in = R_rot, int(inl_rot.sum())
         noise_px = float(np.median(r_rot[inl_rot])) / 1.1774  # median |2-D Gaussian| = 1.1774 sigma
         if self.last_dir_kf is not None:
@@ -826,6 +987,25 @@ class ClassicalFrontEnd:
             self._rotate_direction(R_kf_cur)  # carry the last direction into the new keyframe's axes
             self._new_keyframe()
         return FrontEndStep(i, "rotation", R_pc, sig_r, n_tracks, n_in, parallax, new_keyframe=aged)
+
+    def _ground_ratio(self, x_kf, x_cur) -> tuple[float | None, float | None]:
+        """``(|c| / h, its sigma)`` from the ground's homography with the held rotation (the keyframe's
+        gravity direction needed), or ``(None, None)``."""
+        cfg = self.cfg
+        if not cfg.ground_ratio or self.kf_down is None or self.R_kf_cur_prior is None:
+            return None, None
+        out = ground_displacement_over_height(self.R_kf_cur_prior.T, self.kf_down, x_kf, x_cur, self.f_px,
+                                              min_points=cfg.min_inliers)
+        if out is None:
+            return None, None
+        c_over_h, cov, _ = out
+        ratio = float(np.linalg.norm(c_over_h))
+        if not ratio > 0.0:
+            return None, None
+        u = c_over_h / ratio
+        sig = float(np.hypot(cfg.ground_ratio_sigma_scale * np.sqrt(max(u @ cov @ u, 0.0)),
+                             cfg.ground_ratio_floor * ratio))
+        return (ratio, sig) if np.isfinite(sig) and sig > 0 else (None, None)
 
     def _rotate_direction(self, R_kf_newkf: np.ndarray) -> None:
         if self.last_dir_kf is not None:

@@ -6,7 +6,8 @@ truth: the flight stack must notice (its innovation gate and fault detection) or
 ============  ======================================================================  ============
 name          what it does                                                             parameter
 ============  ======================================================================  ============
-``scale``     metric translations times a factor (a mis-scaled VO)                      factor (1.5)
+``scale``     metric translations times a factor (a mis-scaled VO), and a direction's   factor (1.5)
+              ground ratio (distance over height) with its sigma
 ``latency``   every measurement delivered ``value`` s late, stamped with its frame's    seconds (0.2)
               time (the filter fuses it at that time)
 ``dropout``   no measurement for ``value`` s out of every 2 s, from t = 1 s             seconds (1.0)
@@ -101,6 +102,9 @@ class FaultySource:
 
     def _apply(self, m: NavMeasurement, t_rel_s: float) -> NavMeasurement:
         f = self.fault
+        if f.name == "scale" and m.ground_ratio is not None:
+            m = m.delayed(ground_ratio=m.ground_ratio * f.value,
+                          ground_ratio_sigma=None if m.ground_ratio_sigma is None else m.ground_ratio_sigma * f.value)
         if m.kind != "motion" or m.translation_ref is None:
             if f.name == "freeze" and t_rel_s >= 2.0 and m.R_ref_cur is not None:
                 return m.delayed(R_ref_cur=np.eye(3), translation_ref=None if m.kind != "direction"

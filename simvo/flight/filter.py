@@ -19,6 +19,9 @@ frames, instead of a composed absolute position:
   direction, ``sigma_rad`` per normal axis (extended Kalman: the Jacobian of ``(p - c) / |p - c|``);
   the distance, so the speed, comes from the IMU (its scale) and from the bearings' change as the
   path curves;
+* :meth:`InertialFilter.update_height_ratio`: ``|p - c| / (c_z - ground)``, the distance since the
+  clone over the clone's height above a level ground (the same front end's ground homography): the
+  scale the bearings lack, tied to the height;
 * :meth:`InertialFilter.update_position` / :meth:`update_velocity`: absolute measurements.
 
 Every update is **gated**: the normalised innovation squared ``y^T S^-1 y`` must be below the
@@ -225,7 +228,7 @@ class InertialFilter:
 
     def _record(self, result: UpdateResult) -> UpdateResult:
         self.last_result = result
-        if result.accepted and result.kind in ("displacement", "direction", "position", "velocity"):
+        if result.accepted and result.kind in ("displacement", "direction", "height-ratio", "position", "velocity"):
             # accepted ones only: an outlier is the gate's; the sequence test is for what passes it
             w = self._nis_window
             w.append((self.t_s, result.nis, result.dof, result.kind, self._whitened))
@@ -299,6 +302,43 @@ class InertialFilter:
             H[:, P], H[:, C] = J, -J
             sigma = max(float(sigma_rad), 1e-6)
             return self._gated(H, -basis @ u, np.eye(2) * sigma ** 2, "direction")
+
+        return self._at(t_meas_s, update)
+
+    def update_height_ratio(self, ratio: float, sigma: float, *, ground_z_m: float = 0.0,
+                            t_meas_s: float | None = None) -> UpdateResult:
+        """``|p - c| / (c_z - ground_z_m)``: the distance since the clone over the clone's height above a
+        level ground at world height ``ground_z_m`` (a monocular front end's ground homography), 1-sigma
+        ``sigma``.
+
+        An extended Kalman update with ``d ratio / d(p - c) = u^T / h`` and ``d ratio / d c_z =
+        -|p - c| / h^2`` (``u`` the estimated displacement's direction, ``h`` the clone's height): it
+        gives the IMU's distance a scale the bearings do not (in cruise the along-track speed is
+        otherwise the accelerometer's random walk), and ties it to the height, which the take-off
+        knows only to its prior. Not fused (not accepted, not a rejection: kind
+        ``"height-ratio-baseline"``) where the direction ``u`` itself is not known (the bearing's
+        baseline conditions across the displacement) or the clone is less than 5 of its own height
+        sigmas, or 0.2 m, above the ground."""
+        def update():
+            disp = self.x[P] - self.x[C]
+            dist = float(np.linalg.norm(disp))
+            h = float(self.x[C][2]) - float(ground_z_m)
+            no_baseline = UpdateResult(False, float("nan"), 1, "height-ratio-baseline")
+            if dist < self.noise.min_direction_baseline_m:
+                return no_baseline
+            P_disp = self.P[P, P] + self.P[C, C] - self.P[P, C] - self.P[C, P]
+            u = disp / dist
+            across = geo.normal_basis(u)
+            sigma_across = float(np.sqrt(max(np.linalg.eigvalsh(across @ P_disp @ across.T)[-1], 0.0)))
+            sigma_h = float(np.sqrt(max(self.P[C, C][2, 2], 0.0)))
+            if dist < BEARING_MIN_BASELINE_SIGMAS * sigma_across or h < max(0.2, 5.0 * sigma_h):
+                return no_baseline
+            H = np.zeros((1, N_STATE))
+            H[0, P] = u / h
+            H[0, C] = -u / h
+            H[0, C.start + 2] -= dist / h ** 2
+            y = np.array([float(ratio) - dist / h])
+            return self._gated(H, y, np.array([[max(float(sigma), 1e-9) ** 2]]), "height-ratio")
 
         return self._at(t_meas_s, update)
 

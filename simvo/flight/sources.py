@@ -12,9 +12,12 @@ the time its frame was taken and carrying **its own covariance**, so the filter
 * ``vio`` (:class:`ClassicalVIOSource`): the classical front end
   (:class:`simvo.baselines.classical_vo.ClassicalFrontEnd`): relative rotation each frame and the
   up-to-scale translation direction between keyframes, solved with the stack's own rotation
-  between the frames held (:attr:`SourceInputs.R_prev_cur_cam_est`, the gyroscope's); metric
-  scale comes from the IMU in the filter (direction updates). No ground truth anywhere, scale
-  included.
+  between the frames held (:attr:`SourceInputs.R_prev_cur_cam_est`, the gyroscope's), no corners
+  near the horizon (:attr:`SourceInputs.down_cam_est`, the attitude estimate's gravity); metric
+  scale comes from the IMU in the filter (direction updates) and from the ground: each direction
+  carries the distance over the keyframe's height that the ground's homography gives (height-ratio
+  updates against the filter's own height). No ground truth anywhere, scale included (the ground's
+  height is the mission frame's, ``StackSettings.ground_z_m``).
 * ``noisy`` (:class:`NoisyOdometrySource`): a *simulated* odometry sensor: the true motion between
   frames plus white noise per step **and** a velocity bias that random-walks in time, so it drifts
   while hovering too (``needs_truth``: it is a sensor model, not a navigation aid).
@@ -56,6 +59,9 @@ class NavMeasurement:
             camera's axes, or None.
         translation_cov: (3, 3) m^2 covariance of a ``motion`` translation (camera axes).
         direction_sigma_rad: 1-sigma of a ``direction`` (rad, per normal axis).
+        ground_ratio, ground_ratio_sigma: with a ``direction``, optionally: the translation's length
+            over the earlier camera's height above the level ground (a ground homography's), and its
+            1-sigma; None without.
         source: the source's name (for reports).
     """
 
@@ -67,6 +73,8 @@ class NavMeasurement:
     translation_ref: np.ndarray | None = None
     translation_cov: np.ndarray | None = None
     direction_sigma_rad: float | None = None
+    ground_ratio: float | None = None
+    ground_ratio_sigma: float | None = None
     source: str = ""
 
     def delayed(self, **changes) -> "NavMeasurement":
@@ -87,6 +95,9 @@ class SourceInputs:
             or a caller without a stack): what a visual-inertial front end uses as its rotation.
         rot_sigma_prev_cur_rad: 1-sigma per axis (rad) of ``R_prev_cur_cam_est`` from the
             gyroscope's datasheet (its angle random walk over the frame interval), or None.
+        down_cam_est: (3,) unit direction of gravity in the current camera's axes from the flight
+            stack's attitude estimate (its tilt: gyroscope and accelerometer), or None (a caller
+            without a stack): where the horizon lies in the image.
     """
 
     t_s: float
@@ -94,6 +105,7 @@ class SourceInputs:
     T_world_cam_true: np.ndarray | None = None
     R_prev_cur_cam_est: np.ndarray | None = None
     rot_sigma_prev_cur_rad: float | None = None
+    down_cam_est: np.ndarray | None = None
 
 
 def body_pose_from_camera(T_world_cam: np.ndarray) -> np.ndarray:
@@ -219,12 +231,12 @@ class ClassicalVIOSource:
 
     def reset(self, inputs: SourceInputs, rng) -> None:
         self.front_end = self._factory()
-        self.front_end.reset(inputs.frame_rgb)
+        self.front_end.reset(inputs.frame_rgb, down_cam=inputs.down_cam_est)
         self._times = [float(inputs.t_s)]
 
     def update(self, inputs: SourceInputs) -> list[NavMeasurement]:
         step = self.front_end.push(inputs.frame_rgb, R_prev_cur_prior=inputs.R_prev_cur_cam_est,
-                                   prior_sigma_rad=inputs.rot_sigma_prev_cur_rad)
+                                   prior_sigma_rad=inputs.rot_sigma_prev_cur_rad, down_cam=inputs.down_cam_est)
         t = float(inputs.t_s)
         t_prev = self._times[-1]
         self._times.append(t)
@@ -233,5 +245,9 @@ class ClassicalVIOSource:
         if step.t_dir_kf is not None:
             out.append(NavMeasurement(t_s=t, kind="direction", t_ref_s=self._times[int(step.keyframe_index)],
                                       translation_ref=np.asarray(step.t_dir_kf, float),
-                                      direction_sigma_rad=float(step.dir_sigma_rad), source=self.name))
+                                      direction_sigma_rad=float(step.dir_sigma_rad),
+                                      ground_ratio=None if step.ground_ratio is None else float(step.ground_ratio),
+                                      ground_ratio_sigma=(None if step.ground_ratio_sigma is None
+                                                          else float(step.ground_ratio_sigma)),
+                                      source=self.name))
         return out

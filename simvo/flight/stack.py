@@ -17,7 +17,9 @@ Fusion of a measurement stamped ``t`` (its frame's time; a late one is fused at 
 * ``motion`` (metric VO): the translation since the previous frame, rotated into the world by the
   *estimated* attitude at that frame, is a displacement update of the filter (chi-square gated);
 * ``direction`` (monocular front end): the unit translation direction since the keyframe, rotated
-  the same way, is a direction update (scale from the IMU);
+  the same way, is a direction update (scale from the IMU), and its ``ground_ratio`` when it has
+  one (distance over the keyframe's height above the ground at ``ground_z_m``) a height-ratio
+  update (scale from the ground);
 * the relative rotation of every measurement corrects the heading gently: the yaw increment
   the source saw against the gyroscope's over the same interval, weighted by their variances,
   gated at ``gate_sigma``; the gyroscope's z bias follows slowly. Roll and pitch come from the
@@ -70,6 +72,8 @@ class StackSettings:
         heading_gate_sigma: gate of the heading increments (standard deviations).
         gyro_bias_gain: fraction of a heading innovation's rate taken into the z-gyro bias.
         min_motion_dt_s: motion measurements closer in time than this are not fused.
+        ground_z_m: the world height of the level ground a source's ``ground_ratio`` refers to (the
+            mission frame's ground: its z is the height above the ground the missions are planned in).
     """
 
     fault_after_s: float = 1.0
@@ -77,6 +81,7 @@ class StackSettings:
     heading_gate_sigma: float = 5.0
     gyro_bias_gain: float = 0.05
     min_motion_dt_s: float = 1e-3
+    ground_z_m: float = 0.0
     ahrs: MahonyGains = field(default_factory=MahonyGains)
     filter: FilterNoise = field(default_factory=FilterNoise)
     shaper: ShaperLimits = field(default_factory=ShaperLimits)
@@ -160,7 +165,7 @@ class FlightStack:
         self._R_gyro_since_frame = np.eye(3)  # the bias-corrected gyroscope's rotation since the last frame
         self._last_accept_t = self.t_s
         if self.source is not None:
-            self.source.reset(inputs, rng)
+            self.source.reset(replace(inputs, down_cam_est=self._down_cam()), rng)
 
     def set_true_state(self, state) -> None:
         """The true state, for ``privileged`` stacks only."""
@@ -187,7 +192,8 @@ class FlightStack:
         # reached 0.01-0.02 deg per frame in decelerations), in camera axes (no truth)
         dt = max(float(inputs.t_s) - self._frame_t, 0.0)
         inputs = replace(inputs, R_prev_cur_cam_est=R_FLU_CAM.T @ self._R_gyro_since_frame @ R_FLU_CAM,
-                         rot_sigma_prev_cur_rad=self.gyro_noise_density * float(np.sqrt(dt)))
+                         rot_sigma_prev_cur_rad=self.gyro_noise_density * float(np.sqrt(dt)),
+                         down_cam_est=self._down_cam())
         self._R_gyro_since_frame = np.eye(3)
         self._frame_t = float(inputs.t_s)
         self._attitude_at[float(inputs.t_s)] = self.ahrs.R_world_body.copy()
@@ -204,6 +210,10 @@ class FlightStack:
             results += self._fuse(m)
         self._check_fault()
         return results
+
+    def _down_cam(self) -> np.ndarray:
+        """Gravity's direction in the camera's axes from the attitude estimate (no truth)."""
+        return R_FLU_CAM.T @ (self.ahrs.R_world_body.T @ -E_Z)
 
     def _attitude(self, t_s: float) -> np.ndarray | None:
         R = self._attitude_at.get(float(t_s))
@@ -241,6 +251,11 @@ class FlightStack:
                 out.append(r)
                 if r.accepted:
                     self._last_accept_t = max(self._last_accept_t, m.t_s)
+                if m.kind == "direction" and m.ground_ratio is not None and m.ground_ratio_sigma is not None:
+                    r = self.filter.update_height_ratio(float(m.ground_ratio), float(m.ground_ratio_sigma),
+                                                        ground_z_m=self.settings.ground_z_m, t_meas_s=m.t_s)
+                    self.log.add(r)
+                    out.append(r)
             self.filter.clone(t_meas_s=m.t_s)
             self._clone_t = m.t_s
         return out
