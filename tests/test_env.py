@@ -173,18 +173,19 @@ def test_the_learned_vo_flies_towards_the_goal_and_the_stack_contains_it():
 
 #: low_start_west (goal radius 1.5 m, a turn to the north-west on the way) flown on the classical
 #: visual-inertial source at 128 px from the suite's jittered start (seed 0, 0.5 m): measured on the
-#: 2-core AMD EPYC on 2026-12-23 (`simvo fly low_start_west --nav vio --resolution 128 --jitter 0.5`),
-#: on ci_small's multi-octave ground reaching 200 m: goal after 8.6 s, 0.56 m from it, the estimate
-#: 0.74 m off after 17.1 m flown (before the ground changed: 0.39 m and 0.66 m). The VIO completed it
-#: from every start in the suite runs (3/3); the whole suite: 20/27 (issue notes).
+#: 2-core AMD EPYC on 2026-12-24 (`simvo fly low_start_west --nav vio --resolution 128 --jitter 0.5`),
+#: on ci_small's multi-octave ground reaching 200 m: goal after 8.5 s, 0.51 m from it, the estimate
+#: 0.25 m off after 17.1 m flown (with the IMU's scale alone, before the ground's height ratios:
+#: 0.56 m and 0.74 m). The VIO completed it from every start in the suite runs (3/3); the whole
+#: suite: 22/27 (issue notes).
 @pytest.mark.slow
 def test_the_visual_inertial_reference_reaches_a_low_missions_goal_on_vision_alone():
     """No ground truth in the stack: the classical front end's rotations and directions, the IMU's
-    scale. The flight must end at the goal (true error under the goal radius)."""
+    scale and the ground's. The flight must end at the goal (true error under the goal radius)."""
     report = fly_mission("low_start_west", nav_source="vio", resolution_px=128, seed=0, start_jitter_m=0.5)
     assert report.reason == "goal" and report.success
     assert report.final_true_error_m < 1.5
-    assert report.final_nav_error_m > 0.0  # the estimate is the stack's, not the truth
+    assert 0.0 < report.final_nav_error_m < 0.5  # the stack's own estimate; 0.74 m without the ground's scale
     reference = fly_mission("low_start_west", nav_source="groundtruth", resolution_px=32, seed=0,
                             start_jitter_m=0.5)  # the same true start: the paths differ by the estimate alone
     n = min(len(report.true_xyz), len(reference.true_xyz))

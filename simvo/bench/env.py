@@ -4,10 +4,10 @@ One episode of ``simvo/VONav-v0`` on the ``ci_small_hop`` mission with the built
 policy, per navigation source: ground truth (physics + rendering only: the privileged path),
 noisy (physics + rendering + the onboard stack: IMU, Mahony attitude, Kalman filter at the
 control rate), VIO (the stack and the classical front end: KLT tracks, a rotation-only fit each
-frame, directions solved with the gyro's rotation held, no essential matrix) and VO (the stack plus the streaming engine with the
-committed CI checkpoint, preset small_64px: the 128 px camera frames are resized to 64 px for the
-model), at 128 px. Real-time factor = simulated
-seconds / wall seconds; one env step is one 25 Hz camera frame.
+frame, directions solved with the gyro's rotation held, no essential matrix, the ground's
+homography per direction) and VO (the stack plus the streaming engine with the committed CI
+checkpoint, preset small_64px: the 128 px camera frames are resized to 64 px for the model), at
+128 px. Real-time factor = simulated seconds / wall seconds; one env step is one 25 Hz camera frame.
 
 Each source's episode (the same one: seed 0) is timed ``repeats`` times, the sources interleaved
 (ground truth, noisy, VIO, VO, then again), and the median is reported with the range: the 2-core
