@@ -488,6 +488,23 @@ def test_faults_change_what_the_source_reports():
                                    translation_ref=np.array([0.0, 0.0, 1.0]), direction_sigma_rad=0.02,
                                    ground_ratio=0.05, ground_ratio_sigma=0.002)]
 
+    # fused as height ratios only where the map's ground is level
+    from simvo.flight.stack import FlightStack, StackSettings
+    from simvo.sim.drone import drone_from_model
+    from simvo.sim.scene import build_scene
+
+    drone = drone_from_model(build_scene("ci_small", render_size=(32, 32)).model)
+    for ground_z in (0.0, None):
+        stack = FlightStack(drone, 250, Directions(), settings=StackSettings(ground_z_m=ground_z))
+        stack.reset(np.array([0.0, 0.0, 3.0]), 0.0, np.array([0, 0, 9.81]), SourceInputs(0.0, None),
+                    np.random.default_rng(0))
+        kinds = set()
+        for k in range(1, 26):
+            for _ in range(10):
+                stack.on_imu(np.array([0, 0, 9.81]), np.zeros(3), DT)
+            kinds |= {r.kind for r in stack.on_frame(SourceInputs(k * 10 * DT, None))}
+        assert any(k.startswith("height-ratio") for k in kinds) == (ground_z is not None), kinds
+
     src = FaultSpec("scale", 1.5).wrap(Directions())
     src.reset(SourceInputs(0.0, None), None)
     (m,) = src.update(SourceInputs(1.0, None))

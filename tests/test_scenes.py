@@ -187,6 +187,14 @@ def test_outdoor_ground_height_matches_the_rendered_terrain():
     assert b.bounds.contains(b.spawn_pose.position_xyz)
 
 
+def test_the_map_says_where_the_ground_is_level():
+    """ci_small and urban stand on a level plane at z = 0 (the VIO's ground ratios refer to it);
+    outdoor's terrain is not level, so there is no flat-ground prior to give the flight stack."""
+    assert scene("ci_small").level_ground_z_m() == 0.0
+    assert scene("urban").level_ground_z_m() == 0.0
+    assert scene("outdoor").level_ground_z_m() is None
+
+
 def test_onboard_rendering_flags():
     b = scene("ci_small")
     scn = mujoco.MjvScene(b.model, maxgeom=100)

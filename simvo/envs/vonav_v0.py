@@ -405,7 +405,12 @@ class VONavEnv(gym.Env):
         self._frame = self._render()
         from simvo.flight.stack import FlightStack
 
-        self.stack = FlightStack(self.sim.drone, self.control_rate_hz, self._make_source(), privileged=self.privileged)
+        from simvo.flight.stack import StackSettings
+
+        # the map's level ground (the VIO's ground ratios refer to it), or None over terrain
+        settings = StackSettings(ground_z_m=self.bundle.level_ground_z_m())
+        self.stack = FlightStack(self.sim.drone, self.control_rate_hz, self._make_source(), privileged=self.privileged,
+                                 settings=settings)
         # the nominal start: the jitter is unknown to the drone
         from simvo.flight.filter import bias_noise_from_datasheet
 

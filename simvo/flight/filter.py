@@ -289,8 +289,10 @@ class InertialFilter:
         def update():
             disp = self.x[P] - self.x[C]
             dist = float(np.linalg.norm(disp))
+            if dist < self.noise.min_direction_baseline_m:  # (before u: a zero displacement has no direction)
+                return UpdateResult(False, float("nan"), 2, "direction-baseline")
             P_disp = self.P[P, P] + self.P[C, C] - self.P[P, C] - self.P[C, P]
-            u = disp / max(dist, 1e-12)
+            u = disp / dist
             across = geo.normal_basis(u)
             sigma_across = float(np.sqrt(max(np.linalg.eigvalsh(across @ P_disp @ across.T)[-1], 0.0)))
             sigma_along = float(np.sqrt(max(u @ P_disp @ u, 0.0)))

@@ -129,6 +129,14 @@ class SceneBundle:
         """Ground (terrain) height in metres under world points x, y (arrays broadcast)."""
         return np.asarray(self._ground(np.asarray(x_m, float), np.asarray(y_m, float)))
 
+    def level_ground_z_m(self, tolerance_m: float = 0.01) -> float | None:
+        """The ground's height when it is level over the flight bounds (within ``tolerance_m`` on a 64 x 64
+        grid), else None (terrain): what a flight stack may assume of the map (a flat-ground prior)."""
+        x = np.linspace(self.bounds.min_xyz[0], self.bounds.max_xyz[0], 64)
+        y = np.linspace(self.bounds.min_xyz[1], self.bounds.max_xyz[1], 64)
+        z = self.ground_height_m(*np.meshgrid(x, y))
+        return float(np.median(z)) if float(np.ptp(z)) <= tolerance_m else None
+
     def class_image(self, geom_ids: np.ndarray) -> np.ndarray:
         """Class ids (H, W) uint8 of a segmentation render's geom ids (H, W); -1 (no geom) is sky."""
         ids = np.asarray(geom_ids)
