@@ -247,6 +247,11 @@ class ClassicalVOConfig:
             raise ConfigError(f"upsample must be a factor >= 1, got {self.upsample}")
         if self.max_keyframe_frames < 1:
             raise ConfigError(f"max keyframe frames must be >= 1, got {self.max_keyframe_frames}")
+        if not 0.0 <= self.horizon_band_deg < 90.0:
+            raise ConfigError(f"horizon band must be in [0, 90) deg, got {self.horizon_band_deg}")
+        if not (self.ground_ratio_sigma_scale > 0.0 and 0.0 <= self.ground_ratio_floor < 1.0):
+            raise ConfigError(f"ground ratio sigma scale must be > 0 and its floor in [0, 1), got "
+                              f"{self.ground_ratio_sigma_scale} and {self.ground_ratio_floor}")
 
     def describe(self) -> str:
         """One line of every parameter (for reports)."""
@@ -279,8 +284,9 @@ class FrontEndStep:
         ground_ratio, ground_ratio_sigma: with a direction, when the keyframe came with gravity's
             direction (``down_cam``): the length of the camera's displacement since the keyframe
             over the keyframe camera's height above the level ground, read from the homography the
-            ground induces (:func:`ground_displacement_over_height`), and its 1-sigma (scaled by
-            ``ground_ratio_sigma_scale``); None otherwise.
+            ground induces (:func:`ground_displacement_over_height`), and its 1-sigma
+            (``hypot(ground_ratio_sigma_scale x the least-squares sigma, ground_ratio_floor x
+            ratio)``); None otherwise.
     """
 
     frame_index: int
@@ -690,8 +696,10 @@ def ground_displacement_over_height(R_cur_kf: np.ndarray, down_kf: np.ndarray, x
     axes): three unknowns, linear given ``R_cur_kf``. Only rays at least a little below the horizon
     (``down . x_kf > 0``) can be on the ground; a linear solve of ``x_cur x (R x_kf + w s) = 0`` starts
     a Huber-weighted Gauss-Newton on the pixel residuals (``f_scale_px``), the inliers are the points
-    within 3 robust sigmas (points off the plane - obstacles, trees - have other flows), and the
-    inliers' fit gives ``w`` and its covariance ``s^2 (J^T J)^-1`` (``s``: 1.4826 x their median
+    whose residual norm is within 3 x 1.4826 x the median norm (points off the plane - obstacles,
+    trees - have other flows), and the inliers' fit gives ``w`` and its covariance
+    ``s^2 (J^T J)^-1`` (``J`` the Huber-modified Jacobian, rows beyond ``f_scale_px`` zeroed as in
+    :func:`huber_gauss_newton`; ``s``: 1.4826 x their median
     residual). Returned as ``c / h = -R^T w`` with the covariance rotated alike.
 
     Why: a direction says nothing about the distance flown, and the accelerometer alone lets the
@@ -863,8 +871,11 @@ class ClassicalFrontEnd:
         (a rotation error shifts the flow by ``f sigma`` pixels against ``parallax`` pixels of
         translational flow).
         ``down_cam``: (3,) the direction of gravity in this frame's camera axes (x right, y down, z
-        forward) from another sensor (the visual-inertial caller's attitude estimate), or None: new
-        corners are then detected only outside ``horizon_band_deg`` of the horizon."""
+        forward) from another sensor (the visual-inertial caller's attitude estimate): new corners
+        are then detected only outside ``horizon_band_deg`` of the horizon, and a direction whose
+        keyframe had one also reads the ground's ``ground_ratio``; None: neither. A non-finite or
+        zero ``down_cam`` raises :class:`~simvo.errors.TrajectoryError` (a caller's bug, not
+        imagery)."""
         if not self._started:
             raise TrajectoryError("ClassicalFrontEnd.push before reset(first frame)")
         cfg = self.cfg

@@ -14,7 +14,7 @@ name          what it does                                                      
 ``diverge``   a translation bias growing at ``value`` m/s per second (slow divergence)  m/s^2 (0.2)
 ``jump``      one step ``value`` m sideways at t = 2 s (a relocalisation jump)           metres (1.0)
 ``freeze``    from t = 2 s the output stops changing: zero motion reported, with the    -
-              source's usual covariance (a frozen VO)
+              source's usual covariance (a frozen VO; a direction's ground ratio 0)
 ============  ======================================================================  ============
 
 ``parse_fault("scale:1.5")`` builds a :class:`FaultSpec`; ``FaultSpec.wrap(source)`` applies it.
@@ -106,9 +106,10 @@ class FaultySource:
             m = m.delayed(ground_ratio=m.ground_ratio * f.value,
                           ground_ratio_sigma=None if m.ground_ratio_sigma is None else m.ground_ratio_sigma * f.value)
         if m.kind != "motion" or m.translation_ref is None:
-            if f.name == "freeze" and t_rel_s >= 2.0 and m.R_ref_cur is not None:
-                return m.delayed(R_ref_cur=np.eye(3), translation_ref=None if m.kind != "direction"
-                                 else m.translation_ref)
+            if f.name == "freeze" and t_rel_s >= 2.0 and (m.R_ref_cur is not None or m.ground_ratio is not None):
+                return m.delayed(R_ref_cur=None if m.R_ref_cur is None else np.eye(3),
+                                 translation_ref=None if m.kind != "direction" else m.translation_ref,
+                                 ground_ratio=None if m.ground_ratio is None else 0.0)
             return m
         t = np.asarray(m.translation_ref, float)
         dt = m.t_s - m.t_ref_s

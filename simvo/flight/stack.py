@@ -73,8 +73,8 @@ class StackSettings:
         gyro_bias_gain: fraction of a heading innovation's rate taken into the z-gyro bias.
         min_motion_dt_s: motion measurements closer in time than this are not fused.
         ground_z_m: the world height of the level ground a source's ``ground_ratio`` refers to (the
-            map's: :meth:`simvo.sim.scene.SceneBundle.level_ground_z_m`), or None where the ground is
-            not level (terrain): ground ratios are then not fused.
+            map's: :meth:`simvo.sim.scene.SceneBundle.level_ground_z_m`, which the env sets), or None
+            (the default: no map, or terrain that is not level): ground ratios are then not fused.
     """
 
     fault_after_s: float = 1.0
@@ -82,7 +82,7 @@ class StackSettings:
     heading_gate_sigma: float = 5.0
     gyro_bias_gain: float = 0.05
     min_motion_dt_s: float = 1e-3
-    ground_z_m: float | None = 0.0
+    ground_z_m: float | None = None
     ahrs: MahonyGains = field(default_factory=MahonyGains)
     filter: FilterNoise = field(default_factory=FilterNoise)
     shaper: ShaperLimits = field(default_factory=ShaperLimits)
@@ -252,12 +252,15 @@ class FlightStack:
                 out.append(r)
                 if r.accepted:
                     self._last_accept_t = max(self._last_accept_t, m.t_s)
-                if (m.kind == "direction" and m.ground_ratio is not None and m.ground_ratio_sigma is not None
-                        and self.settings.ground_z_m is not None):
+                if (m.kind == "direction" and r.accepted and m.ground_ratio is not None
+                        and m.ground_ratio_sigma is not None and self.settings.ground_z_m is not None):
+                    # the same span's distance over height (not after a direction the gate rejected)
                     r = self.filter.update_height_ratio(float(m.ground_ratio), float(m.ground_ratio_sigma),
                                                         ground_z_m=self.settings.ground_z_m, t_meas_s=m.t_s)
                     self.log.add(r)
                     out.append(r)
+                    if r.accepted:
+                        self._last_accept_t = max(self._last_accept_t, m.t_s)
             self.filter.clone(t_meas_s=m.t_s)
             self._clone_t = m.t_s
         return out
