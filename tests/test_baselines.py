@@ -483,6 +483,37 @@ def test_front_end_with_a_held_rotation_needs_no_essential_matrix(rng, monkeypat
     assert not any(s.status == "direction" for s in wrong) and fe.rejected_spans >= 2
 
 
+def test_a_poor_gyroscope_gives_way_to_the_images_rotation(rng):
+    """Forward through the room with the held rotation 0.15 deg off per frame at random, as declared (a
+    poor gyroscope: its error bends every direction by ``f sigma / parallax``): weighed against the
+    images' own rotation the directions are read within a few degrees; held as it is, they are many
+    times worse. With an exact, confident gyroscope the weighing changes nothing."""
+    from simvo.baselines import ClassicalFrontEnd
+
+    T, _ = flight([0.001, 0.0, 0.0, 0.0, 0.0, 0.02], 31)
+    tex = textures(rng)
+    frames = [render_room(t, tex) for t in T]
+    R_rel = geo.relative_motions(T)[:, :3, :3]
+    sigma = np.radians(0.15)
+    noisy = [R @ geo.so3_exp(rng.normal(0.0, sigma, 3)) for R in R_rel]
+
+    def errors(priors, prior_sigma, fuse):
+        fe = ClassicalFrontEnd(K, ClassicalVOConfig(fuse_image_rotation=fuse))
+        fe.reset(frames[0])
+        steps = [fe.push(f, R_prev_cur_prior=R, prior_sigma_rad=prior_sigma) for f, R in zip(frames[1:], priors)]
+        d = [s for s in steps if s.status == "direction"]
+        assert len(d) >= 3
+        return np.array([angle_deg(s.t_dir_kf, geo.se3_relative(T[s.keyframe_index], T[s.frame_index])[:3, 3])
+                         for s in d])
+
+    exact = errors(R_rel, 1e-6, True)
+    np.testing.assert_allclose(exact, errors(R_rel, 1e-6, False), atol=1e-3)
+    fused, held = errors(noisy, sigma, True), errors(noisy, sigma, False)
+    # measured: medians 0.26 deg (exact gyroscope), 1.3 deg weighed, 22 deg held
+    assert np.median(fused) < 3.0
+    assert np.median(held) > 5.0 * np.median(fused)
+
+
 def test_front_end_keyframes_read_sub_pixel_forward_motion(rng):
     """0.02 m forward per frame in the room (0.1-0.6 px of flow per frame): no pair alone has the parallax,
     so the front end keeps the keyframe and measures the direction over several frames."""

@@ -67,6 +67,10 @@ inliers the same solve needed 4: medians 1.12-1.21, 90th percentiles 2.06-2.39 -
 and 90th percentiles of 8.4-8.9 (``dir_sigma_scale`` 4, the tails a gated Gaussian filter must not
 read as inconsistency).
 
+With ``fuse_image_rotation`` (default) the held rotation is first weighed against the images'
+own (their 5-parameter refinement, by information): a poor gyroscope gives way to the images
+instead of bending every direction by its error (config docstring).
+
 **Gravity's direction from another sensor** (``push(frame, down_cam=...)``, the visual-inertial
 source's attitude estimate) does two more things:
 
@@ -195,6 +199,17 @@ class ClassicalVOConfig:
             the sky, an aliased staircase that KLT slides along with a clean forward-backward
             check (flow errors of 8-34 px). 0 disables; without ``down_cam`` there is no band
             (the offline baseline). Chosen by measurement on calibration seeds (module docstring).
+        fuse_image_rotation: on the held path, weigh the images' own rotation against the other
+            sensor's by information before the direction is solved: the images' 5-parameter
+            refinement (rotation and direction together, so its covariance carries the
+            rotation-translation ambiguity; scaled by ``rot_check_sigma_scale``) against the held
+            rotation's summed variance. A good gyroscope keeps its rotation (0.0024 rad/s per
+            reading: the prior's variance is a small fraction of the images'); a poor one (0.10-0.12
+            rad/s per reading, seeds 3 and 5) gives way to the images, and its directions are no
+            longer bent by its error (``f sigma / parallax``). Measured on those seeds (all missions):
+            128 px 8/18 -> 13/18 flights reached, 256 px 6/18 -> 16/18. (Weighed against the
+            images' rotation with the direction held instead, 3 parameters whose covariance ignores
+            the ambiguity: 0/18, every flight a nav fault within 2 s.)
         ground_ratio: with a held rotation and the keyframe's gravity direction, also read the
             distance flown over the keyframe's height from the ground's homography
             (:func:`ground_displacement_over_height`; ``FrontEndStep.ground_ratio``).
@@ -233,6 +248,7 @@ class ClassicalVOConfig:
     rot_check_sigma_scale: float = 4.0
     rotation_gate_sigma: float = 5.0
     horizon_band_deg: float = 10.0
+    fuse_image_rotation: bool = True
     ground_ratio: bool = True
     ground_ratio_sigma_scale: float = 5.65
     ground_ratio_floor: float = 0.0134
@@ -963,14 +979,17 @@ class ClassicalFrontEnd:
                     sig_d = cfg.dir_sigma_scale * _sigma_from_cov(cov_d, 2)
                     held = (None if self.R_kf_cur_prior is None else
                             direction_with_known_rotation(self.R_kf_cur_prior.T, x_kf[inl], x_cur[inl], self.f_px))
+                R_held_cur_kf, held_var = ((self._held_R_cur_kf, self._held_rot_var) if held_path
+                                           else (None if self.R_kf_cur_prior is None else self.R_kf_cur_prior.T,
+                                                 self.kf_prior_var))
                 if held is not None:  # the other sensor's rotation resolves the ambiguity
                     t_cur_kf_held, sig_held = held
-                    t_dir = -self.R_kf_cur_prior @ t_cur_kf_held
+                    t_dir = -R_held_cur_kf.T @ t_cur_kf_held
                     t_dir /= np.linalg.norm(t_dir)
                     sig_d = cfg.held_dir_sigma_scale * sig_held
-                    if self.kf_prior_var > 0.0:  # what the held rotation's own error bends the direction by
-                        sig_d = float(np.hypot(sig_d, self.f_px * np.sqrt(self.kf_prior_var) / max(parallax, 1e-6)))
-                ratio, ratio_sig = self._ground_ratio(x_kf, x_cur)
+                    if held_var > 0.0:  # what the held rotation's own error bends the direction by
+                        sig_d = float(np.hypot(sig_d, self.f_px * np.sqrt(held_var) / max(parallax, 1e-6)))
+                ratio, ratio_sig = self._ground_ratio(x_kf, x_cur, R_held_cur_kf)
                 kf = self.kf_index
                 self.last_dir_kf = R_cur_kf @ t_dir  # the same direction in the new keyframe's axes
                 self.last_dir_frames = max(i - kf, 1)
@@ -999,13 +1018,13 @@ class ClassicalFrontEnd:
             self._new_keyframe()
         return FrontEndStep(i, "rotation", R_pc, sig_r, n_tracks, n_in, parallax, new_keyframe=aged)
 
-    def _ground_ratio(self, x_kf, x_cur) -> tuple[float | None, float | None]:
-        """``(|c| / h, its sigma)`` from the ground's homography with the held rotation (the keyframe's
-        gravity direction needed), or ``(None, None)``."""
+    def _ground_ratio(self, x_kf, x_cur, R_cur_kf) -> tuple[float | None, float | None]:
+        """``(|c| / h, its sigma)`` from the ground's homography with the held rotation ``R_cur_kf`` (the
+        keyframe's gravity direction needed), or ``(None, None)``."""
         cfg = self.cfg
-        if not cfg.ground_ratio or self.kf_down is None or self.R_kf_cur_prior is None:
+        if not cfg.ground_ratio or self.kf_down is None or R_cur_kf is None:
             return None, None
-        out = ground_displacement_over_height(self.R_kf_cur_prior.T, self.kf_down, x_kf, x_cur, self.f_px,
+        out = ground_displacement_over_height(R_cur_kf, self.kf_down, x_kf, x_cur, self.f_px,
                                               min_points=cfg.min_inliers)
         if out is None:
             return None, None
@@ -1052,6 +1071,25 @@ class ClassicalFrontEnd:
         if disagreement > _chi3_limit(cfg.rotation_gate_sigma) * float(np.hypot(sig_img, np.sqrt(self.kf_prior_var))):
             self.rejected_spans += 1
             return None
+        self._held_R_cur_kf, self._held_rot_var = R_prior_cur_kf, self.kf_prior_var
+        if cfg.fuse_image_rotation and self.kf_prior_var > 0.0:
+            # the images' own rotation (5 parameters: rotation and direction together, so its covariance
+            # carries the rotation-translation ambiguity), weighed against the gyroscope's by information
+            Rj, _, _, cov_j, _ = refine_relative_pose(R_prior_cur_kf, t, x_kf[inl], x_cur[inl], self.f_px)
+            if np.all(np.isfinite(Rj)) and np.all(np.isfinite(cov_j)):
+                S_img = cfg.rot_check_sigma_scale ** 2 * cov_j
+                try:
+                    info_img = np.linalg.inv(S_img)
+                    S_f = np.linalg.inv(np.eye(3) / self.kf_prior_var + info_img)
+                except np.linalg.LinAlgError:
+                    S_f = None
+                if S_f is not None:
+                    d = S_f @ info_img @ geo.so3_log(Rj @ R_prior_cur_kf.T)
+                    R_f = geo.so3_exp(d) @ R_prior_cur_kf
+                    again = direction_with_known_rotation(R_f, x_kf, x_cur, self.f_px)
+                    if again is not None:
+                        t, sig = again
+                        self._held_R_cur_kf, self._held_rot_var = R_f, float(np.trace(S_f)) / 3.0
         return R, t, n_in, cov_r, sig, inl, noise_px
 
     def _essential(self, cv2, p_kf, p_cur, x_kf, x_cur):
