@@ -174,8 +174,8 @@ def test_the_learned_vo_flies_towards_the_goal_and_the_stack_contains_it():
 #: low_start_west (goal radius 1.5 m, a turn to the north-west on the way) flown on the classical
 #: visual-inertial source at 128 px from the suite's jittered start (seed 0, 0.5 m): measured on the
 #: 2-core AMD EPYC on 2026-12-24 (`simvo fly low_start_west --nav vio --resolution 128 --jitter 0.5`),
-#: on ci_small's multi-octave ground reaching 200 m: goal after 8.5 s, 0.51 m from it, the estimate
-#: 0.25 m off after 17.1 m flown (with the IMU's scale alone, before the ground's height ratios:
+#: on ci_small's multi-octave ground reaching 200 m: goal after 8.5 s, 0.48 m from it, the estimate
+#: 0.28 m off after 17.2 m flown (with the IMU's scale alone, before the ground's height ratios:
 #: 0.56 m and 0.74 m). The VIO completed it from every start in the suite runs (3/3); the whole
 #: suite: 22/27 (issue notes).
 @pytest.mark.slow
