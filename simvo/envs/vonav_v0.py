@@ -57,7 +57,7 @@ class VONavEnv(gym.Env):
     |---|---|---|---|
     | IMU (accelerometer, gyroscope) | control | at the end of each control period: the true specific force and the mean body rate over the period (a delta-angle IMU) + Mid-Air noise model (:class:`~simvo.sensors.imu.OnboardImu`) | same |
     | attitude estimate | control | Mahony filter on the IMU, levelled and gyro-bias-calibrated on 1 s of readings at rest before take-off (the bias weighed against the IMU's datasheet); heading: gyroscope, gently corrected by the source's relative rotations (gated; not ``vio``'s, which holds the gyroscope's) | true attitude |
-    | position, velocity, accel bias | control | Kalman filter (:mod:`simvo.flight.filter`): IMU prediction; each frame the source's *motion* (``vo``, ``noisy``: metric translation since the last frame) or *direction* (``vio``: up-to-scale translation since the keyframe, scale from the IMU), rotated by the estimated attitude, chi-square gated (5 sigma), fused at its frame's time | true state |
+    | position, velocity, accel bias | control | Kalman filter (:mod:`simvo.flight.filter`): IMU prediction; each frame the source's *motion* (``vo``, ``noisy``: metric translation since the last frame) or *direction* (``vio``: up-to-scale translation since the keyframe, scale from the IMU and from the ground's distance-over-height ratio where the map's ground is level), rotated by the estimated attitude, chi-square gated (5 sigma), fused at its frame's time | true state |
     | nav source | camera | ``vo``/``vo_tilt``: the learned VO on the camera frames, covariance calibrated on validation flights; ``vio``: the classical front end on the frames, its translation directions solved with the stack's own rotation between frames (gyroscope), each with the distance over the keyframe's height that the ground's homography gives (gravity from the stack's attitude estimate; no corners within 10 deg of the horizon); ``noisy``: simulated odometry (truth + white noise + a time-driven bias walk); ``fault``: any of them with an injected fault (:mod:`simvo.flight.faults`) | - |
     | fault detection | camera | rejected measurements for 1 s, an innovation sequence inconsistent with its covariances over 1 s, or none accepted for the source's silence limit -> hold on the IMU, outcome ``nav fault`` | - |
     | velocity reference | control | the action, acceleration- and jerk-limited (:mod:`simvo.flight.reference`) | same |
@@ -403,9 +403,7 @@ class VONavEnv(gym.Env):
         self._sample_imu(instantaneous=True)  # the first logged reading (t = 0)
         self._depth_log: list[np.ndarray] = []
         self._frame = self._render()
-        from simvo.flight.stack import FlightStack
-
-        from simvo.flight.stack import StackSettings
+        from simvo.flight.stack import FlightStack, StackSettings
 
         # the map's level ground (the VIO's ground ratios refer to it), or None over terrain
         settings = StackSettings(ground_z_m=self.bundle.level_ground_z_m())

@@ -17,7 +17,7 @@ the time its frame was taken and carrying **its own covariance**, so the filter
   scale comes from the IMU in the filter (direction updates) and from the ground: each direction
   carries the distance over the keyframe's height that the ground's homography gives (height-ratio
   updates against the filter's own height). No ground truth anywhere, scale included (the ground's
-  height is the mission frame's, ``StackSettings.ground_z_m``).
+  height is the map's level ground, ``StackSettings.ground_z_m``; none over terrain).
 * ``noisy`` (:class:`NoisyOdometrySource`): a *simulated* odometry sensor: the true motion between
   frames plus white noise per step **and** a velocity bias that random-walks in time, so it drifts
   while hovering too (``needs_truth``: it is a sensor model, not a navigation aid).
