@@ -730,9 +730,10 @@ def ground_displacement_over_height(R_cur_kf: np.ndarray, down_kf: np.ndarray, x
     if int(below.sum()) < min_points:
         return None
     Rx = x_kf @ np.asarray(R_cur_kf, float).T
+    xn = x_cur / x_cur[:, 2:3]
 
     def fit(sel, w0):
-        xk, xc, ss = Rx[sel], x_cur[sel] / x_cur[sel, 2:3], s[sel]
+        xk, xc, ss = Rx[sel], xn[sel], s[sel]
 
         def res(dw):
             q = xk + np.outer(ss, w0 + dw)
@@ -751,7 +752,7 @@ def ground_displacement_over_height(R_cur_kf: np.ndarray, down_kf: np.ndarray, x
         return w0 + dw, res(dw).reshape(-1, 2), J
 
     # linear start: s [x_cur]_x w = -[x_cur]_x R x_kf (two independent rows of the cross product per point)
-    xc = x_cur[below] / x_cur[below, 2:3]
+    xc = xn[below]
     sb = s[below]
     zero = np.zeros(len(xc))
     A = np.concatenate([np.stack([zero, -sb, sb * xc[:, 1]], 1), np.stack([sb, zero, -sb * xc[:, 0]], 1)])
@@ -962,7 +963,7 @@ class ClassicalFrontEnd:
         if parallax >= cfg.min_rotation_residual_px:
             found = self._held(x_kf, x_cur) if held_path else self._essential(cv2, p_kf, p_cur, x_kf, x_cur)
         if found is not None:
-            # cov_d: the essential matrix's direction covariance, or on the held path the held solve's sigma
+            # cov_d: the essential matrix's direction covariance, or on the held path (sigma, rotation, variance)
             R_cur_kf, t_cur_kf, n_in, cov_r, cov_d, inl, noise_px = found
             # ... and the flow the translation explains (what the essential matrix's rotation leaves) must
             # give a baseline: sideways motion is largely absorbed by a rotation-only fit, not by this
@@ -974,14 +975,14 @@ class ClassicalFrontEnd:
                 R_pc = self.R_kf_prev.T @ R_kf_cur
                 sig_r = cfg.rot_sigma_scale * pair_rotation_sigma_rad(x_cur[inl], noise_px, self.f_px)
                 if held_path:
-                    held, sig_d = (t_cur_kf, cov_d), float("nan")
+                    sig_held, R_held_cur_kf, held_var = cov_d
+                    held, sig_d = (t_cur_kf, sig_held), float("nan")
                 else:
                     sig_d = cfg.dir_sigma_scale * _sigma_from_cov(cov_d, 2)
-                    held = (None if self.R_kf_cur_prior is None else
-                            direction_with_known_rotation(self.R_kf_cur_prior.T, x_kf[inl], x_cur[inl], self.f_px))
-                R_held_cur_kf, held_var = ((self._held_R_cur_kf, self._held_rot_var) if held_path
-                                           else (None if self.R_kf_cur_prior is None else self.R_kf_cur_prior.T,
-                                                 self.kf_prior_var))
+                    R_held_cur_kf = None if self.R_kf_cur_prior is None else self.R_kf_cur_prior.T
+                    held_var = self.kf_prior_var
+                    held = (None if R_held_cur_kf is None else
+                            direction_with_known_rotation(R_held_cur_kf, x_kf[inl], x_cur[inl], self.f_px))
                 if held is not None:  # the other sensor's rotation resolves the ambiguity
                     t_cur_kf_held, sig_held = held
                     t_dir = -R_held_cur_kf.T @ t_cur_kf_held
@@ -1046,8 +1047,9 @@ class ClassicalFrontEnd:
         keyframe came with another sensor's rotation: the direction solved with that rotation held
         (:func:`direction_with_known_rotation`, on every track, Cauchy-weighted), its inliers the
         tracks within 3 robust sigmas of the epipolar constraint, then the images' own rotation
-        refined with the direction held (in ``cov_d``'s place the held solve's sigma). None when
-        ill-posed."""
+        refined with the direction held. In ``cov_d``'s place: ``(sigma, R_cur_kf, variance)``, the
+        held solve's sigma and the rotation it held with its per-axis variance (the other sensor's,
+        or with ``fuse_image_rotation`` weighed against the images'). None when ill-posed."""
         cfg = self.cfg
         R_prior_cur_kf = self.R_kf_cur_prior.T
         held = direction_with_known_rotation(R_prior_cur_kf, x_kf, x_cur, self.f_px)
@@ -1071,7 +1073,7 @@ class ClassicalFrontEnd:
         if disagreement > _chi3_limit(cfg.rotation_gate_sigma) * float(np.hypot(sig_img, np.sqrt(self.kf_prior_var))):
             self.rejected_spans += 1
             return None
-        self._held_R_cur_kf, self._held_rot_var = R_prior_cur_kf, self.kf_prior_var
+        R_held, var_held = R_prior_cur_kf, self.kf_prior_var
         if cfg.fuse_image_rotation and self.kf_prior_var > 0.0:
             # the images' own rotation (5 parameters: rotation and direction together, so its covariance
             # carries the rotation-translation ambiguity), weighed against the gyroscope's by information
@@ -1089,8 +1091,8 @@ class ClassicalFrontEnd:
                     again = direction_with_known_rotation(R_f, x_kf, x_cur, self.f_px)
                     if again is not None:
                         t, sig = again
-                        self._held_R_cur_kf, self._held_rot_var = R_f, float(np.trace(S_f)) / 3.0
-        return R, t, n_in, cov_r, sig, inl, noise_px
+                        R_held, var_held = R_f, float(np.trace(S_f)) / 3.0
+        return R, t, n_in, cov_r, (sig, R_held, var_held), inl, noise_px
 
     def _essential(self, cv2, p_kf, p_cur, x_kf, x_cur):
         """(R_cur_kf, unit t_cur_kf, inlier count, cov_rot, cov_dir, inlier mask, noise_px) from an essential

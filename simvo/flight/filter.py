@@ -287,14 +287,9 @@ class InertialFilter:
         basis = geo.normal_basis(d)  # (2, 3)
 
         def update():
-            disp = self.x[P] - self.x[C]
-            dist = float(np.linalg.norm(disp))
-            if dist < self.noise.min_direction_baseline_m:  # (before u: a zero displacement has no direction)
+            dist, u, P_disp, sigma_across = self._displacement_since_clone()
+            if u is None:  # under the floor (a zero displacement has no direction)
                 return UpdateResult(False, float("nan"), 2, "direction-baseline")
-            P_disp = self.P[P, P] + self.P[C, C] - self.P[P, C] - self.P[C, P]
-            u = disp / dist
-            across = geo.normal_basis(u)
-            sigma_across = float(np.sqrt(max(np.linalg.eigvalsh(across @ P_disp @ across.T)[-1], 0.0)))
             sigma_along = float(np.sqrt(max(u @ P_disp @ u, 0.0)))
             if dist < max(self.noise.min_direction_baseline_m, BEARING_MIN_BASELINE_SIGMAS * sigma_across,
                           BEARING_MIN_LENGTH_SIGMAS * sigma_along):
@@ -306,6 +301,19 @@ class InertialFilter:
             return self._gated(H, -basis @ u, np.eye(2) * sigma ** 2, "direction")
 
         return self._at(t_meas_s, update)
+
+    def _displacement_since_clone(self):
+        """``(|p - c|, its unit direction u, its covariance (3, 3), the largest 1-sigma across u)``; below
+        ``min_direction_baseline_m`` only the length is computed (u, the covariance and sigma are None)."""
+        disp = self.x[P] - self.x[C]
+        dist = float(np.linalg.norm(disp))
+        if dist < self.noise.min_direction_baseline_m:
+            return dist, None, None, None
+        P_disp = self.P[P, P] + self.P[C, C] - self.P[P, C] - self.P[C, P]
+        u = disp / dist
+        across = geo.normal_basis(u)
+        sigma_across = float(np.sqrt(max(np.linalg.eigvalsh(across @ P_disp @ across.T)[-1], 0.0)))
+        return dist, u, P_disp, sigma_across
 
     def update_height_ratio(self, ratio: float, sigma: float, *, ground_z_m: float = 0.0,
                             t_meas_s: float | None = None) -> UpdateResult:
@@ -322,16 +330,11 @@ class InertialFilter:
         baseline conditions across the displacement) or the clone is less than 5 of its own height
         sigmas, or 0.2 m, above the ground."""
         def update():
-            disp = self.x[P] - self.x[C]
-            dist = float(np.linalg.norm(disp))
+            dist, u, _, sigma_across = self._displacement_since_clone()
             h = float(self.x[C][2]) - float(ground_z_m)
             no_baseline = UpdateResult(False, float("nan"), 1, "height-ratio-baseline")
-            if dist < self.noise.min_direction_baseline_m:
+            if u is None:
                 return no_baseline
-            P_disp = self.P[P, P] + self.P[C, C] - self.P[P, C] - self.P[C, P]
-            u = disp / dist
-            across = geo.normal_basis(u)
-            sigma_across = float(np.sqrt(max(np.linalg.eigvalsh(across @ P_disp @ across.T)[-1], 0.0)))
             sigma_h = float(np.sqrt(max(self.P[C, C][2, 2], 0.0)))
             if dist < BEARING_MIN_BASELINE_SIGMAS * sigma_across or h < max(0.2, 5.0 * sigma_h):
                 return no_baseline
