@@ -126,6 +126,12 @@ def run(args) -> int:
                          retries=args.retries, log=log)
     device = resolve_device(args.device)
     model, meta = load_model(args.checkpoint, device=device)
+    if meta.translation_target == "ground-height":
+        from simvo.errors import ConfigError
+
+        raise ConfigError(f"{args.checkpoint} predicts translation over the height above the ground, and a video "
+                          "stream carries no height: fly it (`simvo fly`, the flight stack scales it by its own "
+                          "height) or evaluate it (`simvo evaluate`, heights from the flights' depth)")
     preprocess = frame_preprocessor(meta)
 
     engine = StreamingEngine(model, window=args.window, overlap=args.overlap, emit=args.emit, precision=cfg,

@@ -70,6 +70,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-stride", type=positive_int, default=None, metavar="N",
                         help="frame skipping: each segment takes every s-th frame, s uniform in 1..N, targets "
                              "composed (default 1 = off, or 3 with --motion-augment)")
+    # the choices are simvo.data.ground_heights.TRANSLATION_TARGETS (not imported here: it pulls in numpy's users)
+    parser.add_argument("--translation-target", choices=("metric", "ground-height"), default="metric",
+                        help="what the VO's translation means: metric (metres, the paper's) or ground-height (over the "
+                             "earlier frame's height above the ground, times 4 m: what the pixels determine; the "
+                             "flights need depth; the flight stack scales it by its own height over a level map) "
+                             "(default: metric)")
     device_option(parser, help="torch device of --task vo (flow trains on the CPU; under torchrun each process takes GPU "
                                 "LOCAL_RANK: give cuda, not cuda:N)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -90,7 +96,8 @@ def _run_flow(args) -> int:
     from simvo.training.flow_trainer import FlowTrainConfig, train_flow
 
     vo_only = [flag for flag, given in (("--freeze-encoder", args.freeze_encoder),
-                                        ("--model deepvo", args.model != "selfattention")) if given]
+                                        ("--model deepvo", args.model != "selfattention"),
+                                        ("--translation-target", args.translation_target != "metric")) if given]
     if vo_only:
         raise ConfigError(f"--task flow trains the whole FlowNetS; {', '.join(vo_only)} only apply to --task vo")
     reverse = 0.5 if args.reverse_prob is None else args.reverse_prob
@@ -128,7 +135,8 @@ def run(args) -> int:
                       seed=args.seed, batch_size=args.batch_size or 15, lr=args.lr or 0.0005, optimizer=args.optimizer,
                       patience=args.patience,
                       workers=args.loader_workers, cache_dir=args.cache_dir, augment=not args.no_augment,
-                      device=args.device, progress=not args.quiet, overwrite=args.overwrite, **_motion_options(args))
+                      device=args.device, progress=not args.quiet, overwrite=args.overwrite,
+                      translation_target=args.translation_target, **_motion_options(args))
     result = train(cfg)
     if int(__import__("os").environ.get("RANK", "0")) == 0:
         how = "stopped early" if result.stopped_early else "finished"

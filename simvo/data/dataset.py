@@ -5,7 +5,9 @@ yields) returns ``(frames, targets)``:
 
 * ``frames``: (L, 3, H, W) float32, normalised (:mod:`simvo.data.normalization`), augmented
   when augmentation is on, with a generator seeded from ``(seed, epoch, i)`` only;
-* ``targets``: (L-1, 6) float32 ``[theta_y, theta_x, theta_z, t_x, t_y, t_z]``.
+* ``targets``: (L-1, 6) float32 ``[theta_y, theta_x, theta_z, t_x, t_y, t_z]``; with ``heights_m``
+  the translation is over the earlier frame's height above the ground, ``t * GROUND_HEIGHT_UNIT_M /
+  h`` (:mod:`simvo.data.ground_heights`).
 
 With ``motion_augment`` (:mod:`simvo.data.motion_augment`) a segment may instead hold strided,
 reversed or repeated frames of its sequence (:meth:`SegmentDataset.plan`), with targets composed
@@ -25,6 +27,7 @@ import torch
 from simvo import geometry as geo
 from simvo.data.augment import AugmentConfig, augment_segment
 from simvo.data.cache import FrameCache
+from simvo.data.ground_heights import over_height_factors
 from simvo.data.motion_augment import MotionAugmentConfig, SegmentPlan, draw_plan, plain_plan, plan_targets
 from simvo.data.normalization import Normalization
 from simvo.data.segments import Segment, draw_segments, segment_targets
@@ -42,12 +45,20 @@ class SegmentDataset(torch.utils.data.Dataset):
         augment: augmentation ranges, or None for none (validation).
         min_frames, max_frames: segment length range (frames).
         motion_augment: time reversal / frame skipping / static segments, or None (or disabled) for none.
+        heights_m: per sequence, (F,) every frame's height above the ground (m), for translation-over-height
+            targets (:func:`simvo.data.ground_heights.ground_heights_for`); None: metric targets.
     """
 
     def __init__(self, sequences: Sequence[FrameSequence], cache: FrameCache, normalization: Normalization,
                  seed: int = 0, augment: AugmentConfig | None = None, min_frames: int = 5, max_frames: int = 7,
-                 motion_augment: MotionAugmentConfig | None = None):
+                 motion_augment: MotionAugmentConfig | None = None, heights_m: Sequence[np.ndarray] | None = None):
         self.sequences = list(sequences)
+        if heights_m is not None:
+            heights_m = [np.asarray(h, dtype=np.float64) for h in heights_m]
+            if len(heights_m) != len(self.sequences) or any(h.shape != (s.num_frames,)
+                                                            for h, s in zip(heights_m, self.sequences)):
+                raise ValueError("heights_m needs one (F,) array per sequence")
+        self.heights_m = heights_m
         self.cache = cache
         self.normalization = normalization
         self.seed = int(seed)
@@ -103,4 +114,10 @@ class SegmentDataset(torch.utils.data.Dataset):
             targets = self._targets[int(index)]
         else:
             targets = plan_targets(self._motions[seg.sequence_index], plan.frame_indices).astype(np.float32)
+        if self.heights_m is not None:
+            # each pair's translation over the height of the frame it is expressed in: the pair's first in the
+            # segment (in a reversed segment, the later one in time)
+            f = over_height_factors(self.heights_m[seg.sequence_index], plan.frame_indices[:-1])
+            targets = targets.copy()
+            targets[:, 3:6] *= f.astype(np.float32)[:, None]
         return self.normalization.apply(frames01), torch.from_numpy(targets)

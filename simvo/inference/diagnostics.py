@@ -30,11 +30,14 @@ class ClipSource:
         name: the trajectory's id (for the report).
         image_paths: its F colour images.
         T_w_cam: (F, 4, 4) camera poses, KITTI convention (camera-to-world of the first camera).
+        heights_m: (F,) each camera's height above the ground (:mod:`simvo.data.ground_heights`), which a
+            ground-height model's translations are scaled by; None where no such model runs.
     """
 
     name: str
     image_paths: Sequence
     T_w_cam: np.ndarray
+    heights_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,7 @@ def true_clip_motions(sources: Sequence[ClipSource], clips: Sequence[tuple[int, 
 
 def predict_clip_motions(model, preprocess: Callable, sources: Sequence[ClipSource],
                          clips: Sequence[tuple[int, int]], opts: DiagnosticsOptions, *, device=None,
-                         read_image: Callable | None = None) -> md.MotionClips:
+                         read_image: Callable | None = None, over_height: bool = False) -> md.MotionClips:
     """A model's motions on every clip of every kind.
 
     Args:
@@ -87,8 +90,12 @@ def predict_clip_motions(model, preprocess: Callable, sources: Sequence[ClipSour
         opts: clip length and sliding window.
         device: where to run (default: the model's).
         read_image: image reader, default :func:`simvo.io.images.read_color`.
+        over_height: the model predicts translation over height (``--translation-target ground-height``): each
+            pair's translation is made metric with the source's ``heights_m`` at the pair's first clip frame.
     """
     import torch
+
+    from simvo.data.ground_heights import metric_pose6
 
     if read_image is None:
         from simvo.io.images import read_color as read_image
@@ -103,8 +110,13 @@ def predict_clip_motions(model, preprocess: Callable, sources: Sequence[ClipSour
         for kind in md.CLIP_KINDS:
             idx = md.clip_frame_indices(s, opts.clip_frames, kind)
             stack = TensorFrames(torch.stack([frames[int(f)] for f in idx]))
-            out[kind].append(predict_pose6(model, stack, window=opts.window_frames, overlap=opts.overlap_frames,
-                                           batch_windows=opts.batch_windows, device=device))
+            pose6 = predict_pose6(model, stack, window=opts.window_frames, overlap=opts.overlap_frames,
+                                  batch_windows=opts.batch_windows, device=device)
+            if over_height:
+                if sources[i].heights_m is None:
+                    raise ValueError(f"{sources[i].name}: a ground-height model needs the flight's heights")
+                pose6 = metric_pose6(pose6, sources[i].heights_m, idx[:-1])
+            out[kind].append(pose6)
     return md.MotionClips(out)
 
 
@@ -139,7 +151,8 @@ def motion_diagnostics(models: Sequence, sources: Sequence[ClipSource], opts: Di
     for lm in models:
         log(f"  motion diagnostics: {lm.name} on {len(clips)} clips x {len(md.CLIP_KINDS)} kinds")
         pred = predict_clip_motions(lm.model, lm.preprocess, sources, clips, opts, device=device,
-                                    read_image=read_image)
+                                    read_image=read_image,
+                                    over_height=getattr(lm.meta, "translation_target", "metric") == "ground-height")
         doc["estimators"][lm.name] = md.score_motion_clips(pred, truth)
     for name, pred in md.reference_predictions(truth).items():
         doc["estimators"][name] = md.score_motion_clips(pred, truth)

@@ -106,6 +106,11 @@ class DaggerConfig:
         self._check_holdout()
         if not self.checkpoint.is_file():
             raise ConfigError(f"--checkpoint {self.checkpoint}: no such file")
+        from simvo.training.checkpoints import checkpoint_translation_target
+
+        if checkpoint_translation_target(self.checkpoint) != "metric":
+            raise ConfigError(f"--checkpoint {self.checkpoint} predicts translation over height; DAgger fine-tunes "
+                              "metric VO only (its recordings carry no depth to take the heights from)")
         for what, root in [*(("--data", d) for d in self.data), ("--val", self.val)]:
             if not root.is_dir():  # found before the first suite is flown, not after it
                 raise ConfigError(f"{what} {root}: no such folder")

@@ -363,25 +363,52 @@ def truncate_sequence(seq: EvalSequence, max_length_m: float | None) -> EvalSequ
 # LoadedModel and load_models live with the checkpoints (simvo.training.checkpoints).
 
 
+_HEIGHTS: dict[tuple, np.ndarray] = {}
+
+
+def sequence_heights_m(seq: EvalSequence) -> np.ndarray:
+    """(F,) the trajectory's camera heights above the ground from its depth view
+    (:func:`simvo.data.ground_heights.ground_heights_for`; ground truth, what a ground-height model's
+    translations are scaled by here), computed once per trajectory.
+
+    Raises:
+        FormatError: the trajectory has no depth view.
+    """
+    from simvo.data.ground_heights import ground_heights_for
+    from simvo.data.sources import FrameSequence
+
+    key = (str(seq.image_paths[0]), len(seq.image_paths))
+    if key not in _HEIGHTS:
+        fs = FrameSequence(seq.name, tuple(seq.image_paths), seq.gt.as_matrices(), seq.rate_hz)
+        _HEIGHTS[key] = ground_heights_for([fs])[0]
+    return _HEIGHTS[key]
+
+
 # ----------------------------------------------------------------------------- driver
 
 
 def _estimate_models(models: list[LoadedModel], seq: EvalSequence, corruptions, opts: EvaluateOptions, device,
                      log) -> dict[str, tuple[Trajectory, dict]]:
     """name -> (trajectory, extra info) for every model and input condition on one trajectory."""
-    from simvo.inference import ImageFrames, infer_trajectory
+    from simvo.inference import ImageFrames, compose_pose6, predict_pose6
     from simvo.inference.corruption import make_corruptor
 
     out = {}
     for lm in models:
+        over_height = lm.meta.translation_target == "ground-height"
         for corruption in [None, *corruptions]:
             name = lm.name if corruption is None else f"{lm.name} [{corruption.spec}]"
             corrupt = None if corruption is None else make_corruptor(
                 corruption, seq.name, seed=opts.seed, fill_rgb=tuple(lm.meta.normalization.mean_rgb))
             frames = ImageFrames(seq.image_paths, lm.preprocess, corrupt=corrupt)
             t0 = time.perf_counter()
-            traj = infer_trajectory(lm.model, frames, seq.gt.timestamps_s, window=opts.window_frames,
-                                    overlap=opts.overlap_frames, batch_windows=opts.batch_windows, device=device)
+            pose6 = predict_pose6(lm.model, frames, window=opts.window_frames, overlap=opts.overlap_frames,
+                                  batch_windows=opts.batch_windows, device=device)
+            if over_height:  # translation over height -> metres, with the flight's heights from its depth
+                from simvo.data.ground_heights import metric_pose6
+
+                pose6 = metric_pose6(pose6, sequence_heights_m(seq), np.arange(len(pose6)))
+            traj = compose_pose6(pose6, seq.gt.timestamps_s)
             dt = time.perf_counter() - t0
             out[name] = (traj, {"seconds": dt, "frames_per_second": len(seq.gt) / dt if dt > 0 else None})
             log(f"  {name}: {len(seq.gt)} frames in {dt:.1f} s ({len(seq.gt) / max(dt, 1e-9):.1f} frames/s)")
@@ -408,7 +435,9 @@ def _motion_diagnostics(models: list[LoadedModel], sequences: list[EvalSequence]
     dopts = DiagnosticsOptions(clip_frames=opts.motion_clip_frames, clips_per_trajectory=opts.motion_clips_per_trajectory,
                                window_frames=opts.window_frames, overlap_frames=opts.overlap_frames,
                                batch_windows=opts.batch_windows)
-    sources = [ClipSource(s.name, s.image_paths, s.gt.as_matrices()) for s in sequences]
+    over_height = any(lm.meta.translation_target == "ground-height" for lm in models)
+    sources = [ClipSource(s.name, s.image_paths, s.gt.as_matrices(), sequence_heights_m(s) if over_height else None)
+               for s in sequences]
     return motion_diagnostics(models, sources, dopts, device=device, log=log)
 
 
@@ -464,6 +493,11 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
         },
         "notes": notes, "trajectories": [], "estimators": {},
     }
+    for lm in models:
+        if lm.meta.translation_target == "ground-height":
+            notes.append(f"{lm.name} predicts translation over the height above the ground: its translations are "
+                         "made metric with each flight's heights from its depth view and ground truth (an oracle "
+                         "scale, as the classical baseline's; in flight the stack supplies its own height)")
     estimators = doc["estimators"]
     for lm in models:
         for c in [None, *corruptions]:

@@ -82,6 +82,17 @@ class CheckpointMeta:
     best_epoch: int | None
     train_config: dict
 
+    @property
+    def translation_target(self) -> str:
+        """What its translation means: ``"metric"`` (metres) or ``"ground-height"`` (over the earlier frame's
+        height above the ground, times :data:`simvo.data.ground_heights.GROUND_HEIGHT_UNIT_M`)."""
+        return str(self.train_config.get("translation_target", "metric"))
+
+
+def checkpoint_translation_target(path) -> str:
+    """``"metric"`` or ``"ground-height"``: what a checkpoint's translations mean (read without building the model)."""
+    return str(dict(read_checkpoint(path).get("train_config", {})).get("translation_target", "metric"))
+
 
 def load_model(path, device: str | torch.device = "cpu") -> tuple[VOModel, CheckpointMeta]:
     """Rebuild the model of a checkpoint, load its weights, put it in eval mode on ``device``."""

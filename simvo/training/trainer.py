@@ -29,6 +29,7 @@ import torch
 from simvo import __version__
 from simvo.data import (AugmentConfig, FrameCache, LengthGroupedBatchSampler, Normalization, SegmentDataset,
                         compute_stats, discover_sequences, load_stats, save_stats, split_validation, stats_path)
+from simvo.data.ground_heights import TRANSLATION_TARGETS, ground_heights_for
 from simvo.data.motion_augment import MotionAugmentConfig
 from simvo.errors import ConfigError, FormatError
 from simvo.io.atomic import remove_stale_temps
@@ -42,7 +43,7 @@ from simvo.training.report import plot_loss_curve, write_log_csv
 
 #: Options that must be the same when a run is resumed.
 _RESUME_FIXED = ("model", "preset", "seed", "batch_size", "min_segment_frames", "max_segment_frames", "freeze_encoder",
-                 "optimizer", "reverse_probability", "static_probability", "max_stride")
+                 "optimizer", "reverse_probability", "static_probability", "max_stride", "translation_target")
 #: Optimizers ``--optimizer`` offers: the paper's Adagrad, and Adam for experiments.
 OPTIMIZERS = {"adagrad": torch.optim.Adagrad, "adam": torch.optim.Adam}
 #: Frames used to compute normalisation stats when the dataset has none stored.
@@ -104,6 +105,9 @@ class TrainConfig:
     reverse_probability: float = 0.0
     static_probability: float = 0.0
     max_stride: int = 1
+    #: what the translation targets mean: "metric" (m, the paper's) or "ground-height" (over the earlier
+    #: frame's height above the ground, simvo.data.ground_heights; needs the flights' depth)
+    translation_target: str = "metric"
     min_segment_frames: int = 5
     max_segment_frames: int = 7
     val_fraction: float = 0.2
@@ -126,6 +130,9 @@ class TrainConfig:
                 raise ConfigError(f"--{key.replace('_', '-')} must be >= 1, got {getattr(self, key)}")
         if self.workers < 0:
             raise ConfigError(f"--loader-workers must be >= 0, got {self.workers}")
+        if self.translation_target not in TRANSLATION_TARGETS:
+            raise ConfigError(f"--translation-target must be one of {', '.join(TRANSLATION_TARGETS)}, "
+                              f"got {self.translation_target!r}")
         if self.optimizer not in OPTIMIZERS:
             raise ConfigError(f"--optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
@@ -240,13 +247,20 @@ def _build_data(cfg: TrainConfig, ctx: dd.DistContext, preset, fixed_norm: tuple
     augment = AugmentConfig() if cfg.augment else None
     lengths = (cfg.min_segment_frames, cfg.max_segment_frames)
     motion = cfg.motion_augment()
-    train_ds = SegmentDataset(train_seqs, cache, norm, cfg.seed, augment, *lengths, motion_augment=motion)
-    val_ds = SegmentDataset(val_seqs, cache, norm, cfg.seed + 1, None, *lengths)
+    heights = {"train": None, "val": None}
+    if cfg.translation_target == "ground-height":
+        for key, seqs in (("train", train_seqs), ("val", val_seqs)):
+            heights[key] = dd.broadcast_object(ctx, ground_heights_for(seqs, show_progress=cfg.progress)
+                                               if ctx.is_main else None)
+    train_ds = SegmentDataset(train_seqs, cache, norm, cfg.seed, augment, *lengths, motion_augment=motion,
+                              heights_m=heights["train"])
+    val_ds = SegmentDataset(val_seqs, cache, norm, cfg.seed + 1, None, *lengths, heights_m=heights["val"])
     if len(train_ds) == 0 or len(val_ds) == 0:
         raise ConfigError(f"no segments of {cfg.min_segment_frames}+ frames in the "
                           f"{'training' if len(train_ds) == 0 else 'validation'} data")
     data_info = {"train_sequences": [s.name for s in train_seqs], "val_sequences": [s.name for s in val_seqs],
                  "split": split_note, "train_segments": len(train_ds), "val_segments": len(val_ds),
+                 "translation_target": cfg.translation_target,
                  "motion_augment": {"reverse_probability": motion.reverse_probability,
                                     "static_probability": motion.static_probability, "max_stride": motion.max_stride}}
     return train_ds, val_ds, norm, data_info
