@@ -57,8 +57,8 @@ class VONavEnv(gym.Env):
     |---|---|---|---|
     | IMU (accelerometer, gyroscope) | control | at the end of each control period: the true specific force and the mean body rate over the period (a delta-angle IMU) + Mid-Air noise model (:class:`~simvo.sensors.imu.OnboardImu`) | same |
     | attitude estimate | control | Mahony filter on the IMU, levelled and gyro-bias-calibrated on 1 s of readings at rest before take-off (the bias weighed against the IMU's datasheet); heading: gyroscope, gently corrected by the source's relative rotations (gated; not ``vio``'s, which holds the gyroscope's) | true attitude |
-    | position, velocity, accel bias | control | Kalman filter (:mod:`simvo.flight.filter`): IMU prediction; each frame the source's *motion* (``vo``, ``noisy``: metric translation since the last frame) or *direction* (``vio``: up-to-scale translation since the keyframe, scale from the IMU and from the ground's distance-over-height ratio where the map's ground is level), rotated by the estimated attitude, chi-square gated (5 sigma), fused at its frame's time | true state |
-    | nav source | camera | ``vo``/``vo_tilt``: the learned VO on the camera frames, covariance calibrated on validation flights; ``vio``: the classical front end on the frames, its translation directions solved with the stack's own rotation between frames (gyroscope), each with the distance over the keyframe's height that the ground's homography gives (gravity from the stack's attitude estimate; no corners within 10 deg of the horizon); ``noisy``: simulated odometry (truth + white noise + a time-driven bias walk); ``fault``: any of them with an injected fault (:mod:`simvo.flight.faults`) | - |
+    | position, velocity, accel bias | control | Kalman filter (:mod:`simvo.flight.filter`): IMU prediction; each frame the source's *motion* (``vo``, ``noisy``: metric translation since the last frame; a ``vo`` checkpoint trained with ``--translation-target ground-height``: that translation over the height above the level ground, made metric by the filter's own height) or *direction* (``vio``: up-to-scale translation since the keyframe, scale from the IMU and from the ground's distance-over-height ratio where the map's ground is level), rotated by the estimated attitude, chi-square gated (5 sigma), fused at its frame's time | true state |
+    | nav source | camera | ``vo``/``vo_tilt``: the learned VO on the camera frames, covariance calibrated on validation flights (a ground-height checkpoint only over a scene whose ground is level); ``vio``: the classical front end on the frames, its translation directions solved with the stack's own rotation between frames (gyroscope), each with the distance over the keyframe's height that the ground's homography gives (gravity from the stack's attitude estimate; no corners within 10 deg of the horizon); ``noisy``: simulated odometry (truth + white noise + a time-driven bias walk); ``fault``: any of them with an injected fault (:mod:`simvo.flight.faults`) | - |
     | fault detection | camera | rejected measurements for 1 s, an innovation sequence inconsistent with its covariances over 1 s, or none accepted for the source's silence limit -> hold on the IMU, outcome ``nav fault`` | - |
     | velocity reference | control | the action, acceleration- and jerk-limited (:mod:`simvo.flight.reference`) | same |
     | position loop (P) | control | estimated position (velocity mode holds the current estimate) | true |
@@ -200,6 +200,9 @@ class VONavEnv(gym.Env):
         self.scene_name, self.condition, self.season = scene, condition, season
         self.bundle = build_scene(scene, condition=condition, season=season, seed=0,
                                   render_size=(resolution_px, resolution_px))
+        # the map's level ground (the VIO's ground ratios refer to it), or None over terrain: once, the
+        # scene does not change between episodes
+        self._level_ground_z_m = self.bundle.level_ground_z_m()
         self.sim = DroneSim(self.bundle.model, physics_rate_hz=physics_rate_hz, control_rate_hz=control_rate_hz,
                             raise_on_collision=False)
         # the GL context is made on first use (reset), not here: a context made before a fork is
@@ -272,6 +275,7 @@ class VONavEnv(gym.Env):
         else:
             from simvo.flight.calibration import load_motion_noise
             from simvo.stream.tracker import EngineTracker
+            from simvo.training.checkpoints import checkpoint_translation_target
 
             window, overlap, precision = self._vo
 
@@ -279,7 +283,20 @@ class VONavEnv(gym.Env):
                 return EngineTracker(self.checkpoint, window=window, overlap=overlap, precision=precision,
                                              camera_rate_hz=self.camera_rate_hz)
 
-            src = sources.LearnedVOSource(factory, load_motion_noise(self.checkpoint))
+            noise = load_motion_noise(self.checkpoint)
+            unit = None
+            if checkpoint_translation_target(self.checkpoint) == "ground-height":
+                from simvo.data.ground_heights import GROUND_HEIGHT_UNIT_M
+
+                if self._level_ground_z_m is None:
+                    raise ConfigError(f"{self.checkpoint} predicts translation over the height above the ground; "
+                                      f"scene {self.scene_name!r} has no level ground to take that height from")
+                unit = GROUND_HEIGHT_UNIT_M
+            if noise.translation_unit != ("m" if unit is None else "height"):
+                raise ConfigError(f"{self.checkpoint}: its noise file was measured for another translation unit "
+                                  f"({noise.translation_unit}); measure it again: python -m simvo.jobs.calibrate_nav "
+                                  f"--checkpoint {self.checkpoint} --data VAL")
+            src = sources.LearnedVOSource(factory, noise, over_height_unit_m=unit)
         return self.fault.wrap(src) if self.fault is not None else src
 
     def _ensure_renderer(self):
@@ -405,8 +422,7 @@ class VONavEnv(gym.Env):
         self._frame = self._render()
         from simvo.flight.stack import FlightStack, StackSettings
 
-        # the map's level ground (the VIO's ground ratios refer to it), or None over terrain
-        settings = StackSettings(ground_z_m=self.bundle.level_ground_z_m())
+        settings = StackSettings(ground_z_m=self._level_ground_z_m)
         self.stack = FlightStack(self.sim.drone, self.control_rate_hz, self._make_source(), privileged=self.privileged,
                                  settings=settings)
         # the nominal start: the jitter is unknown to the drone

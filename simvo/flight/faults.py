@@ -17,6 +17,9 @@ name          what it does                                                      
               source's usual covariance (a frozen VO; a direction's ground ratio 0)
 ============  ======================================================================  ============
 
+A VO of translation over height (``motion_over_height`` measurements) takes the same faults; ``diverge``
+and ``jump`` are then in heights above the ground instead of metres (2-6 m on the low missions).
+
 ``parse_fault("scale:1.5")`` builds a :class:`FaultSpec`; ``FaultSpec.wrap(source)`` applies it.
 """
 
@@ -105,7 +108,7 @@ class FaultySource:
         if f.name == "scale" and m.ground_ratio is not None:
             m = m.delayed(ground_ratio=m.ground_ratio * f.value,
                           ground_ratio_sigma=None if m.ground_ratio_sigma is None else m.ground_ratio_sigma * f.value)
-        if m.kind != "motion" or m.translation_ref is None:
+        if m.kind not in ("motion", "motion_over_height") or m.translation_ref is None:
             if f.name == "freeze" and t_rel_s >= 2.0 and (m.R_ref_cur is not None or m.ground_ratio is not None):
                 return m.delayed(R_ref_cur=None if m.R_ref_cur is None else np.eye(3),
                                  translation_ref=None if m.kind != "direction" else m.translation_ref,

@@ -228,7 +228,8 @@ class InertialFilter:
 
     def _record(self, result: UpdateResult) -> UpdateResult:
         self.last_result = result
-        if result.accepted and result.kind in ("displacement", "direction", "height-ratio", "position", "velocity"):
+        if result.accepted and result.kind in ("displacement", "displacement-over-height", "direction", "height-ratio",
+                                               "position", "velocity"):
             # accepted ones only: an outlier is the gate's; the sequence test is for what passes it
             w = self._nis_window
             w.append((self.t_s, result.nis, result.dof, result.kind, self._whitened))
@@ -344,6 +345,30 @@ class InertialFilter:
             H[0, C.start + 2] -= dist / h ** 2
             y = np.array([float(ratio) - dist / h])
             return self._gated(H, y, np.array([[max(float(sigma), 1e-9) ** 2]]), "height-ratio")
+
+        return self._at(t_meas_s, update)
+
+    def update_displacement_over_height(self, displacement_over_height, cov, *, ground_z_m: float = 0.0,
+                                        t_meas_s: float | None = None) -> UpdateResult:
+        """``(p - c) / (c_z - ground_z_m)`` (3,), world axes, covariance (3, 3): the motion since the clone over the
+        clone's height above a level ground at world height ``ground_z_m`` (a VO of translation over height).
+
+        An extended Kalman update with ``d z / d(p - c) = I / h`` and ``d z / d c_z = -(p - c) / h^2``: the
+        images give the motion in heights and the filter's height gives it metres, while the IMU's
+        accelerations tie the height down in turn. Not fused (kind ``"over-height-baseline"``, neither accepted
+        nor a rejection) where the clone is less than 5 of its own height sigmas, or 0.2 m, above the ground."""
+        def update():
+            h = float(self.x[C][2]) - float(ground_z_m)
+            sigma_h = float(np.sqrt(max(self.P[C, C][2, 2], 0.0)))
+            if h < max(0.2, 5.0 * sigma_h):
+                return UpdateResult(False, float("nan"), 3, "over-height-baseline")
+            disp = self.x[P] - self.x[C]
+            H = np.zeros((3, N_STATE))
+            H[:, P] = np.eye(3) / h
+            H[:, C] = -np.eye(3) / h
+            H[:, C.start + 2] -= disp / h ** 2
+            z = np.asarray(displacement_over_height, float)
+            return self._gated(H, z - disp / h, _cov3(cov), "displacement-over-height")
 
         return self._at(t_meas_s, update)
 

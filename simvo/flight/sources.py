@@ -40,7 +40,7 @@ from simvo import geometry as geo
 #: FLU body <- OpenCV camera (x right, y down, z forward) for the forward camera at the body origin.
 R_FLU_CAM = geo.R_FRD_FLU.T @ geo.R_BODY_CAM
 
-MeasurementKind = Literal["motion", "direction", "rotation"]
+MeasurementKind = Literal["motion", "motion_over_height", "direction", "rotation"]
 
 
 @dataclass(frozen=True)
@@ -49,15 +49,18 @@ class NavMeasurement:
 
     Attributes:
         t_s: when its (later) frame was taken, on the flight stack's clock (s since take-off).
-        kind: ``motion``: metric translation since the previous frame; ``direction``: the unit
+        kind: ``motion``: metric translation since the previous frame; ``motion_over_height``: the
+            translation since the previous frame over that frame's height above the ground (dimensionless:
+            a VO trained with ``--translation-target ground-height``); ``direction``: the unit
             direction of the translation since the keyframe taken at ``t_ref_s``; ``rotation``:
             the relative rotation only.
         t_ref_s: the earlier frame's time (the previous frame, or the keyframe).
         R_ref_cur: (3, 3) rotation of the current camera in the earlier camera's axes, or None.
         rot_sigma_rad: 1-sigma per axis of ``R_ref_cur`` (rad).
-        translation_ref: (3,) translation (``motion``: metres; ``direction``: unit) in the earlier
-            camera's axes, or None.
-        translation_cov: (3, 3) m^2 covariance of a ``motion`` translation (camera axes).
+        translation_ref: (3,) translation (``motion``: metres; ``motion_over_height``: heights;
+            ``direction``: unit) in the earlier camera's axes, or None.
+        translation_cov: (3, 3) covariance of a ``motion`` (m^2) or ``motion_over_height`` (heights^2)
+            translation (camera axes).
         direction_sigma_rad: 1-sigma of a ``direction`` (rad, per normal axis).
         ground_ratio, ground_ratio_sigma: with a ``direction``, optionally: the translation's length
             over the earlier camera's height above the level ground (a ground homography's), and its
@@ -120,13 +123,19 @@ def camera_pose_from_body(T_world_body: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class MotionNoise:
-    """A source's 1-sigma errors per frame pair: translation per camera axis (m) and rotation (rad)."""
+    """A source's 1-sigma errors per frame pair: translation per camera axis and rotation (rad).
+
+    ``translation_unit``: ``"m"`` (metric VO: ``translation_sigma_m`` in metres) or ``"height"`` (a VO of
+    translation over height: ``translation_sigma_m`` then holds sigmas in heights above the ground,
+    dimensionless)."""
 
     translation_sigma_m: tuple[float, float, float]
     rotation_sigma_rad: float
+    translation_unit: str = "m"
 
     @property
     def translation_cov_m2(self) -> np.ndarray:
+        """(3, 3) diagonal covariance, in ``translation_unit`` squared."""
         return np.diag(np.square(self.translation_sigma_m))
 
 
@@ -181,14 +190,22 @@ class LearnedVOSource:
         engine_factory: builds a fresh engine per episode (e.g. :class:`simvo.stream.tracker.EngineTracker`):
             its ``push(frame_rgb) -> (4, 4)`` is the camera-to-first-camera pose of the newest frame.
         noise: the VO's per-pair errors (:class:`MotionNoise`), measured on validation flights.
+        over_height_unit_m: None for a metric VO (``motion`` measurements); for a VO of translation over
+            height, the unit its translations are in (``simvo.data.ground_heights.GROUND_HEIGHT_UNIT_M``):
+            its measurements are then ``motion_over_height``, the translation divided by it, and ``noise``
+            must be in heights.
     """
 
     needs_truth = False
     name = "vo"
 
-    def __init__(self, engine_factory, noise: MotionNoise):
+    def __init__(self, engine_factory, noise: MotionNoise, over_height_unit_m: float | None = None):
+        expected = "m" if over_height_unit_m is None else "height"
+        if noise.translation_unit != expected:
+            raise ValueError(f"the VO's noise is in {noise.translation_unit!r}, its translations in {expected!r}")
         self._factory = engine_factory
         self.noise = noise
+        self.over_height_unit_m = None if over_height_unit_m is None else float(over_height_unit_m)
         self.engine = None
 
     def reset(self, inputs: SourceInputs, rng) -> None:
@@ -199,8 +216,12 @@ class LearnedVOSource:
     def update(self, inputs: SourceInputs) -> list[NavMeasurement]:
         P = self.engine.push(inputs.frame_rgb)
         rel = geo.se3_relative(self._P_prev, P)
-        m = NavMeasurement(t_s=float(inputs.t_s), kind="motion", t_ref_s=self._t_prev, R_ref_cur=rel[:3, :3],
-                           rot_sigma_rad=self.noise.rotation_sigma_rad, translation_ref=rel[:3, 3].copy(),
+        t = rel[:3, 3].copy()
+        kind = "motion"
+        if self.over_height_unit_m is not None:
+            t, kind = t / self.over_height_unit_m, "motion_over_height"
+        m = NavMeasurement(t_s=float(inputs.t_s), kind=kind, t_ref_s=self._t_prev, R_ref_cur=rel[:3, :3],
+                           rot_sigma_rad=self.noise.rotation_sigma_rad, translation_ref=t,
                            translation_cov=self.noise.translation_cov_m2, source=self.name)
         self._P_prev, self._t_prev = P, float(inputs.t_s)
         return [m]

@@ -16,6 +16,8 @@ Fusion of a measurement stamped ``t`` (its frame's time; a late one is fused at 
 
 * ``motion`` (metric VO): the translation since the previous frame, rotated into the world by the
   *estimated* attitude at that frame, is a displacement update of the filter (chi-square gated);
+  ``motion_over_height`` (a VO trained on translation over height) the same over the filter's own height
+  above the level ground at ``ground_z_m`` (an extended Kalman update; not fused without that map);
 * ``direction`` (monocular front end): the unit translation direction since the keyframe, rotated
   the same way, is a direction update (scale from the IMU), and its ``ground_ratio`` when it has
   one (distance over the keyframe's height above the ground at ``ground_z_m``) a height-ratio
@@ -232,7 +234,7 @@ class FlightStack:
             return out
         if self.fuses_heading and m.R_ref_cur is not None and m.rot_sigma_rad is not None:
             self._fuse_heading(m, R_ref, R_cur)
-        if m.kind in ("motion", "direction") and m.translation_ref is not None:
+        if m.kind in ("motion", "motion_over_height", "direction") and m.translation_ref is not None:
             if m.t_ref_s > self._clone_t + 1e-6 and m.t_ref_s >= self.filter.history_start_s - 1e-9:
                 # it starts at a frame the filter did not clone at (a keyframe renewed without a
                 # direction, a dropped frame); nothing was fused after that frame: clone there
@@ -240,12 +242,18 @@ class FlightStack:
                 self._clone_t = m.t_ref_s
             if abs(m.t_ref_s - self._clone_t) > 1e-6 or m.t_s - m.t_ref_s < self.settings.min_motion_dt_s:
                 self.log.skipped += 1  # its start is older than the filter's clone (reordered, or beyond the history)
+            elif m.kind == "motion_over_height" and self.settings.ground_z_m is None:
+                self.log.skipped += 1  # no map of a level ground: no height to scale it by
             else:
                 R_world_cam_ref = R_ref @ R_FLU_CAM
                 t_world = R_world_cam_ref @ np.asarray(m.translation_ref, float)
-                if m.kind == "motion":
+                if m.kind in ("motion", "motion_over_height"):
                     cov = R_world_cam_ref @ np.asarray(m.translation_cov, float) @ R_world_cam_ref.T
-                    r = self.filter.update_displacement(t_world, cov, t_meas_s=m.t_s)
+                    if m.kind == "motion":
+                        r = self.filter.update_displacement(t_world, cov, t_meas_s=m.t_s)
+                    else:
+                        r = self.filter.update_displacement_over_height(t_world, cov, ground_z_m=self.settings.ground_z_m,
+                                                                        t_meas_s=m.t_s)
                 else:
                     r = self.filter.update_direction(t_world, float(m.direction_sigma_rad), t_meas_s=m.t_s)
                 self.log.add(r)
