@@ -363,13 +363,10 @@ def truncate_sequence(seq: EvalSequence, max_length_m: float | None) -> EvalSequ
 # LoadedModel and load_models live with the checkpoints (simvo.training.checkpoints).
 
 
-_HEIGHTS: dict[tuple, np.ndarray] = {}
-
-
-def sequence_heights_m(seq: EvalSequence) -> np.ndarray:
+def sequence_heights_m(seq: EvalSequence, cache: dict | None = None) -> np.ndarray:
     """(F,) the trajectory's camera heights above the ground from its depth view
     (:func:`simvo.data.ground_heights.ground_heights_for`; ground truth, what a ground-height model's
-    translations are scaled by here), computed once per trajectory.
+    translations are scaled by here), computed once per trajectory and evaluation (``cache``).
 
     Raises:
         FormatError: the trajectory has no depth view.
@@ -377,18 +374,19 @@ def sequence_heights_m(seq: EvalSequence) -> np.ndarray:
     from simvo.data.ground_heights import ground_heights_for
     from simvo.data.sources import FrameSequence
 
-    key = (str(seq.image_paths[0]), len(seq.image_paths))
-    if key not in _HEIGHTS:
+    cache = {} if cache is None else cache
+    key = (seq.name, len(seq.image_paths))  # a truncated trajectory is another key
+    if key not in cache:
         fs = FrameSequence(seq.name, tuple(seq.image_paths), seq.gt.as_matrices(), seq.rate_hz)
-        _HEIGHTS[key] = ground_heights_for([fs])[0]
-    return _HEIGHTS[key]
+        cache[key] = ground_heights_for([fs])[0]
+    return cache[key]
 
 
 # ----------------------------------------------------------------------------- driver
 
 
 def _estimate_models(models: list[LoadedModel], seq: EvalSequence, corruptions, opts: EvaluateOptions, device,
-                     log) -> dict[str, tuple[Trajectory, dict]]:
+                     log, heights: dict) -> dict[str, tuple[Trajectory, dict]]:
     """name -> (trajectory, extra info) for every model and input condition on one trajectory."""
     from simvo.inference import ImageFrames, compose_pose6, predict_pose6
     from simvo.inference.corruption import make_corruptor
@@ -407,7 +405,7 @@ def _estimate_models(models: list[LoadedModel], seq: EvalSequence, corruptions, 
             if over_height:  # translation over height -> metres, with the flight's heights from its depth
                 from simvo.data.ground_heights import metric_pose6
 
-                pose6 = metric_pose6(pose6, sequence_heights_m(seq), np.arange(len(pose6)))
+                pose6 = metric_pose6(pose6, sequence_heights_m(seq, heights), np.arange(len(pose6)))
             traj = compose_pose6(pose6, seq.gt.timestamps_s)
             dt = time.perf_counter() - t0
             out[name] = (traj, {"seconds": dt, "frames_per_second": len(seq.gt) / dt if dt > 0 else None})
@@ -428,7 +426,7 @@ def dataset_inputs(data) -> list[Path]:
 
 
 def _motion_diagnostics(models: list[LoadedModel], sequences: list[EvalSequence], opts: EvaluateOptions, device,
-                        log) -> dict:
+                        log, heights: dict) -> dict:
     """The motion-diagnostics section of the evaluation document (module docstring, step 4)."""
     from simvo.inference.diagnostics import ClipSource, DiagnosticsOptions, motion_diagnostics
 
@@ -436,7 +434,7 @@ def _motion_diagnostics(models: list[LoadedModel], sequences: list[EvalSequence]
                                window_frames=opts.window_frames, overlap_frames=opts.overlap_frames,
                                batch_windows=opts.batch_windows)
     over_height = any(lm.meta.translation_target == "ground-height" for lm in models)
-    sources = [ClipSource(s.name, s.image_paths, s.gt.as_matrices(), sequence_heights_m(s) if over_height else None)
+    sources = [ClipSource(s.name, s.image_paths, s.gt.as_matrices(), sequence_heights_m(s, heights) if over_height else None)
                for s in sequences]
     return motion_diagnostics(models, sources, dopts, device=device, log=log)
 
@@ -480,6 +478,7 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
     sequences = load_sequences(data, opts.intrinsics_px)
     lengths = tuple(float(x) for x in opts.lengths_m)
     notes: list[str] = []
+    heights: dict = {}  # a ground-height model's flight heights, once per trajectory (sequence_heights_m)
     doc = {
         "format": DOC_FORMAT, "version": 1, "simvo_version": __version__,
         "settings": {
@@ -534,7 +533,7 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
             if len(seq.gt) < 2:
                 notes.append(f"{seq.name}: fewer than 2 frames after truncation, skipped")
                 continue
-            estimates = _estimate_models(models, seq, corruptions, opts, device, log)
+            estimates = _estimate_models(models, seq, corruptions, opts, device, log, heights)
             found, baseline_notes = run_baselines(
                 seq.image_paths, seq.K, seq.gt.as_matrices(), seq.gt.timestamps_s, baselines=opts.baselines,
                 classical_scale=opts.classical_scale, classical_config=opts.classical_config, log=log)
@@ -570,7 +569,7 @@ def evaluate(checkpoints: Sequence, data, out, options: EvaluateOptions | None =
             notes.append(msg)
             log(f"note: {msg}")
         if opts.motion_clip_frames is not None:
-            doc["motion_diagnostics"] = _motion_diagnostics(models, evaluated, opts, device, log)
+            doc["motion_diagnostics"] = _motion_diagnostics(models, evaluated, opts, device, log, heights)
         write_overall_outputs(tmp, doc, figures, plots=opts.plots)
         write_folder_marker(tmp, OUTPUT_KIND)
     log(f"wrote {out}/report.md and {out}/metrics.json")
