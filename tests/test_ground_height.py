@@ -266,3 +266,24 @@ def test_train_on_translation_over_height_records_it_refuses_a_resume_to_metric_
                  "--epochs", "1", "--out", str(tmp_path / "run2"), "--translation-target", "ground-height"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no depth view" in err[0]
+
+
+def test_calibrate_nav_measures_a_ground_height_vo_in_heights(ground_height_checkpoints, tmp_path):
+    """Its noise file holds sigmas in heights (what the flight stack's source checks); the metric checkpoint's
+    stays in metres; flights without depth cannot calibrate a ground-height VO."""
+    import shutil
+
+    from simvo.flight.calibration import load_motion_noise, write_motion_noise
+    from simvo.jobs.calibrate_nav import calibrate_nav
+
+    data, metric, gh = ground_height_checkpoints
+    ck = shutil.copy(gh, tmp_path / "gh.pt")
+    noise, pairs = calibrate_nav(ck, data, show_progress=False)
+    assert noise.translation_unit == "height" and pairs == 15 + 11
+    write_motion_noise(ck, noise, measured_on=str(data), pairs=pairs)
+    assert load_motion_noise(ck) == noise
+    assert calibrate_nav(metric, data, show_progress=False)[0].translation_unit == "m"
+    plain = tmp_path / "plain"
+    write_ground_flight(plain / "Synth" / "sunny", 0, 6, 2.5, 0.0, depth=False)
+    with pytest.raises(FormatError, match="no depth view"):
+        calibrate_nav(ck, plain, show_progress=False)

@@ -30,12 +30,12 @@ def calibrate_nav(checkpoint, data, *, max_frames: int | None = None, show_progr
     from simvo.data.ground_heights import GROUND_HEIGHT_UNIT_M, ground_heights_for, over_height_factors
     from simvo.io.images import read_color
     from simvo.stream.tracker import EngineTracker
-    from simvo.training.checkpoints import load_model
+    from simvo.training.checkpoints import checkpoint_translation_target
 
     seqs = discover_sequences(data)
     if not seqs:
         raise ConfigError(f"{data}: no flights to calibrate on")
-    over_height = load_model(checkpoint)[1].translation_target == "ground-height"
+    over_height = checkpoint_translation_target(checkpoint) == "ground-height"
     heights = ground_heights_for(seqs) if over_height else [None] * len(seqs)
     est, gt = [], []
     for seq, h in zip(tqdm(seqs, desc="calibrate", disable=not show_progress), heights):
