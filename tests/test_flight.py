@@ -200,6 +200,21 @@ def test_directions_a_few_degrees_off_do_not_change_the_along_track_speed():
         assert kf.velocity_xyz[0] == pytest.approx(2.5, abs=0.05)
 
 
+def biased_takeoff(kf: InertialFilter, seconds: float, on_step) -> tuple[np.ndarray, np.ndarray]:
+    """A hover 3 m up, then 2.5 s at 1 m/s^2 forward (x) and cruise, for ``seconds``, predicted by ``kf`` at
+    250 Hz with an accelerometer bias of 0.1 m/s^2 along the track; ``on_step(k, p_true)`` after every
+    prediction (the measurements). Returns the true position and velocity at the end."""
+    bias = np.array([0.1, 0.0, 0.0])
+    p_true, v_true = np.array([0.0, 0.0, 3.0]), np.zeros(3)
+    for k in range(1, int(250 * seconds) + 1):
+        a_true = np.array([1.0, 0.0, 0.0]) if k <= 250 * 2.5 else np.zeros(3)
+        kf.predict(a_true + bias, DT)
+        p_true = p_true + v_true * DT + 0.5 * a_true * DT * DT
+        v_true = v_true + a_true * DT
+        on_step(k, p_true)
+    return p_true, v_true
+
+
 def test_height_ratios_hold_the_along_track_speed_that_directions_leave_to_the_imu():
     """Take-off from a hover 3 m up (believed 3.3 m: the height is known only to its prior), 2.5 s of
     acceleration to 2.5 m/s, then 10 s of cruise, with an accelerometer bias of 0.1 m/s^2 along the
@@ -210,16 +225,11 @@ def test_height_ratios_hold_the_along_track_speed_that_directions_leave_to_the_i
     def fly(with_ratio, seed=0):
         rng = np.random.default_rng(seed)
         kf = InertialFilter(FilterNoise(initial_position_m=0.3))
-        h_true = 3.0
-        kf.reset(np.array([0.0, 0.0, h_true + 0.3]))
-        bias = np.array([0.1, 0.0, 0.0])
-        p_true, v_true = np.array([0.0, 0.0, h_true]), np.zeros(3)
-        c_true = p_true.copy()
-        for k in range(1, int(250 * 12.5) + 1):
-            a_true = np.array([1.0, 0.0, 0.0]) if k <= 250 * 2.5 else np.zeros(3)
-            kf.predict(a_true + bias, DT)
-            p_true = p_true + v_true * DT + 0.5 * a_true * DT * DT
-            v_true = v_true + a_true * DT
+        kf.reset(np.array([0.0, 0.0, 3.0 + 0.3]))
+        clone = {"c": np.array([0.0, 0.0, 3.0])}
+
+        def on_step(k, p_true):
+            c_true = clone["c"]
             if k % 30 == 0 and np.linalg.norm(p_true - c_true) > 0.05:  # a keyframe every 0.12 s once moving
                 u = (p_true - c_true) / np.linalg.norm(p_true - c_true)
                 kf.update_direction(u + rng.normal(0, 0.02, 3), 0.02)
@@ -227,7 +237,9 @@ def test_height_ratios_hold_the_along_track_speed_that_directions_leave_to_the_i
                     ratio = np.linalg.norm(p_true - c_true) / c_true[2] * (1 + rng.normal(0, 0.03))
                     kf.update_height_ratio(ratio, 0.03 * ratio)
                 kf.clone()
-                c_true = p_true.copy()
+                clone["c"] = p_true.copy()
+
+        _, v_true = biased_takeoff(kf, 12.5, on_step)
         return kf, v_true
 
     blind, v_true = fly(False)

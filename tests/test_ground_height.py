@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 
 from simvo import geometry as geo
-from simvo.data import FrameCache, Normalization, SegmentDataset, discover_sequences, segment_targets
+from simvo.data import Normalization, SegmentDataset, discover_sequences, segment_targets
 from simvo.data.ground_heights import GROUND_HEIGHT_UNIT_M, ground_heights_for, over_height_factors
 from simvo.data.motion_augment import MotionAugmentConfig
-from simvo.data.synthetic import write_textured_plane_climate
 from simvo.errors import ConfigError, FormatError
 from simvo.io import midair
 from simvo.io.images import write_color_jpeg, write_depth_png
 from simvo.sensors.ground_plane import flight_ground_heights_m, ground_plane_in_camera
 from simvo.sensors.optical_flow import pixel_rays
 from simvo.training.trainer import TrainConfig
+from test_motion_augment import synth  # noqa: F401  (the fixture: two textured-plane flights, cached)
 from test_optical_flow import write_level_record
 
 K64 = geo.intrinsics_from_fov(64, 64, 90.0)
@@ -113,17 +113,6 @@ def test_flights_without_depth_are_one_error_line(tmp_path):
     write_ground_flight(climate, 0, 6, 2.5, 0.0, depth=False)
     with pytest.raises(FormatError, match=r"no depth view.*simvo generate --views color_left,depth"):
         ground_heights_for(discover_sequences(tmp_path))
-
-
-@pytest.fixture(scope="module")
-def synth(tmp_path_factory):
-    root = tmp_path_factory.mktemp("over_height")
-    write_textured_plane_climate(root / "Synth" / "sunny", num_trajectories=2, num_frames=30, size_px=32, seed=4)
-    seqs = discover_sequences(root)
-    cache = FrameCache(root / "cache", 32, 32, workers=1)
-    for s in seqs:
-        cache.ensure(s, progress=False)
-    return seqs, cache
 
 
 def test_over_height_targets_are_the_translation_over_the_height_of_the_frame_each_pair_is_in(synth):

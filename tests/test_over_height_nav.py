@@ -8,6 +8,7 @@ import pytest
 
 from simvo import geometry as geo
 from simvo.flight.filter import FilterNoise, InertialFilter
+from test_flight import biased_takeoff
 
 DT = 1.0 / 250.0
 
@@ -50,20 +51,17 @@ def fly_over_height(with_vo: bool, seed: int = 0, sigma: float = 0.004):
     1 cm), fused with a clone per frame. Returns (filter, true position, true velocity)."""
     rng = np.random.default_rng(seed)
     kf = InertialFilter(FilterNoise(initial_position_m=0.3))
-    p_true, v_true = np.array([0.0, 0.0, 3.0]), np.zeros(3)
-    kf.reset(p_true + [0.0, 0.0, 0.3])
-    bias = np.array([0.1, 0.0, 0.0])
-    c_true = p_true.copy()
-    for k in range(1, int(250 * 7.5) + 1):
-        a_true = np.array([1.0, 0.0, 0.0]) if k <= 250 * 2.5 else np.zeros(3)
-        kf.predict(a_true + bias, DT)
-        p_true = p_true + v_true * DT + 0.5 * a_true * DT * DT
-        v_true = v_true + a_true * DT
+    kf.reset(np.array([0.0, 0.0, 3.3]))
+    clone = {"c": np.array([0.0, 0.0, 3.0])}
+
+    def on_step(k, p_true):
         if with_vo and k % 10 == 0:
-            u = (p_true - c_true) / c_true[2] + rng.normal(0.0, sigma, 3)
+            u = (p_true - clone["c"]) / clone["c"][2] + rng.normal(0.0, sigma, 3)
             kf.update_displacement_over_height(u, np.eye(3) * sigma ** 2)
             kf.clone()
-            c_true = p_true.copy()
+            clone["c"] = p_true.copy()
+
+    p_true, v_true = biased_takeoff(kf, 7.5, on_step)
     return kf, p_true, v_true
 
 
