@@ -37,10 +37,12 @@ def ground_range(K, size_px: int, height_m: float, R_world_cam: np.ndarray) -> n
 R_LEVEL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
-@pytest.mark.parametrize("pitch_deg, roll_deg", [(0.0, 0.0), (-12.0, 5.0), (8.0, -10.0)])
-def test_plane_fit_gives_the_height_and_the_up_normal_of_a_tilted_camera(pitch_deg, roll_deg):
+@pytest.mark.parametrize("pitch_deg, roll_deg, size_px", [(0.0, 0.0, 64), (-12.0, 5.0, 64), (8.0, -10.0, 64),
+                                                         (8.0, -10.0, 256)])  # 256 px: candidates scored on a sample
+def test_plane_fit_gives_the_height_and_the_up_normal_of_a_tilted_camera(pitch_deg, roll_deg, size_px):
     R = R_LEVEL @ geo.rot_x(np.radians(pitch_deg)) @ geo.rot_z(np.radians(roll_deg))
-    d, n = ground_plane_in_camera(ground_range(K64, 64, 3.7, R), K64)
+    K = geo.intrinsics_from_fov(size_px, size_px, 90.0)
+    d, n = ground_plane_in_camera(ground_range(K, size_px, 3.7, R), K)
     assert d == pytest.approx(3.7, abs=1e-6)
     np.testing.assert_allclose(n, R.T @ np.array([0.0, 0.0, 1.0]), atol=1e-6)  # up, in camera axes
 

@@ -36,6 +36,8 @@ from simvo.sensors.optical_flow import SKY_DEPTH_M, pixel_rays
 MIN_PLANE_POINTS = 20
 #: Candidate planes (random triples of points, seeded) the fit starts from.
 RANSAC_CANDIDATES = 64
+#: Points the candidates are scored on at most (a seeded sample of the lower image's).
+RANSAC_SCORE_POINTS = 4096
 
 
 def ground_plane_in_camera(range_m: np.ndarray, K: np.ndarray, *, lower_from_fraction: float = 0.55,
@@ -72,9 +74,12 @@ def ground_plane_in_camera(range_m: np.ndarray, K: np.ndarray, *, lower_from_fra
         return None
     normals = normals[ok] / np.linalg.norm(normals[ok], axis=1, keepdims=True)
     offsets = np.einsum("ij,ij->i", normals, tri[ok, 0])
-    resid = np.abs(pts @ normals.T - offsets)  # (N, candidates)
+    # candidates scored on at most RANSAC_SCORE_POINTS of the points (a 1024 px depth image has ~470k)
+    scored = pts if len(pts) <= RANSAC_SCORE_POINTS else pts[rng.choice(len(pts), RANSAC_SCORE_POINTS, replace=False)]
+    resid = np.abs(scored @ normals.T - offsets)  # (points, candidates)
     inliers = resid < np.maximum(0.03 * np.abs(offsets), 0.02)
-    keep = inliers[:, int(np.argmax(inliers.sum(axis=0)))]
+    best = int(np.argmax(inliers.sum(axis=0)))
+    keep = np.abs(pts @ normals[best] - offsets[best]) < max(0.03 * abs(float(offsets[best])), 0.02)
     for _ in range(max(int(iterations), 1)):
         if keep.sum() < MIN_PLANE_POINTS:
             return None
@@ -82,8 +87,8 @@ def ground_plane_in_camera(range_m: np.ndarray, K: np.ndarray, *, lower_from_fra
         normal = np.linalg.svd(pts[keep] - centre, full_matrices=False)[2][-1]
         dist = np.abs((pts - centre) @ normal)
         keep = dist < max(0.03 * abs(float(centre @ normal)), 0.02)
-    offset = float(centre @ normal)  # the camera centre (origin) lies at -offset along the normal
-    if offset > 0:
+    offset = float(centre @ normal)  # the plane is normal . X = offset; the camera centre lies -offset from it
+    if offset > 0:  # make the normal point towards the camera
         normal, offset = -normal, -offset
     return -offset, normal
 
