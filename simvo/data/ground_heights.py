@@ -71,14 +71,12 @@ def ground_heights_for(sequences: Sequence[FrameSequence], *, show_progress: boo
         if first not in depth_of:
             # .../<climate>/color_left/<trajectory>/000000.JPEG: the climate folder holds its depth view
             climate = first.parents[2]
-            try:
+            if (climate / midair.SENSOR_RECORDS).is_file():  # else not Mid-Air (KITTI): no depth view
                 with midair.open_climate(climate) as c:
                     for traj in c.trajectories():
                         if "depth" in traj.views and "color_left" in traj.views:
                             colour = tuple(Path(p) for p in traj.image_paths("color_left"))
                             depth_of[colour[0]] = tuple(traj.image_paths("depth"))
-            except (OSError, FormatError):
-                pass
         depth = depth_of.get(first)
         if depth is None:
             raise FormatError(f"{seq.name}: no depth view; a ground-height VO needs the range depth of its flights "
