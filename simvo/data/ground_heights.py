@@ -28,9 +28,9 @@ MIN_GROUND_HEIGHT_M = 0.3
 TRANSLATION_TARGETS = ("metric", "ground-height")
 
 
-def sequence_ground_heights_m(frames: FrameSequence, depth_paths: Sequence[Path], *, every: int = 5,
-                              fov_deg: float | None = None) -> np.ndarray:
-    """(F,) height (m) above the ground of every camera of ``frames``, from its range depth images.
+def sequence_ground_heights_m(frames: FrameSequence, depth_paths: Sequence[Path], *, every: int = 5) -> np.ndarray:
+    """(F,) height (m) above the ground of every camera of ``frames``, from its range depth images (Mid-Air's
+    90 degree camera, as :mod:`simvo.data.flow_pairs`).
 
     Raises:
         FormatError: the depth images do not match the frames, or none sees the ground.
@@ -44,10 +44,10 @@ def sequence_ground_heights_m(frames: FrameSequence, depth_paths: Sequence[Path]
     planes = {}
     K = None
     for i in range(0, frames.num_frames, max(int(every), 1)):
-        rng = read_depth(depth_paths[i])
+        range_m = read_depth(depth_paths[i])
         if K is None:
-            K = geo.intrinsics_from_fov(rng.shape[1], rng.shape[0], FOV_DEG if fov_deg is None else fov_deg)
-        planes[i] = ground_plane_in_camera(rng, K)
+            K = geo.intrinsics_from_fov(range_m.shape[1], range_m.shape[0], FOV_DEG)
+        planes[i] = ground_plane_in_camera(range_m, K)
     try:
         return flight_ground_heights_m(planes, frames.T_w_cam)
     except FormatError as exc:
