@@ -157,3 +157,37 @@ def test_the_source_reports_heights_and_checks_its_noise_unit(tmp_path):
     assert load_motion_noise(ck) == noise
     write_motion_noise(ck, MotionNoise((0.01, 0.02, 0.03), 0.002), measured_on="val", pairs=10)
     assert load_motion_noise(ck).translation_unit == "m"
+
+
+def test_the_env_flies_a_ground_height_checkpoint_only_over_level_ground_with_noise_in_heights(tmp_path):
+    """The env's source for a ground-height checkpoint reports motions over height; over a scene without level
+    ground, or with a noise file measured in metres, it refuses in one line."""
+    from simvo.envs.vonav_v0 import VONavEnv
+    from simvo.errors import ConfigError
+    from simvo.flight.calibration import write_motion_noise
+    from simvo.flight.sources import MotionNoise
+    from simvo.models import build_model
+    from simvo.models.presets import ModelPreset
+    from simvo.data.normalization import Normalization
+    from simvo.training.checkpoints import save_checkpoint
+
+    tiny = ModelPreset(name="tiny", image_width_px=64, image_height_px=64, channel_multiplier=0.0625,
+                       rnn_hidden_size=8, rnn_num_layers=1, attention_layers=1, attention_heads=2, head_hidden_size=8)
+    ck = save_checkpoint(tmp_path / "gh.pt", {
+        "model_kind": "selfattention", "preset": tiny.to_dict(), "model_state": build_model("selfattention", tiny).state_dict(),
+        "normalization": Normalization((0.4, 0.5, 0.6), (0.2, 0.25, 0.3)).to_dict(), "epoch": 1,
+        "train_config": {"translation_target": "ground-height"}})
+    write_motion_noise(ck, MotionNoise((0.003, 0.003, 0.005), 0.002, "height"), measured_on="test", pairs=2)
+    env = VONavEnv(mission="ci_small_hop", nav_source="vo", checkpoint=str(ck), resolution_px=32)
+    try:
+        src = env._make_source()
+        assert src.over_height_unit_m == 4.0 and src.noise.translation_unit == "height"
+        env._level_ground_z_m = None  # as over outdoor's terrain
+        with pytest.raises(ConfigError, match="has no level ground"):
+            env._make_source()
+        env._level_ground_z_m = 0.0
+        write_motion_noise(ck, MotionNoise((0.01, 0.01, 0.02), 0.002), measured_on="test", pairs=2)
+        with pytest.raises(ConfigError, match="measured for another translation unit"):
+            env._make_source()
+    finally:
+        env.close()

@@ -240,6 +240,7 @@ class VONavEnv(gym.Env):
         self.render_mode = render_mode
         self._noisy = (noisy_trans_frac, noisy_rot_rad, noisy_bias_walk_mps)
         self._vo = (vo_window, vo_overlap, vo_precision)
+        self._vo_translation_target: str | None = None  # the checkpoint's, read on the first reset
         self._frame = None
         self._done = True
 
@@ -284,8 +285,10 @@ class VONavEnv(gym.Env):
                                              camera_rate_hz=self.camera_rate_hz)
 
             noise = load_motion_noise(self.checkpoint)
+            if self._vo_translation_target is None:  # once: reading it loads the checkpoint file
+                self._vo_translation_target = checkpoint_translation_target(self.checkpoint)
             unit = None
-            if checkpoint_translation_target(self.checkpoint) == "ground-height":
+            if self._vo_translation_target == "ground-height":
                 from simvo.data.ground_heights import GROUND_HEIGHT_UNIT_M
 
                 if self._level_ground_z_m is None:
