@@ -316,6 +316,13 @@ class InertialFilter:
         sigma_across = float(np.sqrt(max(np.linalg.eigvalsh(across @ P_disp @ across.T)[-1], 0.0)))
         return dist, u, P_disp, sigma_across
 
+    def _clone_height(self, ground_z_m: float) -> float | None:
+        """The clone's height above the level ground at ``ground_z_m`` (m), or None where it is less than 5 of
+        its own sigmas, or 0.2 m: too uncertain (or too low) to scale a measurement by."""
+        h = float(self.x[C][2]) - float(ground_z_m)
+        sigma_h = float(np.sqrt(max(self.P[C, C][2, 2], 0.0)))
+        return None if h < max(0.2, 5.0 * sigma_h) else h
+
     def update_height_ratio(self, ratio: float, sigma: float, *, ground_z_m: float = 0.0,
                             t_meas_s: float | None = None) -> UpdateResult:
         """``|p - c| / (c_z - ground_z_m)``: the distance since the clone over the clone's height above a
@@ -332,12 +339,9 @@ class InertialFilter:
         sigmas, or 0.2 m, above the ground."""
         def update():
             dist, u, _, sigma_across = self._displacement_since_clone()
-            h = float(self.x[C][2]) - float(ground_z_m)
+            h = self._clone_height(ground_z_m)
             no_baseline = UpdateResult(False, float("nan"), 1, "height-ratio-baseline")
-            if u is None:
-                return no_baseline
-            sigma_h = float(np.sqrt(max(self.P[C, C][2, 2], 0.0)))
-            if dist < BEARING_MIN_BASELINE_SIGMAS * sigma_across or h < max(0.2, 5.0 * sigma_h):
+            if u is None or h is None or dist < BEARING_MIN_BASELINE_SIGMAS * sigma_across:
                 return no_baseline
             H = np.zeros((1, N_STATE))
             H[0, P] = u / h
@@ -358,9 +362,8 @@ class InertialFilter:
         accelerations tie the height down in turn. Not fused (kind ``"over-height-baseline"``, neither accepted
         nor a rejection) where the clone is less than 5 of its own height sigmas, or 0.2 m, above the ground."""
         def update():
-            h = float(self.x[C][2]) - float(ground_z_m)
-            sigma_h = float(np.sqrt(max(self.P[C, C][2, 2], 0.0)))
-            if h < max(0.2, 5.0 * sigma_h):
+            h = self._clone_height(ground_z_m)
+            if h is None:
                 return UpdateResult(False, float("nan"), 3, "over-height-baseline")
             disp = self.x[P] - self.x[C]
             H = np.zeros((3, N_STATE))

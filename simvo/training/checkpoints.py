@@ -86,12 +86,17 @@ class CheckpointMeta:
     def translation_target(self) -> str:
         """What its translation means: ``"metric"`` (metres) or ``"ground-height"`` (over the earlier frame's
         height above the ground, times :data:`simvo.data.ground_heights.GROUND_HEIGHT_UNIT_M`)."""
-        return str(self.train_config.get("translation_target", "metric"))
+        return _translation_target(self.train_config)
 
 
 def checkpoint_translation_target(path) -> str:
     """``"metric"`` or ``"ground-height"``: what a checkpoint's translations mean (read without building the model)."""
-    return str(dict(read_checkpoint(path).get("train_config", {})).get("translation_target", "metric"))
+    return _translation_target(read_checkpoint(path).get("train_config", {}))
+
+
+def _translation_target(train_config) -> str:
+    """A saved training config's translation target (checkpoints from before the option: metric)."""
+    return str(dict(train_config or {}).get("translation_target", "metric"))
 
 
 def load_model(path, device: str | torch.device = "cpu") -> tuple[VOModel, CheckpointMeta]:
